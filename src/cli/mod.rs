@@ -1,0 +1,34 @@
+//! The command line: one file per subcommand, each thin, calling the library.
+
+pub mod dynamics;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+#[derive(Parser, Debug)]
+#[command(name = "simtwin", version, about = "Zero-shot sim-to-real RL for robot manipulation: simulate, benchmark and check Baxter + cabinet")]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Option<Command>,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Rigid-body terms (mass matrix, bias, gravity, qdd, link poses) of a URDF at states read as JSON lines.
+    Dynamics(dynamics::Args),
+}
+
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Some(Command::Dynamics(a)) => dynamics::run(a),
+        None => Ok(()),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

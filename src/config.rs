@@ -1,0 +1,87 @@
+//! The configuration: `configs/cabinet.toml` is embedded in the binary as the default, and `--config`
+//! replaces it. Unknown or mistyped keys are errors that name the key and the file.
+
+use crate::model::{self, Articulation, SceneSpec};
+use crate::physics::{Params, Scene, SolverConfig};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+pub const DEFAULT_TOML: &str = include_str!("../configs/cabinet.toml");
+pub const DEFAULT_NAME: &str = "configs/cabinet.toml (embedded)";
+
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    pub scene: SceneSpec,
+    pub physics: SolverConfig,
+}
+
+impl Config {
+    pub fn default_embedded() -> Config {
+        Config::parse(DEFAULT_TOML, DEFAULT_NAME).expect("the embedded configuration parses")
+    }
+
+    pub fn parse(text: &str, name: &str) -> anyhow::Result<Config> {
+        let cfg: Config = toml::from_str(text).map_err(|e| anyhow::anyhow!("{name}: {}", e.to_string().trim_end()))?;
+        cfg.validate().map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
+        Ok(cfg)
+    }
+
+    pub fn load(path: Option<&Path>) -> anyhow::Result<Config> {
+        match path {
+            None => Ok(Config::default_embedded()),
+            Some(p) => {
+                let text = std::fs::read_to_string(p).map_err(|e| anyhow::anyhow!("{}: cannot read: {e}", p.display()))?;
+                Config::parse(&text, &p.display().to_string())
+            }
+        }
+    }
+
+    fn validate(&self) -> Result<(), String> {
+        let p = &self.physics;
+        if !(p.control_dt > 0.0 && p.control_dt.is_finite()) {
+            return Err(format!("physics.control_dt = {} must be a positive number of seconds", p.control_dt));
+        }
+        if p.substeps == 0 {
+            return Err("physics.substeps must be at least 1".into());
+        }
+        let c = &p.contact;
+        for (k, v) in [("stiffness", c.stiffness), ("damping", c.damping), ("tangential_stiffness", c.tangential_stiffness), ("tangential_damping", c.tangential_damping), ("friction", c.friction)] {
+            if !(v >= 0.0 && v.is_finite()) {
+                return Err(format!("physics.contact.{k} = {v} must be a finite number >= 0"));
+            }
+        }
+        if !(c.tangential_stiffness > 0.0) {
+            return Err("physics.contact.tangential_stiffness must be > 0 (the friction spring)".into());
+        }
+        for g in &p.drives {
+            if !(g.kp >= 0.0 && g.kd >= 0.0) {
+                return Err(format!("physics.drives: joint '{}' has kp = {}, kd = {}; gains must be >= 0", g.joint, g.kp, g.kd));
+            }
+        }
+        Ok(())
+    }
+
+    fn urdf_path(rel: &str) -> PathBuf {
+        let p = Path::new(rel);
+        if p.is_absolute() {
+            p.to_path_buf()
+        } else {
+            model::asset_path(rel)
+        }
+    }
+
+    pub fn articulations(&self) -> anyhow::Result<(Articulation, Articulation)> {
+        let robot = model::load_file(&Self::urdf_path(&self.scene.robot_urdf))?;
+        let cabinet = model::load_file(&Self::urdf_path(&self.scene.cabinet_urdf))?;
+        Ok((robot, cabinet))
+    }
+
+    /// The compiled scene and its nominal per-environment parameters.
+    pub fn build(&self) -> anyhow::Result<(Scene<f32>, Params<f32>)> {
+        let (robot, cabinet) = self.articulations()?;
+        let scene = Scene::build(&self.scene, &robot, &cabinet)?;
+        let params = Params::nominal(&scene, &self.physics).map_err(|e| anyhow::anyhow!("{e}"))?;
+        Ok((scene, params))
+    }
+}

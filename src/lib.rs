@@ -1,0 +1,15 @@
+//! SimTwin: zero-shot sim-to-real reinforcement learning for robot manipulation.
+//!
+//! Layers, each using only those above it in this list:
+//! - [`model`]: robot and scene description (URDF loading, the flat articulation, collision primitives);
+//! - [`physics`]: the reference solver in plain Rust (kinematics, dynamics, drives, contacts, sensing,
+//!   integration), generic over `f32` (what the simulator and the shaders use) and `f64` (checks);
+//! - [`backend`]: batched engines over many environments (structure-of-arrays state, rayon on the CPU);
+//! - [`config`]: the TOML configuration embedded in the binary;
+//! - [`cli`]: the command line, the only place that wires everything together.
+
+pub mod backend;
+pub mod cli;
+pub mod config;
+pub mod model;
+pub mod physics;

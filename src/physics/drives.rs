@@ -1,0 +1,104 @@
+//! Baxter's position mode as PD torques with effort limits, the robot's own gravity compensation,
+//! passive joint damping, and the joint-space constraints (position limits, Coulomb friction).
+//!
+//! Stiff gains at a coarse physics step are kept stable by treating the PD and damping terms implicitly:
+//! they enter the velocity solve as `h Kd + h^2 Kp` on the diagonal of the system matrix.
+
+use super::dynamics::STRIDE;
+use super::math::Real;
+use super::scene::Scene;
+use super::state::Params;
+use super::tree::MAX_DOFS;
+
+/// What the drives add to the linearly implicit velocity step `A dv = rhs`.
+pub struct DriveTerms<T> {
+    /// Whether each DOF's drive is within its effort limit (then implicit) or saturated (explicit).
+    pub linear: [bool; MAX_DOFS],
+    /// The explicit actuator torque (drive plus gravity compensation) at the start of the step.
+    pub tau: [T; MAX_DOFS],
+}
+
+/// Adds drives, gravity compensation and passive damping to `a` and `rhs`. `target` is the (delayed)
+/// position target and `gravity_comp` the robot's compensation torque per DOF.
+#[allow(clippy::too_many_arguments)]
+pub fn add_drives<T: Real>(
+    scene: &Scene<T>,
+    p: &Params<T>,
+    q: &[T],
+    qd: &[T],
+    target: &[T],
+    gravity_comp: &[T],
+    h: T,
+    a: &mut [T],
+    rhs: &mut [T],
+) -> DriveTerms<T> {
+    let mut terms = DriveTerms { linear: [false; MAX_DOFS], tau: [T::ZERO; MAX_DOFS] };
+    for &d in &scene.robot_dofs {
+        let (kp, kd) = (p.kp[d], p.kd[d]);
+        let tau = kp * (target[d] - (q[d] + p.q_offset[d])) - kd * qd[d] + gravity_comp[d];
+        let effort = scene.tree.dofs[d].effort;
+        if tau.abs() <= effort {
+            terms.linear[d] = true;
+            a[d * STRIDE + d] += h * kd + h * h * kp;
+            rhs[d] += h * tau - h * h * kp * qd[d];
+            terms.tau[d] = tau;
+        } else {
+            let sat = tau.clamp(-effort, effort);
+            rhs[d] += h * sat;
+            terms.tau[d] = sat;
+        }
+    }
+    for d in 0..scene.n_dofs() {
+        let c = p.damping[d];
+        a[d * STRIDE + d] += h * c;
+        rhs[d] -= h * c * qd[d];
+    }
+    terms
+}
+
+/// The actuator torque actually applied over the step, given the new velocity (for the sensors).
+pub fn applied_torque<T: Real>(scene: &Scene<T>, p: &Params<T>, terms: &DriveTerms<T>, qd_old: &[T], qd_new: &[T], h: T, out: &mut [T]) {
+    for &d in &scene.robot_dofs {
+        out[d] = if terms.linear[d] {
+            terms.tau[d] - p.kd[d] * (qd_new[d] - qd_old[d]) - p.kp[d] * h * qd_new[d]
+        } else {
+            terms.tau[d]
+        };
+    }
+}
+
+/// A joint-space constraint row on one DOF, solved by projected Gauss-Seidel on the velocity step.
+#[derive(Clone, Copy, Debug)]
+pub struct JointRow<T> {
+    pub dof: usize,
+    /// The impulse (N m s or N s) is kept within `[lo, hi]`.
+    pub lo: T,
+    pub hi: T,
+    /// Velocity the row drives the DOF towards when its impulse is not at a bound.
+    pub target_velocity: T,
+}
+
+/// Position limits (one-sided rows that stop the DOF exactly at the limit at the end of the step) and
+/// Coulomb friction (a row driving the velocity to zero with an impulse of at most `h * friction`).
+/// `qd_trial` is the velocity the smooth forces alone would give.
+pub fn joint_rows<T: Real>(scene: &Scene<T>, p: &Params<T>, q: &[T], qd_trial: &[T], h: T, rows: &mut [JointRow<T>; 2 * MAX_DOFS]) -> usize {
+    let mut n = 0;
+    let inf = T::of(f64::MAX);
+    for d in 0..scene.n_dofs() {
+        let f = p.friction[d];
+        if f > T::ZERO {
+            rows[n] = JointRow { dof: d, lo: -h * f, hi: h * f, target_velocity: T::ZERO };
+            n += 1;
+        }
+        let dof = &scene.tree.dofs[d];
+        let next = q[d] + h * qd_trial[d];
+        if next < dof.lower {
+            rows[n] = JointRow { dof: d, lo: T::ZERO, hi: inf, target_velocity: (dof.lower - q[d]) / h };
+            n += 1;
+        } else if next > dof.upper {
+            rows[n] = JointRow { dof: d, lo: -inf, hi: T::ZERO, target_velocity: (dof.upper - q[d]) / h };
+            n += 1;
+        }
+    }
+    n
+}

@@ -1,0 +1,21 @@
+//! The reference solver, one file per stage as in MuJoCo's engine: kinematics, dynamics (mass matrix and
+//! bias forces), collision (primitive geometry), contacts (force model), drives (position mode, limits,
+//! friction), sensing and integration, put together by `step`. Everything is generic over
+//! [`math::Real`]: `f32` for simulation (as the shaders), `f64` for checks.
+
+pub mod collision;
+pub mod contacts;
+pub mod drives;
+pub mod dynamics;
+pub mod integration;
+pub mod kinematics;
+pub mod math;
+pub mod scene;
+pub mod sensing;
+pub mod state;
+pub mod step;
+pub mod tree;
+
+pub use scene::Scene;
+pub use state::{ContactParams, Params, SolverConfig, State};
+pub use step::{control_step, physics_step, StepError};
