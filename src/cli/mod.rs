@@ -1,5 +1,7 @@
 //! The command line: one file per subcommand, each thin, calling the library.
 
+pub mod bench;
+pub mod common;
 pub mod dynamics;
 
 use clap::{Parser, Subcommand};
@@ -16,12 +18,15 @@ pub struct Cli {
 pub enum Command {
     /// Rigid-body terms (mass matrix, bias, gravity, qdd, link poses) of a URDF at states read as JSON lines.
     Dynamics(dynamics::Args),
+    /// Environment steps per second of the batched solver, gripper on the handle, random actions.
+    Bench(bench::Args),
 }
 
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Some(Command::Dynamics(a)) => dynamics::run(a),
+        Some(Command::Bench(a)) => bench::run(a),
         None => Ok(()),
     };
     match result {
