@@ -14,7 +14,9 @@ use super::tree::{BodyInertia, MAX_BODIES, MAX_DOFS};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
 pub enum StepError {
-    #[error("the state is no longer finite (a NaN or infinite input, or an explosion)")]
+    #[error("an input (target, applied force or external force) is NaN or infinite")]
+    NonFiniteInput,
+    #[error("the state is no longer finite (an explosion)")]
     NotFinite,
     #[error("the system matrix lost positive definiteness (a broken parameter such as a negative mass or gain)")]
     NotPositiveDefinite,
@@ -36,6 +38,9 @@ pub fn control_step<T: Real>(scene: &Scene<T>, p: &Params<T>, s: &mut State<T>, 
 pub fn physics_step<T: Real>(scene: &Scene<T>, p: &Params<T>, s: &mut State<T>, h: T, sense: bool) -> Result<(), StepError> {
     let tree = &scene.tree;
     let n = tree.n_dofs();
+    if !(0..n).all(|d| s.target[d].is_finite() && s.applied[d].is_finite()) || !s.ext_force.iter().all(|f| f.is_finite()) {
+        return Err(StepError::NonFiniteInput);
+    }
 
     // Actuation delay: the drives see the target written `delay` physics steps ago.
     let head = (s.head.to_f64() as usize + 1) % MAX_DELAY;
