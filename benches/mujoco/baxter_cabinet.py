@@ -41,7 +41,7 @@ ARM_KP = [800.0, 800.0, 600.0, 600.0, 150.0, 150.0, 100.0]
 ARM_KV = [30.0, 30.0, 20.0, 20.0, 4.0, 4.0, 3.0]
 ARM_FMAX = [50.0, 50.0, 50.0, 50.0, 15.0, 15.0, 15.0]
 FINGER_JOINT = "right_gripper_l_finger_joint"
-FINGER_KP, FINGER_KV, FINGER_FMAX = 20000.0, 100.0, 40.0
+FINGER_KP, FINGER_KV, FINGER_FMAX = 50000.0, 100.0, 40.0
 ENDPOINT_LINK = "right_gripper"
 
 GRIPPER_GEOMS = ["l_finger_pad", "r_finger_pad", "palm"]

@@ -2,6 +2,7 @@
 
 pub mod bench;
 pub mod common;
+pub mod demo;
 pub mod dynamics;
 
 use clap::{Parser, Subcommand};
@@ -18,6 +19,8 @@ pub struct Cli {
 pub enum Command {
     /// Rigid-body terms (mass matrix, bias, gravity, qdd, link poses) of a URDF at states read as JSON lines.
     Dynamics(dynamics::Args),
+    /// A bounded simulation: a scripted arm grasps the handle and opens the drawer in many environments.
+    Demo(demo::Args),
     /// Environment steps per second of the batched solver, gripper on the handle, random actions.
     Bench(bench::Args),
 }
@@ -27,7 +30,9 @@ pub fn main() -> ExitCode {
     let result = match cli.command {
         Some(Command::Dynamics(a)) => dynamics::run(a),
         Some(Command::Bench(a)) => bench::run(a),
-        None => Ok(()),
+        Some(Command::Demo(a)) => demo::run(a),
+        // The main job on its embedded default configuration.
+        None => demo::run(demo::Args::default()),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
