@@ -1,0 +1,107 @@
+//! The batched container against single-environment stepping, and the two force sensors against each
+//! other at rest.
+
+mod common;
+use common::World;
+use simtwin::backend::cpu::CpuBatch;
+use simtwin::backend::layout::Soa;
+use simtwin::physics::State;
+use std::sync::Arc;
+
+#[test]
+fn soa_round_trips_and_is_word_major() {
+    let w = World::new();
+    let mut a = State::at_rest(&w.scene.reset_configuration());
+    let mut soa = Soa::new(5, &a);
+    a.q[0] = 42.0;
+    soa.set(3, &a);
+    assert_eq!(soa.get(3).q[0], 42.0);
+    assert_eq!(soa.get(2).q[0], w.scene.reset_configuration()[0]);
+    // q[0] is word 0: environment 3's copy sits at index 3.
+    assert_eq!(soa.words()[3], 42.0);
+    assert_eq!(Soa::<State<f32>>::WORDS * 4, std::mem::size_of::<State<f32>>());
+}
+
+#[test]
+fn batch_matches_single_environment_stepping_bit_for_bit() {
+    let w = World::new();
+    let scene = Arc::new(w.scene.clone());
+    let start = w.grasp(&w.params, 0.3);
+    let envs = 37;
+    let mut batch = CpuBatch::new(scene.clone(), &w.params, &start, envs, w.h, w.cfg.physics.substeps);
+    let mut singles = vec![start; envs];
+    let mut params = Vec::new();
+    for e in 0..envs {
+        let mut p = w.params;
+        p.damping[w.scene.drawer_dof] *= 1.0 + 0.02 * e as f32;
+        p.cabinet_base[0] += 0.001 * (e % 5) as f32;
+        batch.params.set(e, &p);
+        params.push(p);
+    }
+    for k in 0..60 {
+        for e in 0..envs {
+            let mut s = batch.state.get(e);
+            for (i, &d) in w.scene.arm_dofs.iter().enumerate() {
+                let delta = 0.002 * (((k * 7 + e * 3 + i) % 11) as f32 - 5.0);
+                s.target[d] += delta;
+                singles[e].target[d] += delta;
+            }
+            batch.state.set(e, &s);
+        }
+        batch.step();
+        for e in 0..envs {
+            w.steps(&params[e], &mut singles[e], 1);
+        }
+    }
+    for e in 0..envs {
+        let b = batch.state.get(e);
+        assert!(batch.failed[e].is_none());
+        assert_eq!(b.q, singles[e].q, "env {e}: the batch diverged from single stepping");
+        assert_eq!(b.qd, singles[e].qd);
+        assert_eq!(b.spring, singles[e].spring);
+    }
+    // The parameters matter: different cabinets give different drawers.
+    assert_ne!(batch.state.get(0).q, batch.state.get(1).q);
+}
+
+#[test]
+fn a_failed_environment_is_flagged_and_the_others_go_on() {
+    let w = World::new();
+    let start = State::at_rest(&w.scene.reset_configuration());
+    let mut batch = CpuBatch::new(Arc::new(w.scene.clone()), &w.params, &start, 4, w.h, w.cfg.physics.substeps);
+    let mut s = batch.state.get(2);
+    s.target[0] = f32::NAN;
+    batch.state.set(2, &s);
+    batch.step();
+    batch.step();
+    assert!(batch.failed[2].is_some());
+    assert!(batch.failed.iter().enumerate().all(|(e, f)| e == 2 || f.is_none()));
+}
+
+#[test]
+fn estimated_wrench_agrees_with_the_contact_wrench_at_rest() {
+    // The arm holds a locked drawer and pulls it by a position offset: at rest, the wrench Baxter
+    // infers from its joint torques must equal the contact wrench on the gripper (base frame).
+    let w = World::new();
+    let mut p = w.params;
+    p.friction[w.scene.drawer_dof] = 1e4;
+    let mut s = w.grasp(&p, 0.5);
+    let mut q_target = s.q;
+    // Pull back: shoulder and elbow targets nudged so the arm leans away from the cabinet.
+    q_target[w.scene.arm_dofs[1]] -= 0.02;
+    q_target[w.scene.arm_dofs[3]] -= 0.02;
+    s.target = q_target;
+    s.target[w.scene.gripper_dof] = 0.0;
+    w.steps(&p, &mut s, w.seconds(2.0));
+    let c = s.contact_wrench;
+    let e = s.estimated_wrench;
+    let force = (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt();
+    eprintln!("contact wrench {c:?}\nestimated      {e:?}");
+    assert!(force > 5.0, "the pull should load the grasp, contact force only {force} N");
+    for i in 0..3 {
+        assert!((c[i] - e[i]).abs() < 0.01 * force + 0.05, "force axis {i}: contact {:?} vs estimate {:?}", &c[..3], &e[..3]);
+    }
+    for i in 3..6 {
+        assert!((c[i] - e[i]).abs() < 0.01, "torque axis {i}: contact {:?} vs estimate {:?}", &c[3..], &e[3..]);
+    }
+}
