@@ -261,7 +261,7 @@ fn wrong_length_tau_is_reported_and_skipped() {
 
 #[test]
 fn non_json_line_is_reported_and_skipped() {
-    check_bad_middle_line("q = [0, 0, 0]", &["not a JSON object"]);
+    check_bad_middle_line("q = [0, 0, 0]", &["cannot read it as"]);
 }
 
 #[test]

@@ -445,8 +445,8 @@ fn inertia_with_a_negative_moment() {
     );
     assert_message(
         &e,
-        &["'forearm'", "not positive definite"],
-        "ixx, iyy, izz > 0",
+        &["'forearm'", "no rigid body has"],
+        "positive definite",
     );
 }
 
@@ -464,7 +464,7 @@ fn inertia_violating_the_triangle_inequality() {
     assert_message(
         &e,
         &["'forearm'", "[1.0, 1.0, 3.0]"],
-        "each no larger than the sum of the other two",
+        "each principal moment no larger than the sum of the other two",
     );
 }
 
@@ -983,4 +983,84 @@ fn cabinet_drawer() {
     for fixed in ["lower_body", "back", "top"] {
         assert_eq!(a.collider(fixed).unwrap().body, 0, "{fixed}");
     }
+}
+
+#[test]
+fn non_finite_numbers_are_rejected() {
+    let cases = [
+        (edit(ARM, r#"<axis xyz="0 0 1"/>"#, r#"<axis xyz="nan 0 1"/>"#), "joint 'shoulder'", "<axis xyz>"),
+        (edit(ARM, r#"lower="-1.5""#, r#"lower="nan""#), "joint 'shoulder'", "<limit lower/upper>"),
+        (edit(ARM, r#"<origin xyz="0 0 0.3" rpy="0 0 0"/>"#, r#"<origin xyz="inf 0 0.3" rpy="0 0 0"/>"#), "joint 'elbow'", "<origin xyz>"),
+        (edit(ARM, r#"<mass value="0.8"/>"#, r#"<mass value="inf"/>"#), "link 'forearm'", "<mass value>"),
+        (edit(ARM, r#"<box size="0.2 0.2 0.1"/>"#, r#"<box size="nan 0.2 0.1"/>"#), "link 'base'", "<collision><geometry>"),
+    ];
+    for (text, element, field) in cases {
+        let e = error_of(&text);
+        assert!(matches!(&e, ModelError::BadNumber { element: el, field: f, .. } if el == element && *f == field), "{e}");
+        assert_message(&e, &[element, field], "finite");
+    }
+    let e = error_of(&edit(ARM, r#"<limit lower="-2" upper="2" effort="10" velocity="2"/>"#, r#"<limit lower="-2" upper="2" effort="10" velocity="2"/><dynamics damping="-5"/>"#));
+    assert!(matches!(&e, ModelError::BadNumber { field: "<dynamics damping>", .. }), "{e}");
+}
+
+#[test]
+fn movable_joint_without_limit_is_rejected() {
+    let e = error_of(&edit(ARM, r#"<limit lower="-2" upper="2" effort="10" velocity="2"/>"#, ""));
+    assert!(matches!(&e, ModelError::MissingLimit { joint, kind: "revolute", .. } if joint == "elbow"), "{e}");
+    assert_message(&e, &["elbow"], "continuous");
+}
+
+#[test]
+fn duplicate_names_are_rejected() {
+    let e = error_of(&arm_with(&massive_link("forearm")));
+    assert!(matches!(&e, ModelError::DuplicateName { element: "link", name, .. } if name == "forearm"), "{e}");
+    let e = error_of(&arm_with(&format!("{}{}", massive_link("hand"), joint("elbow", "revolute", "forearm", "hand", ""))));
+    assert!(matches!(&e, ModelError::DuplicateName { element: "joint", name, .. } if name == "elbow"), "{e}");
+    assert_message(&e, &["elbow"], "rename one");
+}
+
+#[test]
+fn cycle_lists_only_its_own_links() {
+    let extra = format!(
+        "{}{}{}{}{}{}{}",
+        massive_link("a"),
+        massive_link("b"),
+        massive_link("c"),
+        massive_link("d"),
+        r#"<joint name="ab" type="fixed"><parent link="a"/><child link="b"/></joint>"#,
+        r#"<joint name="bc" type="fixed"><parent link="b"/><child link="c"/></joint><joint name="ca" type="fixed"><parent link="c"/><child link="a"/></joint>"#,
+        r#"<joint name="cd" type="fixed"><parent link="c"/><child link="d"/></joint>"#
+    );
+    let e = error_of(&arm_with(&extra));
+    match &e {
+        ModelError::Cycle { links, .. } => {
+            let mut l = links.clone();
+            l.sort();
+            assert_eq!(l, vec!["a", "b", "c"], "{e}");
+        }
+        _ => panic!("{e}"),
+    }
+}
+
+#[test]
+fn mimic_on_a_fixed_joint_or_across_kinds_is_rejected() {
+    let extra = format!(
+        "{}{}",
+        massive_link("tool"),
+        r#"<joint name="tool_mount" type="fixed"><parent link="forearm"/><child link="tool"/><mimic joint="elbow"/></joint>"#
+    );
+    let e = error_of(&arm_with(&extra));
+    assert!(matches!(&e, ModelError::BadMimic { joint, .. } if joint == "tool_mount"), "{e}");
+    let extra = format!("{}{}", massive_link("slider"), joint("slide", "prismatic", "forearm", "slider", r#"<mimic joint="elbow"/>"#));
+    let e = error_of(&arm_with(&extra));
+    assert!(matches!(&e, ModelError::BadMimic { joint, reason, .. } if joint == "slide" && reason.contains("units")), "{e}");
+}
+
+#[test]
+fn point_mass_loads() {
+    let text = edit(ARM, r#"<inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.002"/>"#, r#"<inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/>"#);
+    let a = load(&text).expect("a point mass is a valid inertial");
+    let forearm = &a.bodies[a.body_index("forearm").unwrap()];
+    assert_eq!(forearm.inertia.mass, 0.8);
+    assert!(forearm.inertia.inertia.abs_diff_eq(DMat3::ZERO, 1e-20), "{:?}", forearm.inertia.inertia);
 }

@@ -61,9 +61,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         out.flush()?;
     }
-    if failures > 0 {
-        eprintln!("{failures} input line(s) were skipped");
-    }
+    anyhow::ensure!(failures == 0, "{failures} input line(s) were skipped (see the messages above); the others were answered");
     Ok(())
 }
 
@@ -75,7 +73,7 @@ fn evaluate(
     line: &str,
     n: usize,
 ) -> anyhow::Result<serde_json::Value> {
-    let input: Input = serde_json::from_str(line).map_err(|e| anyhow::anyhow!("not a JSON object {{\"q\": [...], \"qd\": [...], \"tau\": [...]}}: {e}"))?;
+    let input: Input = serde_json::from_str(line).map_err(|e| anyhow::anyhow!("cannot read it as {{\"q\": [...], \"qd\": [...], \"tau\": [...]}}: {e}"))?;
     let zeros = vec![0.0; n];
     let qd = input.qd.unwrap_or_else(|| zeros.clone());
     let tau = input.tau.unwrap_or_else(|| zeros.clone());

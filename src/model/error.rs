@@ -4,8 +4,8 @@ use std::path::PathBuf;
 /// change, so that a user can fix the file without reading the loader.
 #[derive(Debug, thiserror::Error)]
 pub enum ModelError {
-    #[error("{file}: cannot read: {source}")]
-    Io { file: PathBuf, source: std::io::Error },
+    #[error("{file}: cannot read: {cause}")]
+    Io { file: PathBuf, cause: std::io::Error },
     #[error("{file}: not valid URDF: {message}. Check the XML against the URDF 1.0 schema (every <link> and <joint> needs a name, every <joint> a type, <parent> and <child>)")]
     Parse { file: PathBuf, message: String },
     #[error("{file}: joint '{joint}' names {role} link '{link}', which does not exist. Add <link name=\"{link}\"/> or correct the joint's <{role} link=...>")]
@@ -20,7 +20,7 @@ pub enum ModelError {
     UnsupportedJoint { file: PathBuf, joint: String, kind: String },
     #[error("{file}: link '{link}' has <mass value=\"{mass}\"/>. Masses must be positive: give the real mass, or remove the <inertial> of a massless frame")]
     NonPositiveMass { file: PathBuf, link: String, mass: f64 },
-    #[error("{file}: link '{link}' has an <inertia> that is not positive definite (principal moments {moments:?}). Give the inertia about the centre of mass in the <inertial> frame, with ixx, iyy, izz > 0 and each no larger than the sum of the other two")]
+    #[error("{file}: link '{link}' has an <inertia> that no rigid body has (principal moments {moments:?}). Give the inertia about the centre of mass in the <inertial> frame: positive definite, each principal moment no larger than the sum of the other two (all zero for a point mass)")]
     BadInertia { file: PathBuf, link: String, moments: [f64; 3] },
     #[error("{file}: joint '{joint}' moves link '{link}', whose subtree has no mass. Give the link (or a link fixed to it) an <inertial>")]
     MasslessBody { file: PathBuf, joint: String, link: String },
@@ -32,6 +32,12 @@ pub enum ModelError {
     BadLimits { file: PathBuf, joint: String, lower: f64, upper: f64 },
     #[error("{file}: link '{link}' has a collision {element} that SimTwin cannot use: {reason}")]
     BadCollision { file: PathBuf, link: String, element: String, reason: String },
+    #[error("{file}: {element} has {field} = {value}, which is not {expected}. Give a finite number")]
+    BadNumber { file: PathBuf, element: String, field: &'static str, value: String, expected: &'static str },
+    #[error("{file}: joint '{joint}' is {kind} but has no <limit>. URDF requires <limit lower upper effort velocity> on revolute and prismatic joints (use type=\"continuous\" for an unlimited revolute joint)")]
+    MissingLimit { file: PathBuf, joint: String, kind: &'static str },
+    #[error("{file}: two {element}s are named '{name}'. Names must be unique: rename one")]
+    DuplicateName { file: PathBuf, element: &'static str, name: String },
     #[error("{file}: the model has {count} movable joints; the solver holds at most {max}. Fix joints that need not move, or raise the limit in physics")]
     TooManyJoints { file: PathBuf, count: usize, max: usize },
 }

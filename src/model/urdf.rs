@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 pub const MAX_JOINTS: usize = 16;
 
 pub fn load_file(path: &Path) -> Result<Articulation, ModelError> {
-    let text = std::fs::read_to_string(path).map_err(|source| ModelError::Io { file: path.to_path_buf(), source })?;
+    let text = std::fs::read_to_string(path).map_err(|cause| ModelError::Io { file: path.to_path_buf(), cause })?;
     load_str(&text, path)
 }
 
@@ -26,6 +26,7 @@ fn pose(p: &urdf_rs::Pose) -> Pose {
 }
 
 fn build(robot: &urdf_rs::Robot, file: PathBuf) -> Result<Articulation, ModelError> {
+    check_names_and_numbers(robot, &file)?;
     let link_index: HashMap<&str, usize> = robot.links.iter().enumerate().map(|(i, l)| (l.name.as_str(), i)).collect();
 
     // The parent joint of every link, checking both ends of each joint exist.
@@ -102,7 +103,25 @@ fn build(robot: &urdf_rs::Robot, file: PathBuf) -> Result<Articulation, ModelErr
     }
 
     if links.len() < robot.links.len() {
-        let cycle = (0..robot.links.len()).filter(|&i| link_place[i].is_none()).map(|i| robot.links[i].name.clone()).collect();
+        // Every unreachable link has a parent; following parents from one must come back round a cycle.
+        let start = (0..robot.links.len()).find(|&i| link_place[i].is_none()).unwrap();
+        let parent_link = |l: usize| link_index[robot.joints[parent_joint[l].unwrap()].parent.link.as_str()];
+        let mut seen = vec![false; robot.links.len()];
+        let mut l = start;
+        while !seen[l] {
+            seen[l] = true;
+            l = parent_link(l);
+        }
+        let mut cycle = vec![robot.links[l].name.clone()];
+        let mut k = parent_link(l);
+        while k != l {
+            cycle.push(robot.links[k].name.clone());
+            k = parent_link(k);
+        }
+        // Parent to child, starting from the cycle's first link in the file.
+        cycle.reverse();
+        let first = (0..cycle.len()).min_by_key(|&i| link_index[cycle[i].as_str()]).unwrap();
+        cycle.rotate_left(first);
         return Err(ModelError::Cycle { file, links: cycle });
     }
 
@@ -162,6 +181,12 @@ fn movable_joint(joint: &urdf_rs::Joint, kind: JointKind, origin: Pose, file: &P
         return Err(ModelError::ZeroAxis { file: file.to_path_buf(), joint: joint.name.clone() });
     }
     let continuous = matches!(joint.joint_type, urdf_rs::JointType::Continuous);
+    // urdf-rs fills an absent <limit> with zeros; a real limit always names an effort or a velocity.
+    let l = &joint.limit;
+    if !continuous && l.lower == 0.0 && l.upper == 0.0 && l.effort == 0.0 && l.velocity == 0.0 {
+        let kind = if kind == JointKind::Revolute { "revolute" } else { "prismatic" };
+        return Err(ModelError::MissingLimit { file: file.to_path_buf(), joint: joint.name.clone(), kind });
+    }
     let (lower, upper) = if continuous { (f64::NEG_INFINITY, f64::INFINITY) } else { (joint.limit.lower, joint.limit.upper) };
     if lower > upper {
         return Err(ModelError::BadLimits { file: file.to_path_buf(), joint: joint.name.clone(), lower, upper });
@@ -201,7 +226,8 @@ fn link_inertia(link: &urdf_rs::Link, file: &Path) -> Result<Option<Inertia>, Mo
     let triangle = moments[0] + moments[1] >= moments[2] * (1.0 - 1e-6)
         && moments[1] + moments[2] >= moments[0] * (1.0 - 1e-6)
         && moments[0] + moments[2] >= moments[1] * (1.0 - 1e-6);
-    if moments.iter().any(|&v| !(v > 1e-12 * scale)) || !triangle {
+    let point_mass = [i.ixx, i.ixy, i.ixz, i.iyy, i.iyz, i.izz].iter().all(|v| *v == 0.0);
+    if !point_mass && (moments.iter().any(|&v| !(v > 1e-12 * scale)) || !triangle) {
         return Err(ModelError::BadInertia { file: file.to_path_buf(), link: link.name.clone(), moments });
     }
     let local = Inertia { mass: m, com: DVec3::ZERO, inertia: tensor };
@@ -233,8 +259,10 @@ pub fn symmetric_eigenvalues(a: &DMat3) -> [f64; 3] {
 fn resolve_mimics(robot: &urdf_rs::Robot, bodies: &mut [Body], joint_body: &HashMap<&str, usize>, file: &Path) -> Result<(), ModelError> {
     for joint in &robot.joints {
         let Some(m) = &joint.mimic else { continue };
-        let Some(&body) = joint_body.get(joint.name.as_str()) else { continue };
         let bad = |reason| ModelError::BadMimic { file: file.to_path_buf(), joint: joint.name.clone(), target: m.joint.clone(), reason };
+        let Some(&body) = joint_body.get(joint.name.as_str()) else {
+            return Err(bad("cannot drive a fixed joint (a fixed joint carries no mimic)"));
+        };
         if m.joint == joint.name {
             return Err(bad("is the joint itself"));
         }
@@ -244,6 +272,13 @@ fn resolve_mimics(robot: &urdf_rs::Robot, bodies: &mut [Body], joint_body: &Hash
         };
         if robot.joints.iter().any(|j| j.name == m.joint && j.mimic.is_some()) {
             return Err(bad("is itself a mimic"));
+        }
+        let kind_of = |b: usize| bodies[b].joint.as_ref().unwrap().kind;
+        if kind_of(target) != kind_of(body) {
+            return Err(bad("moves in other units (a revolute and a prismatic joint)"));
+        }
+        if !(m.multiplier.unwrap_or(1.0).is_finite() && m.offset.unwrap_or(0.0).is_finite()) {
+            return Err(bad("has a multiplier or offset that is not finite"));
         }
         let mimic = Mimic { body: target, multiplier: m.multiplier.unwrap_or(1.0), offset: m.offset.unwrap_or(0.0) };
         bodies[body].joint.as_mut().unwrap().mimic = Some(mimic);
@@ -282,4 +317,72 @@ fn collision_shape(g: &urdf_rs::Geometry, link: &str, name: &str, file: &Path) -
         urdf_rs::Geometry::Mesh { .. } => return Ok(None),
     };
     Ok(Some(shape))
+}
+
+/// Names must be unique and every number finite (NaN slips through comparisons, so check it first).
+fn check_names_and_numbers(robot: &urdf_rs::Robot, file: &Path) -> Result<(), ModelError> {
+    let mut names = std::collections::HashSet::new();
+    for l in &robot.links {
+        if !names.insert(l.name.as_str()) {
+            return Err(ModelError::DuplicateName { file: file.to_path_buf(), element: "link", name: l.name.clone() });
+        }
+    }
+    names.clear();
+    for j in &robot.joints {
+        if !names.insert(j.name.as_str()) {
+            return Err(ModelError::DuplicateName { file: file.to_path_buf(), element: "joint", name: j.name.clone() });
+        }
+    }
+    let bad = |element: String, field: &'static str, value: f64, expected: &'static str| ModelError::BadNumber {
+        file: file.to_path_buf(),
+        element,
+        field,
+        value: value.to_string(),
+        expected,
+    };
+    let finite = |element: &dyn Fn() -> String, field: &'static str, values: &[f64]| -> Result<(), ModelError> {
+        match values.iter().find(|v| !v.is_finite()) {
+            Some(&v) => Err(bad(element(), field, v, "finite")),
+            None => Ok(()),
+        }
+    };
+    for j in &robot.joints {
+        let el = || format!("joint '{}'", j.name);
+        finite(&el, "<origin xyz>", &j.origin.xyz.0)?;
+        finite(&el, "<origin rpy>", &j.origin.rpy.0)?;
+        finite(&el, "<axis xyz>", &j.axis.xyz.0)?;
+        if !matches!(j.joint_type, urdf_rs::JointType::Continuous) {
+            finite(&el, "<limit lower/upper>", &[j.limit.lower, j.limit.upper])?;
+        }
+        for (field, v) in [("<limit effort>", j.limit.effort), ("<limit velocity>", j.limit.velocity)] {
+            if !(v >= 0.0) || v.is_nan() {
+                return Err(bad(el(), field, v, "a number >= 0"));
+            }
+        }
+        if let Some(d) = &j.dynamics {
+            for (field, v) in [("<dynamics damping>", d.damping), ("<dynamics friction>", d.friction)] {
+                if !(v >= 0.0 && v.is_finite()) {
+                    return Err(bad(el(), field, v, "a finite number >= 0"));
+                }
+            }
+        }
+    }
+    for l in &robot.links {
+        let el = || format!("link '{}'", l.name);
+        let i = &l.inertial;
+        finite(&el, "<inertial><origin>", &[i.origin.xyz.0, i.origin.rpy.0].concat())?;
+        finite(&el, "<mass value>", &[i.mass.value])?;
+        finite(&el, "<inertia>", &[i.inertia.ixx, i.inertia.ixy, i.inertia.ixz, i.inertia.iyy, i.inertia.iyz, i.inertia.izz])?;
+        for c in &l.collision {
+            finite(&el, "<collision><origin>", &[c.origin.xyz.0, c.origin.rpy.0].concat())?;
+            let dims: Vec<f64> = match &c.geometry {
+                urdf_rs::Geometry::Box { size } => size.0.to_vec(),
+                urdf_rs::Geometry::Cylinder { radius, length } | urdf_rs::Geometry::Capsule { radius, length } => vec![*radius, *length],
+                urdf_rs::Geometry::Sphere { radius } => vec![*radius],
+                urdf_rs::Geometry::Mesh { .. } => vec![],
+            };
+            finite(&el, "<collision><geometry>", &dims)?;
+        }
+    }
+    Ok(())
 }
