@@ -46,7 +46,13 @@ impl Config {
             return Err("physics.substeps must be at least 1".into());
         }
         let c = &p.contact;
-        for (k, v) in [("stiffness", c.stiffness), ("damping", c.damping), ("tangential_stiffness", c.tangential_stiffness), ("tangential_damping", c.tangential_damping), ("friction", c.friction)] {
+        for (k, v) in [
+            ("stiffness", c.stiffness),
+            ("damping", c.damping),
+            ("tangential_stiffness", c.tangential_stiffness),
+            ("tangential_damping", c.tangential_damping),
+            ("friction", c.friction),
+        ] {
             if !(v >= 0.0 && v.is_finite()) {
                 return Err(format!("physics.contact.{k} = {v} must be a finite number >= 0"));
             }

@@ -30,9 +30,7 @@ const TAU1: [f64; 9] = [1.0, -2.0, 0.5, 3.0, -0.25, 0.4, -0.1, 0.2, -0.3];
 const Q2: [f64; 9] = [-0.8, 0.4, -1.1, 0.3, 1.5, -0.7, -2.0, 0.015, -0.005];
 
 fn asset(relative: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("assets")
-        .join(relative)
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets").join(relative)
 }
 
 /// Runs `simtwin dynamics <args>` with `stdin` as its standard input.
@@ -70,10 +68,7 @@ fn results(out: &Output) -> Vec<Value> {
 
 /// The JSON objects on stdout, one per line, whatever the exit status.
 fn json_lines(out: &Output) -> Vec<Value> {
-    stdout_of(out)
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("not JSON ({e}): {l}")))
-        .collect()
+    stdout_of(out).lines().map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("not JSON ({e}): {l}"))).collect()
 }
 
 fn line(q: &[f64], qd: Option<&[f64]>, tau: Option<&[f64]>) -> String {
@@ -128,13 +123,7 @@ fn link_pose(result: &Value, link: &str) -> ([f64; 3], [f64; 4]) {
 /// `v` rotated by the unit quaternion `q` (w, x, y, z).
 fn rotate(q: [f64; 4], v: [f64; 3]) -> [f64; 3] {
     let (w, u) = (q[0], [q[1], q[2], q[3]]);
-    let cross = |a: [f64; 3], b: [f64; 3]| {
-        [
-            a[1] * b[2] - a[2] * b[1],
-            a[2] * b[0] - a[0] * b[2],
-            a[0] * b[1] - a[1] * b[0],
-        ]
-    };
+    let cross = |a: [f64; 3], b: [f64; 3]| [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]];
     let t = cross(u, v).map(|x| 2.0 * x);
     let ut = cross(u, t);
     [0, 1, 2].map(|i| v[i] + w * t[i] + ut[i])
@@ -149,22 +138,13 @@ fn joints_lists_the_baxter_joints_in_order() {
 
 #[test]
 fn two_lines_give_two_results() {
-    let input = format!(
-        "{}\n{}\n",
-        line(&Q1, Some(&QD1), Some(&TAU1)),
-        line(&Q2, None, None)
-    );
+    let input = format!("{}\n{}\n", line(&Q1, Some(&QD1), Some(&TAU1)), line(&Q2, None, None));
     let res = results(&dynamics(&[], &input));
     assert_eq!(res.len(), 2);
     let links = urdf_links(&asset("baxter/baxter.urdf"));
     assert_eq!(links.len(), 14);
     for r in &res {
-        let names: Vec<&str> = r["joints"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|j| j.as_str().unwrap())
-            .collect();
+        let names: Vec<&str> = r["joints"].as_array().unwrap().iter().map(|j| j.as_str().unwrap()).collect();
         assert_eq!(names, BAXTER_JOINTS);
         let m = matrix(&r["mass_matrix"]);
         assert_eq!(m.len(), 9);
@@ -173,12 +153,7 @@ fn two_lines_give_two_results() {
             assert_eq!(m[i].len(), 9, "row {i}");
             assert!(m[i][i] > 0.0, "M[{i}][{i}] = {}", m[i][i]);
             for j in 0..9 {
-                assert!(
-                    (m[i][j] - m[j][i]).abs() <= 1e-12 * scale,
-                    "M[{i}][{j}] = {} but M[{j}][{i}] = {}",
-                    m[i][j],
-                    m[j][i]
-                );
+                assert!((m[i][j] - m[j][i]).abs() <= 1e-12 * scale, "M[{i}][{j}] = {} but M[{j}][{i}] = {}", m[i][j], m[j][i]);
             }
         }
         for key in ["bias", "gravity", "qdd"] {
@@ -207,10 +182,7 @@ fn two_lines_give_two_results() {
             let (p, q) = link_pose(r, link);
             let d = rotate(qw, [0.0, 0.0, z]);
             for i in 0..3 {
-                assert!(
-                    (p[i] - (pw[i] + d[i])).abs() < 1e-12,
-                    "{link}: {p:?} vs wrist {pw:?} + {d:?}"
-                );
+                assert!((p[i] - (pw[i] + d[i])).abs() < 1e-12, "{link}: {p:?} vs wrist {pw:?} + {d:?}");
                 assert!((q[i] - qw[i]).abs() < 1e-12, "{link}: {q:?} vs {qw:?}");
             }
         }
@@ -231,10 +203,7 @@ fn check_bad_middle_line(bad: &str, problem: &[&str]) {
     for p in problem {
         assert!(err.contains(p), "stderr lacks {p:?}: {err}");
     }
-    assert!(
-        !err.contains("line 1:") && !err.contains("line 3"),
-        "stderr: {err}"
-    );
+    assert!(!err.contains("line 1:") && !err.contains("line 3"), "stderr: {err}");
     // The exit status is left open: skipping a line may or may not fail the run.
     let res = json_lines(&out);
     let clean = results(&dynamics(&[], &format!("{good1}\n{good3}\n")));
@@ -244,19 +213,13 @@ fn check_bad_middle_line(bad: &str, problem: &[&str]) {
 
 #[test]
 fn wrong_length_line_is_reported_and_skipped() {
-    check_bad_middle_line(
-        &line(&Q1[..8], None, None),
-        &["\"q\" has 8 values", "9 movable joints"],
-    );
+    check_bad_middle_line(&line(&Q1[..8], None, None), &["\"q\" has 8 values", "9 movable joints"]);
 }
 
 #[test]
 fn wrong_length_tau_is_reported_and_skipped() {
     let tau = [0.0; 10];
-    check_bad_middle_line(
-        &line(&Q1, None, Some(&tau)),
-        &["\"tau\" has 10 values", "9 movable joints"],
-    );
+    check_bad_middle_line(&line(&Q1, None, Some(&tau)), &["\"tau\" has 10 values", "9 movable joints"]);
 }
 
 #[test]
@@ -273,20 +236,14 @@ fn unknown_field_is_reported_and_skipped() {
 
 #[test]
 fn qdd_solves_the_equations_of_motion() {
-    let input = format!(
-        "{}\n{}\n",
-        line(&Q1, Some(&QD1), Some(&TAU1)),
-        line(&Q2, Some(&QD1), None)
-    );
+    let input = format!("{}\n{}\n", line(&Q1, Some(&QD1), Some(&TAU1)), line(&Q2, Some(&QD1), None));
     for (k, r) in results(&dynamics(&[], &input)).iter().enumerate() {
         let m = matrix(&r["mass_matrix"]);
         let bias = numbers(&r["bias"]);
         let qdd = numbers(&r["qdd"]);
         let tau = if k == 0 { TAU1.to_vec() } else { vec![0.0; 9] };
         let rhs: Vec<f64> = (0..9).map(|i| tau[i] - bias[i]).collect();
-        let residual: Vec<f64> = (0..9)
-            .map(|i| (0..9).map(|j| m[i][j] * qdd[j]).sum::<f64>() - rhs[i])
-            .collect();
+        let residual: Vec<f64> = (0..9).map(|i| (0..9).map(|j| m[i][j] * qdd[j]).sum::<f64>() - rhs[i]).collect();
         assert!(norm(&rhs) > 1e-3, "trivial right-hand side {rhs:?}");
         assert!(
             norm(&residual) <= 1e-8 * norm(&rhs),
@@ -300,12 +257,7 @@ fn qdd_solves_the_equations_of_motion() {
 #[test]
 fn bias_equals_gravity_at_rest() {
     let zeros = [0.0; 9];
-    let input = format!(
-        "{}\n{}\n{}\n",
-        line(&Q1, None, None),
-        line(&Q2, Some(&zeros), Some(&TAU1)),
-        line(&Q1, Some(&QD1), None)
-    );
+    let input = format!("{}\n{}\n{}\n", line(&Q1, None, None), line(&Q2, Some(&zeros), Some(&TAU1)), line(&Q1, Some(&QD1), None));
     let res = results(&dynamics(&[], &input));
     assert_eq!(res.len(), 3);
     for r in &res[..2] {
@@ -349,11 +301,7 @@ fn cabinet_drawer_dynamics() {
     assert!(out.status.success(), "{}", stderr_of(&out));
     assert_eq!(stdout_of(&out), "drawer_top_joint\n");
 
-    let input = format!(
-        "{}\n{}\n",
-        line(&[0.1], Some(&[0.3]), None),
-        line(&[0.25], None, Some(&[4.2]))
-    );
+    let input = format!("{}\n{}\n", line(&[0.1], Some(&[0.3]), None), line(&[0.25], None, Some(&[4.2])));
     let res = results(&dynamics(&["--urdf", urdf], &input));
     assert_eq!(res.len(), 2);
     for (r, x) in res.iter().zip([0.1, 0.25]) {
@@ -370,10 +318,7 @@ fn cabinet_drawer_dynamics() {
         let (p, q) = link_pose(r, "drawer_handle_top");
         let want = [0.0515 + x + 0.3005, 0.0, 0.3172 + 0.01055];
         for i in 0..3 {
-            assert!(
-                (p[i] - want[i]).abs() < 1e-12,
-                "handle at {p:?}, want {want:?}"
-            );
+            assert!((p[i] - want[i]).abs() < 1e-12, "handle at {p:?}, want {want:?}");
         }
         assert_eq!(q, [1.0, 0.0, 0.0, 0.0]);
     }

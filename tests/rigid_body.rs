@@ -96,7 +96,12 @@ fn crba_equals_rnea_columns() {
             inverse_dynamics(&tree, &kin, &world, &zero, &e, Vec3::zero(), &mut col);
             for i in 0..n {
                 let scale = m[i * STRIDE + i].abs().max(m[j * STRIDE + j].abs());
-                assert!((col[i] - m[i * STRIDE + j]).abs() <= 1e-12 * scale.max(1.0), "M[{i}][{j}]: CRBA {} vs RNEA {}", m[i * STRIDE + j], col[i]);
+                assert!(
+                    (col[i] - m[i * STRIDE + j]).abs() <= 1e-12 * scale.max(1.0),
+                    "M[{i}][{j}]: CRBA {} vs RNEA {}",
+                    m[i * STRIDE + j],
+                    col[i]
+                );
             }
         }
     }
@@ -151,7 +156,8 @@ fn jacobians_equal_finite_differences() {
                 assert!((dp - lin[d]).length() < 1e-7, "body {body} dof {d}: linear {:?} vs FD {:?}", lin[d], dp);
                 // Angular: the skew part of dR R^T.
                 let dr = kp.x[body].rot.mul_mat(&km.x[body].rot.transpose());
-                let w = Vec3::new(dr.rows[2].y - dr.rows[1].z, dr.rows[0].z - dr.rows[2].x, dr.rows[1].x - dr.rows[0].y) * (0.5 / (2.0 * eps));
+                let w = Vec3::new(dr.rows[2].y - dr.rows[1].z, dr.rows[0].z - dr.rows[2].x, dr.rows[1].x - dr.rows[0].y)
+                    * (0.5 / (2.0 * eps));
                 assert!((w - ang[d]).length() < 1e-6, "body {body} dof {d}: angular {:?} vs FD {:?}", ang[d], w);
             }
         }

@@ -181,7 +181,12 @@ fn drawer_under_constant_force_matches_closed_form_and_stops() {
     assert!(checked > 30);
     let upper = w.scene.tree.dofs[d].upper;
     assert!(max_opening <= upper + 1e-4, "the drawer passed its end stop: {max_opening} > {upper}");
-    assert!((s.q[d] - upper).abs() < 1e-3 && s.qd[d].abs() < 1e-3, "the drawer should rest at its stop: q = {}, qd = {}", s.q[d], s.qd[d]);
+    assert!(
+        (s.q[d] - upper).abs() < 1e-3 && s.qd[d].abs() < 1e-3,
+        "the drawer should rest at its stop: q = {}, qd = {}",
+        s.q[d],
+        s.qd[d]
+    );
 }
 
 #[test]

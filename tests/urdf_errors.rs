@@ -63,16 +63,13 @@ const FOREARM_INERTIAL: &str = r#"<inertial>
     </inertial>"#;
 
 /// A 1 kg inertial for the extra links some variants add.
-const UNIT_INERTIAL: &str = r#"<inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>"#;
+const UNIT_INERTIAL: &str =
+    r#"<inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>"#;
 
 /// `text` with `from` replaced by `to`; `from` must occur exactly once, so that no variant silently
 /// stays the valid arm.
 fn edit(text: &str, from: &str, to: &str) -> String {
-    assert_eq!(
-        text.matches(from).count(),
-        1,
-        "{from:?} must occur once in the URDF"
-    );
+    assert_eq!(text.matches(from).count(), 1, "{from:?} must occur once in the URDF");
     text.replacen(from, to, 1)
 }
 
@@ -107,10 +104,7 @@ fn error_of(text: &str) -> ModelError {
         ),
         Err(e) => {
             let msg = e.to_string();
-            assert!(
-                msg.starts_with(&format!("{FILE}: ")),
-                "message does not start with the file: {msg}"
-            );
+            assert!(msg.starts_with(&format!("{FILE}: ")), "message does not start with the file: {msg}");
             e
         }
     }
@@ -154,26 +148,14 @@ fn valid_arm_loads() {
     assert_eq!((elbow.lower, elbow.upper), (-2.0, 2.0));
     assert_eq!((elbow.effort, elbow.velocity), (10.0, 2.0));
     assert_eq!(elbow.axis, DVec3::Y);
-    assert_vec_close(
-        elbow.origin.translation,
-        DVec3::new(0.0, 0.0, 0.3),
-        1e-15,
-        "elbow origin",
-    );
+    assert_vec_close(elbow.origin.translation, DVec3::new(0.0, 0.0, 0.3), 1e-15, "elbow origin");
     let forearm = &a.bodies[a.body_index("forearm").unwrap()];
     assert_eq!(forearm.inertia.mass, 0.8);
-    assert_vec_close(
-        forearm.inertia.com,
-        DVec3::new(0.0, 0.0, 0.1),
-        1e-15,
-        "forearm com",
-    );
+    assert_vec_close(forearm.inertia.com, DVec3::new(0.0, 0.0, 0.1), 1e-15, "forearm com");
     assert_eq!(a.colliders.len(), 2);
     let pedestal = a.collider("pedestal").unwrap();
     assert_eq!(pedestal.body, 0);
-    assert!(
-        matches!(pedestal.shape, Shape::Box { half_extents } if half_extents == DVec3::new(0.1, 0.1, 0.05))
-    );
+    assert!(matches!(pedestal.shape, Shape::Box { half_extents } if half_extents == DVec3::new(0.1, 0.1, 0.05)));
 }
 
 // ---------------------------------------------------------------------------------------------------
@@ -181,30 +163,18 @@ fn valid_arm_loads() {
 
 #[test]
 fn missing_parent_link() {
-    let e = error_of(&edit(
-        ARM,
-        r#"<parent link="base"/>"#,
-        r#"<parent link="torso"/>"#,
-    ));
+    let e = error_of(&edit(ARM, r#"<parent link="base"/>"#, r#"<parent link="torso"/>"#));
     assert!(
         matches!(&e, ModelError::MissingLink { joint, role: "parent", link, .. } if joint == "shoulder" && link == "torso"),
         "{e:?}"
     );
-    assert_message(
-        &e,
-        &["'shoulder'", "'torso'"],
-        r#"Add <link name="torso"/>"#,
-    );
+    assert_message(&e, &["'shoulder'", "'torso'"], r#"Add <link name="torso"/>"#);
     assert_message(&e, &[], "<parent link=...>");
 }
 
 #[test]
 fn missing_child_link() {
-    let e = error_of(&edit(
-        ARM,
-        r#"<child link="forearm"/>"#,
-        r#"<child link="forarm"/>"#,
-    ));
+    let e = error_of(&edit(ARM, r#"<child link="forearm"/>"#, r#"<child link="forarm"/>"#));
     assert!(
         matches!(&e, ModelError::MissingLink { joint, role: "child", link, .. } if joint == "elbow" && link == "forarm"),
         "{e:?}"
@@ -215,19 +185,14 @@ fn missing_child_link() {
 
 #[test]
 fn link_with_two_parent_joints() {
-    let e = error_of(&arm_with(
-        r#"<joint name="forearm_alias" type="fixed"><parent link="base"/><child link="forearm"/></joint>"#,
-    ));
+    let e =
+        error_of(&arm_with(r#"<joint name="forearm_alias" type="fixed"><parent link="base"/><child link="forearm"/></joint>"#));
     assert!(
         matches!(&e, ModelError::TwoParents { link, first, second, .. }
             if link == "forearm" && first == "elbow" && second == "forearm_alias"),
         "{e:?}"
     );
-    assert_message(
-        &e,
-        &["'forearm'", "'elbow'", "'forearm_alias'"],
-        "remove one of the joints",
-    );
+    assert_message(&e, &["'forearm'", "'elbow'", "'forearm_alias'"], "remove one of the joints");
 }
 
 #[test]
@@ -243,15 +208,8 @@ fn cycle_beside_a_valid_tree() {
     ]
     .join("\n");
     let e = error_of(&arm_with(&extra));
-    assert!(
-        matches!(&e, ModelError::Cycle { links, .. } if links == &["loop_a", "loop_b", "loop_c"]),
-        "{e:?}"
-    );
-    assert_message(
-        &e,
-        &["\"loop_a\"", "\"loop_b\"", "\"loop_c\""],
-        "remove one joint of the cycle",
-    );
+    assert!(matches!(&e, ModelError::Cycle { links, .. } if links == &["loop_a", "loop_b", "loop_c"]), "{e:?}");
+    assert_message(&e, &["\"loop_a\"", "\"loop_b\"", "\"loop_c\""], "remove one joint of the cycle");
     assert!(!e.to_string().contains("\"forearm\""), "{e}");
 }
 
@@ -267,25 +225,15 @@ fn cycle_without_a_root() {
         joint("ca", "fixed", "c", "a", ""),
     );
     let e = error_of(&text);
-    assert!(
-        matches!(&e, ModelError::Cycle { links, .. } if links == &["a", "b", "c"]),
-        "{e:?}"
-    );
+    assert!(matches!(&e, ModelError::Cycle { links, .. } if links == &["a", "b", "c"]), "{e:?}");
     assert_message(&e, &[r#"["a", "b", "c"]"#], "remove one joint of the cycle");
 }
 
 #[test]
 fn two_roots() {
     let e = error_of(&arm_with(&massive_link("spare_part")));
-    assert!(
-        matches!(&e, ModelError::Roots { count: 2, roots, .. } if roots == &["base", "spare_part"]),
-        "{e:?}"
-    );
-    assert_message(
-        &e,
-        &["2 root links", "\"base\"", "\"spare_part\""],
-        "connect the others with a joint",
-    );
+    assert!(matches!(&e, ModelError::Roots { count: 2, roots, .. } if roots == &["base", "spare_part"]), "{e:?}");
+    assert_message(&e, &["2 root links", "\"base\"", "\"spare_part\""], "connect the others with a joint");
 }
 
 #[test]
@@ -293,32 +241,12 @@ fn too_many_joints() {
     let mut text = String::from(r#"<robot name="snake"><link name="l0"/>"#);
     for i in 1..=17 {
         text += &massive_link(&format!("l{i}"));
-        text += &joint(
-            &format!("j{i}"),
-            "revolute",
-            &format!("l{}", i - 1),
-            &format!("l{i}"),
-            "",
-        );
+        text += &joint(&format!("j{i}"), "revolute", &format!("l{}", i - 1), &format!("l{i}"), "");
     }
     text += "</robot>";
     let e = error_of(&text);
-    assert!(
-        matches!(
-            e,
-            ModelError::TooManyJoints {
-                count: 17,
-                max: 16,
-                ..
-            }
-        ),
-        "{e:?}"
-    );
-    assert_message(
-        &e,
-        &["17 movable joints", "at most 16"],
-        "Fix joints that need not move",
-    );
+    assert!(matches!(e, ModelError::TooManyJoints { count: 17, max: 16, .. }), "{e:?}");
+    assert_message(&e, &["17 movable joints", "at most 16"], "Fix joints that need not move");
 }
 
 // ---------------------------------------------------------------------------------------------------
@@ -327,67 +255,35 @@ fn too_many_joints() {
 #[test]
 fn unsupported_joint_types() {
     for kind in ["floating", "planar", "spherical"] {
-        let e = error_of(&edit(
-            ARM,
-            r#"name="elbow" type="revolute""#,
-            &format!(r#"name="elbow" type="{kind}""#),
-        ));
+        let e = error_of(&edit(ARM, r#"name="elbow" type="revolute""#, &format!(r#"name="elbow" type="{kind}""#)));
         assert!(
             matches!(&e, ModelError::UnsupportedJoint { joint, kind: k, .. } if joint == "elbow" && k == kind),
             "{kind}: {e:?}"
         );
-        assert_message(
-            &e,
-            &["'elbow'", &format!("'{kind}'")],
-            "Use revolute, continuous, prismatic or fixed",
-        );
+        assert_message(&e, &["'elbow'", &format!("'{kind}'")], "Use revolute, continuous, prismatic or fixed");
     }
 }
 
 #[test]
 fn zero_axis() {
-    let e = error_of(&edit(
-        ARM,
-        r#"<axis xyz="0 1 0"/>"#,
-        r#"<axis xyz="0 0 0"/>"#,
-    ));
-    assert!(
-        matches!(&e, ModelError::ZeroAxis { joint, .. } if joint == "elbow"),
-        "{e:?}"
-    );
-    assert_message(
-        &e,
-        &["'elbow'"],
-        r#"Give a unit axis such as <axis xyz="0 0 1"/>"#,
-    );
+    let e = error_of(&edit(ARM, r#"<axis xyz="0 1 0"/>"#, r#"<axis xyz="0 0 0"/>"#));
+    assert!(matches!(&e, ModelError::ZeroAxis { joint, .. } if joint == "elbow"), "{e:?}");
+    assert_message(&e, &["'elbow'"], r#"Give a unit axis such as <axis xyz="0 0 1"/>"#);
 }
 
 #[test]
 fn lower_limit_above_upper() {
-    let e = error_of(&edit(
-        ARM,
-        r#"lower="-2" upper="2""#,
-        r#"lower="2" upper="-2""#,
-    ));
+    let e = error_of(&edit(ARM, r#"lower="-2" upper="2""#, r#"lower="2" upper="-2""#));
     assert!(
         matches!(&e, ModelError::BadLimits { joint, lower, upper, .. } if joint == "elbow" && *lower == 2.0 && *upper == -2.0),
         "{e:?}"
     );
-    assert_message(
-        &e,
-        &["'elbow'", r#"lower="2" upper="-2""#],
-        "lower must not exceed upper",
-    );
+    assert_message(&e, &["'elbow'", r#"lower="2" upper="-2""#], "lower must not exceed upper");
 }
 
 #[test]
 fn continuous_joint_has_infinite_limits() {
-    let a = load(&edit(
-        ARM,
-        r#"name="elbow" type="revolute""#,
-        r#"name="elbow" type="continuous""#,
-    ))
-    .unwrap();
+    let a = load(&edit(ARM, r#"name="elbow" type="revolute""#, r#"name="elbow" type="continuous""#)).unwrap();
     let (_, elbow) = a.joints().find(|(_, j)| j.name == "elbow").unwrap();
     assert_eq!(elbow.kind, JointKind::Revolute);
     assert_eq!(elbow.lower, f64::NEG_INFINITY);
@@ -402,34 +298,16 @@ fn continuous_joint_has_infinite_limits() {
 
 #[test]
 fn negative_mass() {
-    let e = error_of(&edit(
-        ARM,
-        r#"<mass value="0.8"/>"#,
-        r#"<mass value="-0.8"/>"#,
-    ));
-    assert!(
-        matches!(&e, ModelError::NonPositiveMass { link, mass, .. } if link == "forearm" && *mass == -0.8),
-        "{e:?}"
-    );
-    assert_message(
-        &e,
-        &["'forearm'", r#"<mass value="-0.8"/>"#],
-        "Masses must be positive",
-    );
+    let e = error_of(&edit(ARM, r#"<mass value="0.8"/>"#, r#"<mass value="-0.8"/>"#));
+    assert!(matches!(&e, ModelError::NonPositiveMass { link, mass, .. } if link == "forearm" && *mass == -0.8), "{e:?}");
+    assert_message(&e, &["'forearm'", r#"<mass value="-0.8"/>"#], "Masses must be positive");
 }
 
 #[test]
 fn zero_mass_with_an_inertia() {
     let e = error_of(&edit(ARM, r#"<mass value="0.8"/>"#, r#"<mass value="0"/>"#));
-    assert!(
-        matches!(&e, ModelError::NonPositiveMass { link, mass, .. } if link == "forearm" && *mass == 0.0),
-        "{e:?}"
-    );
-    assert_message(
-        &e,
-        &["'forearm'", r#"<mass value="0"/>"#],
-        "remove the <inertial> of a massless frame",
-    );
+    assert!(matches!(&e, ModelError::NonPositiveMass { link, mass, .. } if link == "forearm" && *mass == 0.0), "{e:?}");
+    assert_message(&e, &["'forearm'", r#"<mass value="0"/>"#], "remove the <inertial> of a massless frame");
 }
 
 #[test]
@@ -439,15 +317,8 @@ fn inertia_with_a_negative_moment() {
         r#"ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.002""#,
         r#"ixx="-0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.002""#,
     ));
-    assert!(
-        matches!(&e, ModelError::BadInertia { link, moments, .. } if link == "forearm" && moments[0] < 0.0),
-        "{e:?}"
-    );
-    assert_message(
-        &e,
-        &["'forearm'", "no rigid body has"],
-        "positive definite",
-    );
+    assert!(matches!(&e, ModelError::BadInertia { link, moments, .. } if link == "forearm" && moments[0] < 0.0), "{e:?}");
+    assert_message(&e, &["'forearm'", "no rigid body has"], "positive definite");
 }
 
 #[test]
@@ -461,25 +332,14 @@ fn inertia_violating_the_triangle_inequality() {
         matches!(&e, ModelError::BadInertia { link, moments, .. } if link == "forearm" && *moments == [1.0, 1.0, 3.0]),
         "{e:?}"
     );
-    assert_message(
-        &e,
-        &["'forearm'", "[1.0, 1.0, 3.0]"],
-        "each principal moment no larger than the sum of the other two",
-    );
+    assert_message(&e, &["'forearm'", "[1.0, 1.0, 3.0]"], "each principal moment no larger than the sum of the other two");
 }
 
 #[test]
 fn massless_movable_body() {
     let e = error_of(&edit(ARM, FOREARM_INERTIAL, ""));
-    assert!(
-        matches!(&e, ModelError::MasslessBody { joint, link, .. } if joint == "elbow" && link == "forearm"),
-        "{e:?}"
-    );
-    assert_message(
-        &e,
-        &["'elbow'", "'forearm'"],
-        "Give the link (or a link fixed to it) an <inertial>",
-    );
+    assert!(matches!(&e, ModelError::MasslessBody { joint, link, .. } if joint == "elbow" && link == "forearm"), "{e:?}");
+    assert_message(&e, &["'elbow'", "'forearm'"], "Give the link (or a link fixed to it) an <inertial>");
 }
 
 #[test]
@@ -498,12 +358,7 @@ fn massless_link_carrying_a_fixed_massive_link_loads() {
     let forearm = a.body_index("forearm").unwrap();
     assert_eq!(a.body_index("tool"), Some(forearm));
     assert_eq!(a.bodies[forearm].inertia.mass, 1.0);
-    assert_vec_close(
-        a.bodies[forearm].inertia.com,
-        DVec3::new(0.0, 0.0, 0.2),
-        1e-15,
-        "tool com",
-    );
+    assert_vec_close(a.bodies[forearm].inertia.com, DVec3::new(0.0, 0.0, 0.2), 1e-15, "tool com");
 }
 
 #[test]
@@ -519,29 +374,16 @@ fn inertial_rpy_rotates_the_inertia() {
             joint("spin", "continuous", "base", "rotor", "")
         )
     };
-    let a = load(&rotor(
-        "0 0 0.78539816339744830962",
-        r#"ixx="1" ixy="0" ixz="0" iyy="2" iyz="0" izz="1.5""#,
-    ))
-    .unwrap();
+    let a = load(&rotor("0 0 0.78539816339744830962", r#"ixx="1" ixy="0" ixz="0" iyy="2" iyz="0" izz="1.5""#)).unwrap();
     let body = &a.bodies[a.body_index("rotor").unwrap()];
     assert_eq!(body.inertia.mass, 2.0);
-    assert_vec_close(
-        body.inertia.com,
-        DVec3::new(0.1, 0.2, 0.3),
-        1e-15,
-        "rotor com",
-    );
+    assert_vec_close(body.inertia.com, DVec3::new(0.1, 0.2, 0.3), 1e-15, "rotor com");
     let expected = DMat3::from_cols_array(&[1.5, -0.5, 0.0, -0.5, 1.5, 0.0, 0.0, 0.0, 1.5]);
     assert_mat_close(body.inertia.inertia, expected, 1e-12, "yawed inertia");
 
     // Roll 90 then yaw 90 (fixed axes, R = Rz Ry Rx) maps local x to y, y to z and z to x, so
     // diag(1, 2, 2.5) becomes diag(2.5, 1, 2). The other order (Rx Rz) would give diag(2, 2.5, 1).
-    let a = load(&rotor(
-        &format!("{FRAC_PI_2} 0 {FRAC_PI_2}"),
-        r#"ixx="1" ixy="0" ixz="0" iyy="2" iyz="0" izz="2.5""#,
-    ))
-    .unwrap();
+    let a = load(&rotor(&format!("{FRAC_PI_2} 0 {FRAC_PI_2}"), r#"ixx="1" ixy="0" ixz="0" iyy="2" iyz="0" izz="2.5""#)).unwrap();
     let body = &a.bodies[a.body_index("rotor").unwrap()];
     let expected = DMat3::from_diagonal(DVec3::new(2.5, 1.0, 2.0));
     assert_mat_close(body.inertia.inertia, expected, 1e-12, "roll-yaw inertia");
@@ -574,14 +416,7 @@ fn mimic_of_a_movable_joint_loads() {
     let finger = &a.bodies[a.body_index("finger_link").unwrap()];
     let mimic = finger.joint.as_ref().unwrap().mimic;
     let elbow = a.body_index("forearm").unwrap();
-    assert_eq!(
-        mimic,
-        Some(Mimic {
-            body: elbow,
-            multiplier: 0.5,
-            offset: 0.1
-        })
-    );
+    assert_eq!(mimic, Some(Mimic { body: elbow, multiplier: 0.5, offset: 0.1 }));
 }
 
 #[test]
@@ -592,11 +427,7 @@ fn mimic_of_a_missing_joint() {
             if joint == "finger" && target == "wrist"),
         "{e:?}"
     );
-    assert_message(
-        &e,
-        &["'finger'", r#"<mimic joint="wrist">"#, "does not exist"],
-        MIMIC_HINT,
-    );
+    assert_message(&e, &["'finger'", r#"<mimic joint="wrist">"#, "does not exist"], MIMIC_HINT);
 }
 
 #[test]
@@ -611,15 +442,7 @@ fn mimic_of_a_fixed_joint() {
             if joint == "finger" && target == "tool_mount"),
         "{e:?}"
     );
-    assert_message(
-        &e,
-        &[
-            "'finger'",
-            r#"<mimic joint="tool_mount">"#,
-            "is a fixed joint",
-        ],
-        MIMIC_HINT,
-    );
+    assert_message(&e, &["'finger'", r#"<mimic joint="tool_mount">"#, "is a fixed joint"], MIMIC_HINT);
 }
 
 #[test]
@@ -630,15 +453,7 @@ fn mimic_of_itself() {
             if joint == "finger" && target == "finger"),
         "{e:?}"
     );
-    assert_message(
-        &e,
-        &[
-            "'finger'",
-            r#"<mimic joint="finger">"#,
-            "is the joint itself",
-        ],
-        MIMIC_HINT,
-    );
+    assert_message(&e, &["'finger'", r#"<mimic joint="finger">"#, "is the joint itself"], MIMIC_HINT);
 }
 
 #[test]
@@ -647,13 +462,7 @@ fn mimic_of_a_mimic() {
     let thumb = format!(
         "{}{}",
         massive_link("thumb_link"),
-        joint(
-            "thumb",
-            "revolute",
-            "forearm",
-            "thumb_link",
-            r#"<mimic joint="finger"/>"#
-        )
+        joint("thumb", "revolute", "forearm", "thumb_link", r#"<mimic joint="finger"/>"#)
     );
     let e = error_of(&mimic_arm("elbow", &thumb));
     assert!(
@@ -661,11 +470,7 @@ fn mimic_of_a_mimic() {
             if joint == "thumb" && target == "finger"),
         "{e:?}"
     );
-    assert_message(
-        &e,
-        &["'thumb'", r#"<mimic joint="finger">"#, "is itself a mimic"],
-        MIMIC_HINT,
-    );
+    assert_message(&e, &["'thumb'", r#"<mimic joint="finger">"#, "is itself a mimic"], MIMIC_HINT);
 }
 
 // ---------------------------------------------------------------------------------------------------
@@ -673,87 +478,48 @@ fn mimic_of_a_mimic() {
 
 #[test]
 fn box_with_a_zero_size() {
-    let e = error_of(&edit(
-        ARM,
-        r#"<box size="0.05 0.05 0.3"/>"#,
-        r#"<box size="0.05 0 0.3"/>"#,
-    ));
+    let e = error_of(&edit(ARM, r#"<box size="0.05 0.05 0.3"/>"#, r#"<box size="0.05 0 0.3"/>"#));
     assert!(
         matches!(&e, ModelError::BadCollision { link, element, .. } if link == "upper_arm" && element == "upper_arm_box"),
         "{e:?}"
     );
-    assert_message(
-        &e,
-        &["'upper_arm'", "upper_arm_box", "[0.05, 0.0, 0.3]"],
-        "must be positive in every dimension",
-    );
+    assert_message(&e, &["'upper_arm'", "upper_arm_box", "[0.05, 0.0, 0.3]"], "must be positive in every dimension");
 }
 
 #[test]
 fn unnamed_collision_is_named_after_its_link() {
     let e = error_of(
-        &edit(ARM, r#"<collision name="upper_arm_box">"#, "<collision>").replace(
-            r#"<box size="0.05 0.05 0.3"/>"#,
-            r#"<box size="0.05 0.05 -0.3"/>"#,
-        ),
+        &edit(ARM, r#"<collision name="upper_arm_box">"#, "<collision>")
+            .replace(r#"<box size="0.05 0.05 0.3"/>"#, r#"<box size="0.05 0.05 -0.3"/>"#),
     );
     assert!(
         matches!(&e, ModelError::BadCollision { link, element, .. } if link == "upper_arm" && element == "upper_arm/0"),
         "{e:?}"
     );
-    assert_message(
-        &e,
-        &["'upper_arm'", "upper_arm/0"],
-        "must be positive in every dimension",
-    );
+    assert_message(&e, &["'upper_arm'", "upper_arm/0"], "must be positive in every dimension");
 }
 
 #[test]
 fn invalid_xml() {
     // The forearm's <link> is never closed.
-    let e = error_of(&edit(
-        ARM,
-        "    </inertial>\n  </link>\n</robot>",
-        "    </inertial>\n</robot>",
-    ));
-    assert!(
-        matches!(&e, ModelError::Parse { message, .. } if !message.is_empty()),
-        "{e:?}"
-    );
-    assert_message(
-        &e,
-        &["not valid URDF"],
-        "Check the XML against the URDF 1.0 schema",
-    );
+    let e = error_of(&edit(ARM, "    </inertial>\n  </link>\n</robot>", "    </inertial>\n</robot>"));
+    assert!(matches!(&e, ModelError::Parse { message, .. } if !message.is_empty()), "{e:?}");
+    assert_message(&e, &["not valid URDF"], "Check the XML against the URDF 1.0 schema");
 }
 
 #[test]
 fn joint_without_a_child_is_a_parse_error() {
     let e = error_of(&edit(ARM, r#"<child link="forearm"/>"#, ""));
-    assert!(
-        matches!(&e, ModelError::Parse { message, .. } if message.contains("child")),
-        "{e:?}"
-    );
-    assert_message(
-        &e,
-        &["not valid URDF", "child"],
-        "every <joint> a type, <parent> and <child>",
-    );
+    assert!(matches!(&e, ModelError::Parse { message, .. } if message.contains("child")), "{e:?}");
+    assert_message(&e, &["not valid URDF", "child"], "every <joint> a type, <parent> and <child>");
 }
 
 #[test]
 fn unreadable_file_is_an_io_error() {
     let path = Path::new("broken/no_such_dir/arm.urdf");
     let e = model::load_file(path).unwrap_err();
-    assert!(
-        matches!(&e, ModelError::Io { file, .. } if file == path),
-        "{e:?}"
-    );
-    assert!(
-        e.to_string()
-            .starts_with("broken/no_such_dir/arm.urdf: cannot read"),
-        "{e}"
-    );
+    assert!(matches!(&e, ModelError::Io { file, .. } if file == path), "{e:?}");
+    assert!(e.to_string().starts_with("broken/no_such_dir/arm.urdf: cannot read"), "{e}");
 }
 
 // ---------------------------------------------------------------------------------------------------
@@ -795,12 +561,7 @@ fn baxter_joints_in_order() {
     assert!(a.bodies[0].joint.is_none());
     // Topological: every body's parent comes before it.
     for (i, b) in a.bodies.iter().enumerate().skip(1) {
-        assert!(
-            b.parent.unwrap() < i,
-            "body {} has parent {:?}",
-            b.name,
-            b.parent
-        );
+        assert!(b.parent.unwrap() < i, "body {} has parent {:?}", b.name, b.parent);
     }
     let (_, s0) = a.joints().next().unwrap();
     assert_eq!((s0.lower, s0.upper, s0.damping), (-1.70168, 1.70168, 0.7));
@@ -818,14 +579,7 @@ fn baxter_r_finger_mimics_l_finger() {
     assert_eq!(l_joint.kind, JointKind::Prismatic);
     assert_eq!(r_joint.kind, JointKind::Prismatic);
     assert_eq!(l_joint.mimic, None);
-    assert_eq!(
-        r_joint.mimic,
-        Some(Mimic {
-            body: l,
-            multiplier: -1.0,
-            offset: 0.0
-        })
-    );
+    assert_eq!(r_joint.mimic, Some(Mimic { body: l, multiplier: -1.0, offset: 0.0 }));
 }
 
 #[test]
@@ -835,10 +589,7 @@ fn baxter_fixed_links_merge_into_their_movable_parent() {
     assert_eq!(a.bodies[wrist].joint.as_ref().unwrap().name, "right_w2");
     for link in ["right_hand", "right_gripper_base", "right_gripper"] {
         assert_eq!(a.body_index(link), Some(wrist), "{link}");
-        assert!(
-            a.bodies.iter().all(|b| b.name != link),
-            "{link} is a body of its own"
-        );
+        assert!(a.bodies.iter().all(|b| b.name != link), "{link} is a body of its own");
     }
     assert_eq!(a.body_index("right_arm_mount"), Some(0));
     assert_eq!(a.body_index("base"), Some(0));
@@ -869,19 +620,11 @@ fn baxter_fixed_links_merge_into_their_movable_parent() {
     assert_vec_close(body.com, com, 1e-12, "wrist body com");
 
     // The fingers hang off the gripper base, i.e. off the wrist body, 0.02 m above the base frame.
-    for (link, y) in [
-        ("right_gripper_l_finger", -0.0015),
-        ("right_gripper_r_finger", 0.0015),
-    ] {
+    for (link, y) in [("right_gripper_l_finger", -0.0015), ("right_gripper_r_finger", 0.0015)] {
         let b = &a.bodies[a.body_index(link).unwrap()];
         assert_eq!(b.parent, Some(wrist), "{link}");
         let origin = b.joint.as_ref().unwrap().origin;
-        assert_vec_close(
-            origin.translation,
-            DVec3::new(0.0, y, 0.11355 + 0.025 + 0.02),
-            1e-12,
-            link,
-        );
+        assert_vec_close(origin.translation, DVec3::new(0.0, y, 0.11355 + 0.025 + 0.02), 1e-12, link);
     }
 }
 
@@ -902,25 +645,10 @@ fn baxter_gripper_frame_sits_on_the_wrist_z_axis() {
     let gripper = a.link("right_gripper").unwrap();
     assert_eq!(gripper.body, wrist.body);
     assert_eq!(wrist.pose, model::Pose::IDENTITY);
-    assert_vec_close(
-        gripper.pose.translation,
-        DVec3::new(0.0, 0.0, 0.27125),
-        1e-12,
-        "right_gripper",
-    );
-    assert_mat_close(
-        gripper.pose.rotation,
-        DMat3::IDENTITY,
-        1e-15,
-        "right_gripper rotation",
-    );
+    assert_vec_close(gripper.pose.translation, DVec3::new(0.0, 0.0, 0.27125), 1e-12, "right_gripper");
+    assert_mat_close(gripper.pose.rotation, DMat3::IDENTITY, 1e-15, "right_gripper rotation");
     let hand = a.link("right_hand").unwrap();
-    assert_vec_close(
-        hand.pose.translation,
-        DVec3::new(0.0, 0.0, 0.11355),
-        1e-12,
-        "right_hand",
-    );
+    assert_vec_close(hand.pose.translation, DVec3::new(0.0, 0.0, 0.11355), 1e-12, "right_hand");
 }
 
 #[test]
@@ -935,49 +663,26 @@ fn cabinet_drawer() {
     assert_eq!(j.axis, DVec3::X);
     assert_eq!(a.body_index("drawer_top"), Some(body));
     assert_eq!(a.body_index("drawer_handle_top"), Some(body));
-    assert_close(
-        a.bodies[body].inertia.mass,
-        2.1,
-        1e-12,
-        "drawer + handle mass",
-    );
+    assert_close(a.bodies[body].inertia.mass, 2.1, 1e-12, "drawer + handle mass");
 
     let handle = a.collider("handle_bar").unwrap();
     assert_eq!(handle.link, "drawer_handle_top");
     assert_eq!(handle.body, body);
     match handle.shape {
-        Shape::Capsule {
-            radius,
-            half_length,
-        } => {
+        Shape::Capsule { radius, half_length } => {
             assert_eq!(radius, 0.0108);
             // A cylinder of length 0.1682 becomes the capsule whose caps stay inside it.
-            assert_close(
-                half_length,
-                0.5 * 0.1682 - 0.0108,
-                1e-12,
-                "handle half length",
-            );
+            assert_close(half_length, 0.5 * 0.1682 - 0.0108, 1e-12, "handle half length");
         }
         other => panic!("handle_bar is {other:?}, not a capsule"),
     }
-    assert_vec_close(
-        handle.pose.translation,
-        DVec3::new(0.3005, 0.0, 0.01055),
-        1e-12,
-        "handle pose",
-    );
+    assert_vec_close(handle.pose.translation, DVec3::new(0.3005, 0.0, 0.01055), 1e-12, "handle pose");
 
     let drawer = a.collider("drawer_box").unwrap();
     assert_eq!(drawer.link, "drawer_top");
     assert_eq!(drawer.body, body);
     match drawer.shape {
-        Shape::Box { half_extents } => assert_vec_close(
-            half_extents,
-            DVec3::new(0.26535, 0.379, 0.052),
-            1e-12,
-            "drawer box",
-        ),
+        Shape::Box { half_extents } => assert_vec_close(half_extents, DVec3::new(0.26535, 0.379, 0.052), 1e-12, "drawer box"),
         other => panic!("drawer_box is {other:?}, not a box"),
     }
     for fixed in ["lower_body", "back", "top"] {
@@ -990,7 +695,11 @@ fn non_finite_numbers_are_rejected() {
     let cases = [
         (edit(ARM, r#"<axis xyz="0 0 1"/>"#, r#"<axis xyz="nan 0 1"/>"#), "joint 'shoulder'", "<axis xyz>"),
         (edit(ARM, r#"lower="-1.5""#, r#"lower="nan""#), "joint 'shoulder'", "<limit lower/upper>"),
-        (edit(ARM, r#"<origin xyz="0 0 0.3" rpy="0 0 0"/>"#, r#"<origin xyz="inf 0 0.3" rpy="0 0 0"/>"#), "joint 'elbow'", "<origin xyz>"),
+        (
+            edit(ARM, r#"<origin xyz="0 0 0.3" rpy="0 0 0"/>"#, r#"<origin xyz="inf 0 0.3" rpy="0 0 0"/>"#),
+            "joint 'elbow'",
+            "<origin xyz>",
+        ),
         (edit(ARM, r#"<mass value="0.8"/>"#, r#"<mass value="inf"/>"#), "link 'forearm'", "<mass value>"),
         (edit(ARM, r#"<box size="0.2 0.2 0.1"/>"#, r#"<box size="nan 0.2 0.1"/>"#), "link 'base'", "<collision><geometry>"),
     ];
@@ -999,7 +708,11 @@ fn non_finite_numbers_are_rejected() {
         assert!(matches!(&e, ModelError::BadNumber { element: el, field: f, .. } if el == element && *f == field), "{e}");
         assert_message(&e, &[element, field], "finite");
     }
-    let e = error_of(&edit(ARM, r#"<limit lower="-2" upper="2" effort="10" velocity="2"/>"#, r#"<limit lower="-2" upper="2" effort="10" velocity="2"/><dynamics damping="-5"/>"#));
+    let e = error_of(&edit(
+        ARM,
+        r#"<limit lower="-2" upper="2" effort="10" velocity="2"/>"#,
+        r#"<limit lower="-2" upper="2" effort="10" velocity="2"/><dynamics damping="-5"/>"#,
+    ));
     assert!(matches!(&e, ModelError::BadNumber { field: "<dynamics damping>", .. }), "{e}");
 }
 
@@ -1051,14 +764,19 @@ fn mimic_on_a_fixed_joint_or_across_kinds_is_rejected() {
     );
     let e = error_of(&arm_with(&extra));
     assert!(matches!(&e, ModelError::BadMimic { joint, .. } if joint == "tool_mount"), "{e}");
-    let extra = format!("{}{}", massive_link("slider"), joint("slide", "prismatic", "forearm", "slider", r#"<mimic joint="elbow"/>"#));
+    let extra =
+        format!("{}{}", massive_link("slider"), joint("slide", "prismatic", "forearm", "slider", r#"<mimic joint="elbow"/>"#));
     let e = error_of(&arm_with(&extra));
     assert!(matches!(&e, ModelError::BadMimic { joint, reason, .. } if joint == "slide" && reason.contains("units")), "{e}");
 }
 
 #[test]
 fn point_mass_loads() {
-    let text = edit(ARM, r#"<inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.002"/>"#, r#"<inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/>"#);
+    let text = edit(
+        ARM,
+        r#"<inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.002"/>"#,
+        r#"<inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/>"#,
+    );
     let a = load(&text).expect("a point mass is a valid inertial");
     let forearm = &a.bodies[a.body_index("forearm").unwrap()];
     assert_eq!(forearm.inertia.mass, 0.8);

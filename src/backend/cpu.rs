@@ -18,8 +18,22 @@ pub struct CpuBatch {
 }
 
 impl CpuBatch {
-    pub fn new(scene: Arc<Scene<f32>>, params: &Params<f32>, initial: &State<f32>, envs: usize, physics_dt: f32, substeps: usize) -> CpuBatch {
-        CpuBatch { scene, physics_dt, substeps, state: Soa::new(envs, initial), params: Soa::new(envs, params), failed: vec![None; envs] }
+    pub fn new(
+        scene: Arc<Scene<f32>>,
+        params: &Params<f32>,
+        initial: &State<f32>,
+        envs: usize,
+        physics_dt: f32,
+        substeps: usize,
+    ) -> CpuBatch {
+        CpuBatch {
+            scene,
+            physics_dt,
+            substeps,
+            state: Soa::new(envs, initial),
+            params: Soa::new(envs, params),
+            failed: vec![None; envs],
+        }
     }
 
     pub fn envs(&self) -> usize {

@@ -38,7 +38,11 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    anyhow::ensure!(args.backend == "cpu", "--backend {}: only the cpu backend exists so far (the GPU backend comes with its own issue)", args.backend);
+    anyhow::ensure!(
+        args.backend == "cpu",
+        "--backend {}: only the cpu backend exists so far (the GPU backend comes with its own issue)",
+        args.backend
+    );
     anyhow::ensure!(args.steps > 0 && args.repeats > 0, "--steps and --repeats must be at least 1");
     if let Some(t) = args.threads {
         rayon::ThreadPoolBuilder::new().num_threads(t).build_global().map_err(|e| anyhow::anyhow!("--threads {t}: {e}"))?;
@@ -53,7 +57,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     for envs in sizes {
         anyhow::ensure!(envs > 0, "--envs must be at least 1");
         let start = grasped_state(&scene, &params, &cfg.physics);
-        let mut batch = CpuBatch::new(scene.clone(), &params, &start, envs, cfg.physics.physics_dt() as f32, cfg.physics.substeps);
+        let mut batch =
+            CpuBatch::new(scene.clone(), &params, &start, envs, cfg.physics.physics_dt() as f32, cfg.physics.substeps);
         let mut rng = Rng::new(args.seed.unwrap_or(0));
         let control_dt = cfg.physics.control_dt as f32;
         let mut rates = Vec::new();
@@ -116,7 +121,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             });
             println!("{j}");
         } else {
-            println!("{envs:>6} {median:>14.0} {:>16.0} {mean_contacts:>10.2} {threads:>8}", median * cfg.physics.substeps as f64);
+            println!(
+                "{envs:>6} {median:>14.0} {:>16.0} {mean_contacts:>10.2} {threads:>8}",
+                median * cfg.physics.substeps as f64
+            );
         }
     }
     Ok(())

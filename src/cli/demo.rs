@@ -45,7 +45,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let (scene, nominal) = cfg.build()?;
     let scene = Arc::new(scene);
     let start = grasped_state(&scene, &nominal, &cfg.physics);
-    let mut batch = CpuBatch::new(scene.clone(), &nominal, &start, args.envs, cfg.physics.physics_dt() as f32, cfg.physics.substeps);
+    let mut batch =
+        CpuBatch::new(scene.clone(), &nominal, &start, args.envs, cfg.physics.physics_dt() as f32, cfg.physics.substeps);
     let mut rng = Rng::new(args.seed);
     let d = scene.drawer_dof;
     for e in 0..args.envs {

@@ -73,12 +73,18 @@ fn evaluate(
     line: &str,
     n: usize,
 ) -> anyhow::Result<serde_json::Value> {
-    let input: Input = serde_json::from_str(line).map_err(|e| anyhow::anyhow!("cannot read it as {{\"q\": [...], \"qd\": [...], \"tau\": [...]}}: {e}"))?;
+    let input: Input = serde_json::from_str(line)
+        .map_err(|e| anyhow::anyhow!("cannot read it as {{\"q\": [...], \"qd\": [...], \"tau\": [...]}}: {e}"))?;
     let zeros = vec![0.0; n];
     let qd = input.qd.unwrap_or_else(|| zeros.clone());
     let tau = input.tau.unwrap_or_else(|| zeros.clone());
     for (field, v) in [("q", &input.q), ("qd", &qd), ("tau", &tau)] {
-        anyhow::ensure!(v.len() == n, "\"{field}\" has {} values; the model has {n} movable joints ({})", v.len(), names.join(", "));
+        anyhow::ensure!(
+            v.len() == n,
+            "\"{field}\" has {} values; the model has {n} movable joints ({})",
+            v.len(),
+            names.join(", ")
+        );
         anyhow::ensure!(v.iter().all(|x| x.is_finite()), "\"{field}\" holds a value that is not a finite number");
     }
     let mut kin = Kinematics::default();

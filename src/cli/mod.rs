@@ -9,7 +9,11 @@ use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
 #[derive(Parser, Debug)]
-#[command(name = "simtwin", version, about = "Zero-shot sim-to-real RL for robot manipulation: simulate, benchmark and check Baxter + cabinet")]
+#[command(
+    name = "simtwin",
+    version,
+    about = "Zero-shot sim-to-real RL for robot manipulation: simulate, benchmark and check Baxter + cabinet"
+)]
 pub struct Cli {
     #[command(subcommand)]
     pub command: Option<Command>,

@@ -16,8 +16,8 @@ pub fn load_file(path: &Path) -> Result<Articulation, ModelError> {
 
 /// Parses URDF text; `file` is used only to name the source in errors.
 pub fn load_str(text: &str, file: &Path) -> Result<Articulation, ModelError> {
-    let robot = urdf_rs::read_from_string(text)
-        .map_err(|e| ModelError::Parse { file: file.to_path_buf(), message: e.to_string() })?;
+    let robot =
+        urdf_rs::read_from_string(text).map_err(|e| ModelError::Parse { file: file.to_path_buf(), message: e.to_string() })?;
     build(&robot, file.to_path_buf())
 }
 
@@ -256,10 +256,20 @@ pub fn symmetric_eigenvalues(a: &DMat3) -> [f64; 3] {
     e
 }
 
-fn resolve_mimics(robot: &urdf_rs::Robot, bodies: &mut [Body], joint_body: &HashMap<&str, usize>, file: &Path) -> Result<(), ModelError> {
+fn resolve_mimics(
+    robot: &urdf_rs::Robot,
+    bodies: &mut [Body],
+    joint_body: &HashMap<&str, usize>,
+    file: &Path,
+) -> Result<(), ModelError> {
     for joint in &robot.joints {
         let Some(m) = &joint.mimic else { continue };
-        let bad = |reason| ModelError::BadMimic { file: file.to_path_buf(), joint: joint.name.clone(), target: m.joint.clone(), reason };
+        let bad = |reason| ModelError::BadMimic {
+            file: file.to_path_buf(),
+            joint: joint.name.clone(),
+            target: m.joint.clone(),
+            reason,
+        };
         let Some(&body) = joint_body.get(joint.name.as_str()) else {
             return Err(bad("cannot drive a fixed joint (a fixed joint carries no mimic)"));
         };
@@ -287,7 +297,12 @@ fn resolve_mimics(robot: &urdf_rs::Robot, bodies: &mut [Body], joint_body: &Hash
 }
 
 fn collision_shape(g: &urdf_rs::Geometry, link: &str, name: &str, file: &Path) -> Result<Option<Shape>, ModelError> {
-    let bad = |reason: String| ModelError::BadCollision { file: file.to_path_buf(), link: link.to_string(), element: name.to_string(), reason };
+    let bad = |reason: String| ModelError::BadCollision {
+        file: file.to_path_buf(),
+        link: link.to_string(),
+        element: name.to_string(),
+        reason,
+    };
     let shape = match g {
         urdf_rs::Geometry::Box { size } => {
             let h = DVec3::from_array(size.0) * 0.5;
@@ -377,7 +392,9 @@ fn check_names_and_numbers(robot: &urdf_rs::Robot, file: &Path) -> Result<(), Mo
             finite(&el, "<collision><origin>", &[c.origin.xyz.0, c.origin.rpy.0].concat())?;
             let dims: Vec<f64> = match &c.geometry {
                 urdf_rs::Geometry::Box { size } => size.0.to_vec(),
-                urdf_rs::Geometry::Cylinder { radius, length } | urdf_rs::Geometry::Capsule { radius, length } => vec![*radius, *length],
+                urdf_rs::Geometry::Cylinder { radius, length } | urdf_rs::Geometry::Capsule { radius, length } => {
+                    vec![*radius, *length]
+                }
                 urdf_rs::Geometry::Sphere { radius } => vec![*radius],
                 urdf_rs::Geometry::Mesh { .. } => vec![],
             };

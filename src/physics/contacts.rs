@@ -38,7 +38,9 @@ pub struct Contacts<T> {
 
 fn shape_of<T: Real>(scene: &Scene<T>, p: &Params<T>, c: usize) -> ShapeT<T> {
     match scene.colliders[c].shape {
-        ShapeT::Capsule { .. } if Some(c) == scene.handle_collider => ShapeT::Capsule { radius: p.handle_radius, half_length: p.handle_half_length },
+        ShapeT::Capsule { .. } if Some(c) == scene.handle_collider => {
+            ShapeT::Capsule { radius: p.handle_radius, half_length: p.handle_half_length }
+        }
         s => s,
     }
 }
@@ -55,8 +57,12 @@ pub fn slot_geometry<T: Real>(scene: &Scene<T>, p: &Params<T>, kin: &Kinematics<
             let corner = Vec3::new(ha.x * sign(1), ha.y * sign(2), ha.z * sign(4));
             collision::point_box(xa.point(corner), &xb, hb)
         }
-        (ShapeT::Box { half }, ShapeT::Capsule { radius, half_length }, _) => collision::box_capsule(&xa, half, &xb, radius, half_length),
-        (ShapeT::Capsule { radius, half_length }, ShapeT::Box { half }, _) => collision::capsule_box(&xa, radius, half_length, &xb, half),
+        (ShapeT::Box { half }, ShapeT::Capsule { radius, half_length }, _) => {
+            collision::box_capsule(&xa, half, &xb, radius, half_length)
+        }
+        (ShapeT::Capsule { radius, half_length }, ShapeT::Box { half }, _) => {
+            collision::capsule_box(&xa, radius, half_length, &xb, half)
+        }
         (ShapeT::Sphere { radius }, ShapeT::Box { half }, _) => collision::sphere_box(xa.pos, radius, &xb, half),
         (ShapeT::Capsule { radius: ra, half_length: la }, ShapeT::Capsule { radius: rb, half_length: lb }, _) => {
             collision::capsule_capsule(&xa, ra, la, &xb, rb, lb)
@@ -148,7 +154,15 @@ pub fn add_contacts<T: Real>(
 
 /// After the velocity solve: the forces the step applied, the new spring stretches (capped at the
 /// Coulomb limit) and the normal force per slot. Returns the total force and the points for sensing.
-pub fn finish_contacts<T: Real>(scene: &Scene<T>, p: &Params<T>, contacts: &Contacts<T>, h: T, qd: &[T], state: &mut State<T>, forces: &mut [(Vec3<T>, Vec3<T>); MAX_CONTACTS]) -> usize {
+pub fn finish_contacts<T: Real>(
+    scene: &Scene<T>,
+    p: &Params<T>,
+    contacts: &Contacts<T>,
+    h: T,
+    qd: &[T],
+    state: &mut State<T>,
+    forces: &mut [(Vec3<T>, Vec3<T>); MAX_CONTACTS],
+) -> usize {
     let cp = &p.contact;
     let n = scene.n_dofs();
     let mut k = 0;

@@ -57,7 +57,15 @@ pub fn add_drives<T: Real>(
 }
 
 /// The actuator torque actually applied over the step, given the new velocity (for the sensors).
-pub fn applied_torque<T: Real>(scene: &Scene<T>, p: &Params<T>, terms: &DriveTerms<T>, qd_old: &[T], qd_new: &[T], h: T, out: &mut [T]) {
+pub fn applied_torque<T: Real>(
+    scene: &Scene<T>,
+    p: &Params<T>,
+    terms: &DriveTerms<T>,
+    qd_old: &[T],
+    qd_new: &[T],
+    h: T,
+    out: &mut [T],
+) {
     for &d in &scene.robot_dofs {
         out[d] = if terms.linear[d] {
             terms.tau[d] - p.kd[d] * (qd_new[d] - qd_old[d]) - p.kp[d] * h * qd_new[d]
@@ -81,7 +89,14 @@ pub struct JointRow<T> {
 /// Position limits (one-sided rows that stop the DOF exactly at the limit at the end of the step) and
 /// Coulomb friction (a row driving the velocity to zero with an impulse of at most `h * friction`).
 /// `qd_trial` is the velocity the smooth forces alone would give.
-pub fn joint_rows<T: Real>(scene: &Scene<T>, p: &Params<T>, q: &[T], qd_trial: &[T], h: T, rows: &mut [JointRow<T>; 2 * MAX_DOFS]) -> usize {
+pub fn joint_rows<T: Real>(
+    scene: &Scene<T>,
+    p: &Params<T>,
+    q: &[T],
+    qd_trial: &[T],
+    h: T,
+    rows: &mut [JointRow<T>; 2 * MAX_DOFS],
+) -> usize {
     let mut n = 0;
     let inf = T::of(f64::MAX);
     for d in 0..scene.n_dofs() {

@@ -36,7 +36,12 @@ impl<T: Real> WorldInertia<T> {
     }
 }
 
-pub fn world_inertias<T: Real>(tree: &Tree<T>, kin: &Kinematics<T>, inertias: &[BodyInertia<T>], out: &mut [WorldInertia<T>; MAX_BODIES]) {
+pub fn world_inertias<T: Real>(
+    tree: &Tree<T>,
+    kin: &Kinematics<T>,
+    inertias: &[BodyInertia<T>],
+    out: &mut [WorldInertia<T>; MAX_BODIES],
+) {
     for b in 0..tree.n_bodies() {
         let i = &inertias[b];
         let x = &kin.x[b];
@@ -176,7 +181,13 @@ pub fn bias_forces<T: Real>(
 
 /// Gravity torques `g(q)` alone (the joint forces that hold the bodies still), from subtree masses and
 /// first moments: O(bodies), no velocities.
-pub fn gravity_torques<T: Real>(tree: &Tree<T>, kin: &Kinematics<T>, world: &[WorldInertia<T>; MAX_BODIES], gravity: Vec3<T>, tau: &mut [T]) {
+pub fn gravity_torques<T: Real>(
+    tree: &Tree<T>,
+    kin: &Kinematics<T>,
+    world: &[WorldInertia<T>; MAX_BODIES],
+    gravity: Vec3<T>,
+    tau: &mut [T],
+) {
     let mut mass = [T::ZERO; MAX_BODIES];
     let mut moment = [Vec3::zero(); MAX_BODIES];
     for b in 0..tree.n_bodies() {

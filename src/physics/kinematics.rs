@@ -124,11 +124,7 @@ pub fn solve_ik<T: Real>(
         let er = match &target.rotation {
             Some(r) => {
                 let m = r.mul_mat(&x.rot.transpose());
-                let v = Vec3::new(
-                    m.rows[2].y - m.rows[1].z,
-                    m.rows[0].z - m.rows[2].x,
-                    m.rows[1].x - m.rows[0].y,
-                ) * T::of(0.5);
+                let v = Vec3::new(m.rows[2].y - m.rows[1].z, m.rows[0].z - m.rows[2].x, m.rows[1].x - m.rows[0].y) * T::of(0.5);
                 let trace = m.rows[0].x + m.rows[1].y + m.rows[2].z;
                 let angle = (v.length()).max(T::ZERO);
                 // Near a half turn the skew part vanishes: push along any axis of the symmetric part.

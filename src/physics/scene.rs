@@ -3,7 +3,7 @@
 
 use super::math::{Real, Transform, Vec3};
 use super::tree::{Mimics, Tree};
-use crate::model::{Articulation, Shape, SceneSpec};
+use crate::model::{Articulation, SceneSpec, Shape};
 
 /// The most contact slots a scene may have (fixed-size per-environment contact state).
 pub const MAX_CONTACTS: usize = 32;
@@ -88,9 +88,16 @@ impl<T: Real> Scene<T> {
         let tree: Tree<T> = Tree::build(&[robot, cabinet], Mimics::Coupled);
         let first = &tree.articulation_first_body;
         let dof_of = |field: &'static str, name: &str, art: &Articulation| {
-            tree.dof_index(name).filter(|&d| tree.bodies[tree.dofs[d].body].articulation == if std::ptr::eq(art, robot) { ROBOT } else { CABINET }).ok_or_else(|| {
-                SceneError::UnknownJoint { field, name: name.to_string(), file: art.file.display().to_string(), known: art.joint_names().join(", ") }
-            })
+            tree.dof_index(name)
+                .filter(|&d| {
+                    tree.bodies[tree.dofs[d].body].articulation == if std::ptr::eq(art, robot) { ROBOT } else { CABINET }
+                })
+                .ok_or_else(|| SceneError::UnknownJoint {
+                    field,
+                    name: name.to_string(),
+                    file: art.file.display().to_string(),
+                    known: art.joint_names().join(", "),
+                })
         };
         let arm_dofs = spec.arm_joints.iter().map(|j| dof_of("arm_joints", j, robot)).collect::<Result<Vec<_>, _>>()?;
         let gripper_dof = dof_of("gripper_joint", &spec.gripper_joint, robot)?;
@@ -105,7 +112,9 @@ impl<T: Real> Scene<T> {
         let mut colliders = Vec::new();
         let mut slots = Vec::new();
         let collider_index = |art: &Articulation, k: usize, name: &str, colliders: &mut Vec<SceneCollider<T>>| {
-            if let Some(i) = colliders.iter().position(|c: &SceneCollider<T>| c.name == name && tree.bodies[c.body].articulation == k) {
+            if let Some(i) =
+                colliders.iter().position(|c: &SceneCollider<T>| c.name == name && tree.bodies[c.body].articulation == k)
+            {
                 return Ok(i);
             }
             let c = art.collider(name).ok_or_else(|| SceneError::UnknownCollider {
@@ -115,10 +124,17 @@ impl<T: Real> Scene<T> {
             })?;
             let shape = match c.shape {
                 Shape::Box { half_extents } => ShapeT::Box { half: Vec3::from_f64(half_extents) },
-                Shape::Capsule { radius, half_length } => ShapeT::Capsule { radius: T::of(radius), half_length: T::of(half_length) },
+                Shape::Capsule { radius, half_length } => {
+                    ShapeT::Capsule { radius: T::of(radius), half_length: T::of(half_length) }
+                }
                 Shape::Sphere { radius } => ShapeT::Sphere { radius: T::of(radius) },
             };
-            colliders.push(SceneCollider { name: name.to_string(), body: first[k] + c.body, pose: Transform::from_pose(&c.pose), shape });
+            colliders.push(SceneCollider {
+                name: name.to_string(),
+                body: first[k] + c.body,
+                pose: Transform::from_pose(&c.pose),
+                shape,
+            });
             Ok(colliders.len() - 1)
         };
         for [ra, cb] in &spec.contact_pairs {
@@ -129,14 +145,21 @@ impl<T: Real> Scene<T> {
                 (Shape::Box { .. }, Shape::Box { .. }) => slots.extend((0..8).map(|k| ContactSlot { a, b, corner: Some(k) })),
                 (_, Shape::Box { .. }) | (_, Shape::Capsule { .. }) => slots.push(ContactSlot { a, b, corner: None }),
                 _ => {
-                    return Err(SceneError::UnsupportedPair { a: ra.clone(), b: cb.clone(), sa: shape_name(&sa), sb: shape_name(&sb) });
+                    return Err(SceneError::UnsupportedPair {
+                        a: ra.clone(),
+                        b: cb.clone(),
+                        sa: shape_name(&sa),
+                        sb: shape_name(&sb),
+                    });
                 }
             }
         }
         if slots.len() > MAX_CONTACTS {
             return Err(SceneError::TooManyContacts { count: slots.len(), max: MAX_CONTACTS });
         }
-        let handle_collider = colliders.iter().position(|c| tree.bodies[c.body].articulation == CABINET && matches!(c.shape, ShapeT::Capsule { .. }));
+        let handle_collider = colliders
+            .iter()
+            .position(|c| tree.bodies[c.body].articulation == CABINET && matches!(c.shape, ShapeT::Capsule { .. }));
         let roots = [yaw_pose(spec.robot_base, spec.robot_yaw), yaw_pose(spec.cabinet_base, spec.cabinet_yaw)];
         Ok(Scene {
             tree,
@@ -190,7 +213,12 @@ impl<T: Real> Scene<T> {
         let y = up;
         let x = y.cross(z);
         let r = super::math::Mat3 { rows: [Vec3::new(x.x, y.x, z.x), Vec3::new(x.y, y.y, z.y), Vec3::new(x.z, y.z, z.z)] };
-        let target = IkTarget { body: self.endpoint_body, local: self.endpoint_local, position: handle.pos + z * depth, rotation: Some(r) };
+        let target = IkTarget {
+            body: self.endpoint_body,
+            local: self.endpoint_local,
+            position: handle.pos + z * depth,
+            rotation: Some(r),
+        };
         let (ep, er) = solve_ik(&self.tree, roots, &mut q, &self.arm_dofs, &target, T::of(0.05), 200);
         (q, ep, er)
     }

@@ -8,7 +8,12 @@ use super::tree::MAX_DOFS;
 
 /// Sum of contact forces on the robot (force, and torque about the end-effector point), expressed in
 /// the robot base frame.
-pub fn contact_wrench<T: Real>(base: &Transform<T>, endpoint: Vec3<T>, forces: &[(Vec3<T>, Vec3<T>); MAX_CONTACTS], count: usize) -> [T; 6] {
+pub fn contact_wrench<T: Real>(
+    base: &Transform<T>,
+    endpoint: Vec3<T>,
+    forces: &[(Vec3<T>, Vec3<T>); MAX_CONTACTS],
+    count: usize,
+) -> [T; 6] {
     let mut f = Vec3::zero();
     let mut t = Vec3::zero();
     for (force, point) in forces.iter().take(count) {

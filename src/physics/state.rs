@@ -183,7 +183,11 @@ impl<T: Real> Params<T> {
         }
         for g in &cfg.drives {
             let d = tree.dof_index(&g.joint).filter(|d| scene.robot_dofs.contains(d)).ok_or_else(|| {
-                format!("physics.drives: '{}' is not a robot joint with its own DOF; robot DOFs are: {}", g.joint, scene.robot_dofs.iter().map(|&d| tree.dofs[d].name.as_str()).collect::<Vec<_>>().join(", "))
+                format!(
+                    "physics.drives: '{}' is not a robot joint with its own DOF; robot DOFs are: {}",
+                    g.joint,
+                    scene.robot_dofs.iter().map(|&d| tree.dofs[d].name.as_str()).collect::<Vec<_>>().join(", ")
+                )
             })?;
             p.kp[d] = T::of(g.kp);
             p.kd[d] = T::of(g.kd);

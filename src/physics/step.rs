@@ -69,7 +69,8 @@ pub fn physics_step<T: Real>(scene: &Scene<T>, p: &Params<T>, s: &mut State<T>, 
     }
     if p.payload_mass > T::ZERO {
         let e = scene.endpoint_body;
-        let point = WorldInertia { mass: p.payload_mass, com: kin.x[e].point(Vec3::from_array(p.payload_com)), inertia: Mat3::zero() };
+        let point =
+            WorldInertia { mass: p.payload_mass, com: kin.x[e].point(Vec3::from_array(p.payload_com)), inertia: Mat3::zero() };
         world[e] = combine(&world[e], &point);
     }
     let mut a = [T::ZERO; MAX_DOFS * MAX_DOFS];
@@ -134,6 +135,7 @@ pub fn physics_step<T: Real>(scene: &Scene<T>, p: &Params<T>, s: &mut State<T>, 
 fn combine<T: Real>(a: &WorldInertia<T>, b: &WorldInertia<T>) -> WorldInertia<T> {
     let mass = a.mass + b.mass;
     let com = (a.com * a.mass + b.com * b.mass) * (T::ONE / mass);
-    let inertia = a.inertia.add(&Mat3::parallel_axis(a.mass, a.com - com)).add(&b.inertia).add(&Mat3::parallel_axis(b.mass, b.com - com));
+    let inertia =
+        a.inertia.add(&Mat3::parallel_axis(a.mass, a.com - com)).add(&b.inertia).add(&Mat3::parallel_axis(b.mass, b.com - com));
     WorldInertia { mass, com, inertia }
 }

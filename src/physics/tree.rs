@@ -162,10 +162,7 @@ impl<T: Real> Tree<T> {
 
     /// Body of a URDF link of articulation `k`, with the link frame in that body.
     pub fn link(&self, articulation: usize, name: &str) -> Option<(usize, Transform<T>)> {
-        self.links
-            .iter()
-            .find(|(n, b, _)| n == name && self.bodies[*b].articulation == articulation)
-            .map(|(_, b, p)| (*b, *p))
+        self.links.iter().find(|(n, b, _)| n == name && self.bodies[*b].articulation == articulation).map(|(_, b, p)| (*b, *p))
     }
 
     /// Whether body `a` is `b` or one of its ancestors.
