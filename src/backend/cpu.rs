@@ -47,6 +47,12 @@ impl CpuBatch {
 
     /// One control step of every environment.
     pub fn step(&mut self) {
+        self.step_with(|_, _| {});
+    }
+
+    /// One control step of every environment, calling `act(env, state)` first on the environment's own
+    /// thread (to write its targets) so that no separate pass over the buffers is needed.
+    pub fn step_with(&mut self, act: impl Fn(usize, &mut State<f32>) + Sync) {
         let scene = &*self.scene;
         let (h, substeps) = (self.physics_dt, self.substeps);
         let state = self.state.shared();
@@ -57,6 +63,7 @@ impl CpuBatch {
             }
             // SAFETY: this closure is the only one that sees environment `e`.
             let mut s = unsafe { state.get(e) };
+            act(e, &mut s);
             let p = params.get(e);
             if let Err(err) = control_step(scene, &p, &mut s, h, substeps) {
                 *failed = Some(err);

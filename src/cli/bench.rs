@@ -59,7 +59,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let start = grasped_state(&scene, &params, &cfg.physics);
         let mut batch =
             CpuBatch::new(scene.clone(), &params, &start, envs, cfg.physics.physics_dt() as f32, cfg.physics.substeps);
-        let mut rng = Rng::new(args.seed.unwrap_or(0));
+        let seed = args.seed.unwrap_or(0);
+        let mut step_count = 0u64;
         let control_dt = cfg.physics.control_dt as f32;
         let mut rates = Vec::new();
         let mut contact_sum = 0.0f64;
@@ -75,16 +76,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     }
                     step_in_episode = 0;
                 }
-                for e in 0..envs {
-                    let mut s = batch.state.get(e);
+                let step_key = step_count;
+                batch.step_with(|e, s| {
+                    let mut rng = Rng::keyed(seed, e as u64, step_key);
                     for &d in &scene.arm_dofs {
                         let dof = &scene.tree.dofs[d];
                         // The released code's action scale: target += dt * a * 0.5 rad/s, a in [-1, 1].
                         s.target[d] = (s.target[d] + control_dt * 0.5 * rng.uniform(-1.0, 1.0)).clamp(dof.lower, dof.upper);
                     }
-                    batch.state.set(e, &s);
-                }
-                batch.step();
+                });
+                step_count += 1;
                 step_in_episode += 1;
             }
             let elapsed = t0.elapsed().as_secs_f64();

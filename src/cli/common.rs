@@ -11,6 +11,13 @@ impl Rng {
     pub fn new(seed: u64) -> Rng {
         Rng(seed ^ 0x9E37_79B9_7F4A_7C15)
     }
+    /// A generator for one (environment, step) of a stream, so that parallel callers draw reproducibly.
+    pub fn keyed(seed: u64, env: u64, step: u64) -> Rng {
+        let mut r = Rng::new(seed ^ env.wrapping_mul(0xD1B5_4A32_D192_ED03) ^ step.wrapping_mul(0xAEF1_7502_108E_F2D9));
+        r.next_u64();
+        r
+    }
+
     pub fn next_u64(&mut self) -> u64 {
         self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
         let mut z = self.0;

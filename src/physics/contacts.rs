@@ -74,6 +74,15 @@ pub fn slot_geometry<T: Real>(scene: &Scene<T>, p: &Params<T>, kin: &Kinematics<
     }
 }
 
+fn boxes_apart<T: Real>(scene: &Scene<T>, kin: &Kinematics<T>, slot: usize) -> bool {
+    let s = scene.slots[slot];
+    let (ca, cb) = (&scene.colliders[s.a], &scene.colliders[s.b]);
+    let (ShapeT::Box { half: ha }, ShapeT::Box { half: hb }) = (ca.shape, cb.shape) else { return false };
+    let centre = kin.x[ca.body].point(ca.pose.pos);
+    let xb: Transform<T> = kin.x[cb.body].compose(&cb.pose);
+    collision::point_box(centre, &xb, hb).distance > ha.length()
+}
+
 /// Finds the touching slots and adds their linearised forces to `a` and `rhs`.
 #[allow(clippy::too_many_arguments)]
 pub fn add_contacts<T: Real>(
@@ -91,8 +100,19 @@ pub fn add_contacts<T: Real>(
     out.count = 0;
     let mut lin_b = [Vec3::zero(); MAX_DOFS];
     let mut ang = [Vec3::zero(); MAX_DOFS];
+    // Corner slots come in groups of eight on one box pair: one query of the box's centre against the
+    // other box, inflated by the half diagonal, rules out all eight at once.
+    let mut corners_apart = false;
     for slot in 0..scene.slots.len() {
         out.active[slot] = None;
+        if let Some(k) = scene.slots[slot].corner {
+            if k == 0 {
+                corners_apart = boxes_apart(scene, kin, slot);
+            }
+            if corners_apart {
+                continue;
+            }
+        }
         let geo = slot_geometry(scene, p, kin, slot);
         if !(geo.distance < T::ZERO) {
             continue;
