@@ -19,6 +19,7 @@ fn shipped_urdfs_pass_urdfdom() {
         assert!(out.status.success(), "check_urdf rejected {file}: {text}{}", String::from_utf8_lossy(&out.stderr));
         assert!(text.contains(&format!("root Link: {root_link}")), "{file}: {text}");
         // One line per link: the root line plus one "child(" line for every other link.
-        assert_eq!(text.matches("child(").count() + 1, links, "{file}: {text}");
+        let children = text.lines().filter(|l| l.trim_start().starts_with("child(")).count();
+        assert_eq!(children + 1, links, "{file}: {text}");
     }
 }
