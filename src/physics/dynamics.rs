@@ -21,7 +21,8 @@ pub struct WorldInertia<T> {
 }
 
 impl<T: Real> WorldInertia<T> {
-    fn combine(&self, o: &Self) -> Self {
+    /// Two bodies as one (parallel-axis theorem about the combined centre of mass).
+    pub fn combine(&self, o: &Self) -> Self {
         let mass = self.mass + o.mass;
         if !(mass > T::ZERO) {
             return *self;

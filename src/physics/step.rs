@@ -71,7 +71,7 @@ pub fn physics_step<T: Real>(scene: &Scene<T>, p: &Params<T>, s: &mut State<T>, 
         let e = scene.endpoint_body;
         let point =
             WorldInertia { mass: p.payload_mass, com: kin.x[e].point(Vec3::from_array(p.payload_com)), inertia: Mat3::zero() };
-        world[e] = combine(&world[e], &point);
+        world[e] = world[e].combine(&point);
     }
     let mut a = [T::ZERO; MAX_DOFS * MAX_DOFS];
     mass_matrix(tree, &kin, &world, &mut a);
@@ -130,12 +130,4 @@ pub fn physics_step<T: Real>(scene: &Scene<T>, p: &Params<T>, s: &mut State<T>, 
         s.estimated_wrench = estimated_wrench(scene, &kin, &roots[0], endpoint, &g_model, &s.tau_actuator);
     }
     Ok(())
-}
-
-fn combine<T: Real>(a: &WorldInertia<T>, b: &WorldInertia<T>) -> WorldInertia<T> {
-    let mass = a.mass + b.mass;
-    let com = (a.com * a.mass + b.com * b.mass) * (T::ONE / mass);
-    let inertia =
-        a.inertia.add(&Mat3::parallel_axis(a.mass, a.com - com)).add(&b.inertia).add(&Mat3::parallel_axis(b.mass, b.com - com));
-    WorldInertia { mass, com, inertia }
 }
