@@ -79,3 +79,41 @@ fn arm_pulling_back_opens_the_drawer_to_0_3_m() {
     assert!(opening >= 0.3, "the drawer opened only {opening:.3} m");
     assert!(worst_slip < 5e-3, "the handle moved {:.2} mm in the gripper while pulling", worst_slip * 1e3);
 }
+
+#[test]
+fn fingertips_stop_at_the_closed_drawer_front() {
+    // The open gripper is driven 3 cm past the drawer front: the pad corners must meet the drawer box,
+    // hold the arm off it (penetration of a few tenths of a millimetre) and push the drawer against its
+    // closed stop.
+    let w = World::new();
+    let p = w.params;
+    let roots = w.roots(&p);
+    let (mut q, _, _) = w.scene.grasp_configuration(&roots, &w.scene.reset_configuration(), 0.015);
+    let mut s = simtwin::physics::State::at_rest(&q);
+    let kin = w.kinematics(&p, &s.q);
+    let e = w.scene.endpoint_body;
+    let start = kin.x[e].point(w.scene.endpoint_local);
+    let target = IkTarget {
+        body: e,
+        local: w.scene.endpoint_local,
+        position: start - Vec3::new(0.03, 0.0, 0.0),
+        rotation: Some(kin.x[e].rot),
+    };
+    solve_ik(&w.scene.tree, &roots, &mut q, &w.scene.arm_dofs, &target, 0.05, 100);
+    for &d in &w.scene.arm_dofs {
+        s.target[d] = q[d];
+    }
+    w.steps(&p, &mut s, w.seconds(1.5));
+    let corner_slots: Vec<usize> = (0..w.scene.slots.len()).filter(|&k| w.scene.slots[k].corner.is_some()).collect();
+    let push: f32 = corner_slots.iter().map(|&k| s.contact_force[k]).sum();
+    assert!(push > 5.0, "the pad corners carry only {push} N against the drawer front");
+    let kin = w.kinematics(&p, &s.q);
+    let mut deepest: f32 = 0.0;
+    for &k in &corner_slots {
+        let c = simtwin::physics::contacts::slot_geometry(&w.scene, &p, &kin, k);
+        deepest = deepest.max(-c.distance);
+    }
+    assert!(deepest < 2e-3, "a pad corner sank {:.2} mm into the drawer front", deepest * 1e3);
+    assert!(s.q[w.scene.drawer_dof] > -1e-4, "the drawer went through its closed stop: {}", s.q[w.scene.drawer_dof]);
+    eprintln!("push {push:.1} N, deepest corner {:.3} mm", deepest * 1e3);
+}
