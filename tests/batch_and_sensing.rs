@@ -43,8 +43,8 @@ fn batch_matches_single_environment_stepping_bit_for_bit() {
             let mut s = batch.state.get(e);
             for (i, &d) in w.scene.arm_dofs.iter().enumerate() {
                 let delta = 0.002 * (((k * 7 + e * 3 + i) % 11) as f32 - 5.0);
-                s.target[d] += delta;
-                singles[e].target[d] += delta;
+                s.q_target[d] += delta;
+                singles[e].q_target[d] += delta;
             }
             batch.state.set(e, &s);
         }
@@ -70,7 +70,7 @@ fn a_failed_environment_is_flagged_and_the_others_go_on() {
     let start = State::at_rest(&w.scene.reset_configuration());
     let mut batch = CpuBatch::new(Arc::new(w.scene.clone()), &w.params, &start, 4, w.h, w.cfg.physics.substeps);
     let mut s = batch.state.get(2);
-    s.target[0] = f32::NAN;
+    s.q_target[0] = f32::NAN;
     batch.state.set(2, &s);
     batch.step();
     batch.step();
@@ -90,8 +90,8 @@ fn estimated_wrench_agrees_with_the_contact_wrench_at_rest() {
     // Pull back: shoulder and elbow targets nudged so the arm leans away from the cabinet.
     q_target[w.scene.arm_dofs[1]] -= 0.02;
     q_target[w.scene.arm_dofs[3]] -= 0.02;
-    s.target = q_target;
-    s.target[w.scene.gripper_dof] = 0.0;
+    s.q_target = q_target;
+    s.q_target[w.scene.gripper_dof] = 0.0;
     w.steps(&p, &mut s, w.seconds(2.0));
     let c = s.contact_wrench;
     let e = s.estimated_wrench;

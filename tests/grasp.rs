@@ -69,7 +69,7 @@ fn arm_pulling_back_opens_the_drawer_to_0_3_m() {
         let target = IkTarget { body: e, local: w.scene.endpoint_local, position: goal, rotation: Some(rotation) };
         solve_ik(&w.scene.tree, &roots, &mut q_target, &w.scene.arm_dofs, &target, 0.05, 20);
         for &d in &w.scene.arm_dofs {
-            s.target[d] = q_target[d];
+            s.q_target[d] = q_target[d];
         }
         w.steps(&p, &mut s, 1);
         worst_slip = worst_slip.max((w.handle_in_gripper(&p, &s.q) - r0).length());
@@ -101,7 +101,7 @@ fn fingertips_stop_at_the_closed_drawer_front() {
     };
     solve_ik(&w.scene.tree, &roots, &mut q, &w.scene.arm_dofs, &target, 0.05, 100);
     for &d in &w.scene.arm_dofs {
-        s.target[d] = q[d];
+        s.q_target[d] = q[d];
     }
     w.steps(&p, &mut s, w.seconds(1.5));
     let corner_slots: Vec<usize> = (0..w.scene.slots.len()).filter(|&k| w.scene.slots[k].corner.is_some()).collect();

@@ -209,7 +209,7 @@ fn joint_limits_hold_under_full_effort() {
         let dof = &w.scene.tree.dofs[d];
         for (target, limit) in [(dof.upper + 2.0, dof.upper), (dof.lower - 2.0, dof.lower)] {
             let mut s = State::at_rest(&w.scene.reset_configuration());
-            s.target[d] = target;
+            s.q_target[d] = target;
             let mut worst = f32::MIN;
             let mut saturated = false;
             for _ in 0..w.seconds(3.0) {
@@ -257,7 +257,7 @@ fn position_mode_tracks_and_the_delay_shifts_the_response() {
         let mut p = w.params;
         p.delay = delay;
         let mut s = State::at_rest(&q0);
-        s.target[d] = q0[d] + 0.2;
+        s.q_target[d] = q0[d] + 0.2;
         let mut trace = Vec::new();
         for _ in 0..w.seconds(1.5) * w.cfg.physics.substeps {
             physics_step(&w.scene, &p, &mut s, w.h, false).unwrap();
@@ -280,7 +280,7 @@ fn position_mode_tracks_and_the_delay_shifts_the_response() {
 fn nan_targets_are_reported_not_propagated_silently() {
     let w = World::new();
     let mut s = State::at_rest(&w.scene.reset_configuration());
-    s.target[w.scene.arm_dofs[0]] = f32::NAN;
+    s.q_target[w.scene.arm_dofs[0]] = f32::NAN;
     let r = control_step(&w.scene, &w.params, &mut s, w.h, w.cfg.physics.substeps);
     assert!(r.is_err(), "a NaN target must make the step fail");
 }

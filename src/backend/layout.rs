@@ -90,3 +90,159 @@ impl<R: Pod> SharedSoa<'_, R> {
         }
     }
 }
+
+/// One field of a flat `f32` record, for generating its WGSL twin: a scalar, an array (`dims`, outer
+/// first) or a nested record.
+pub struct Field {
+    pub name: &'static str,
+    pub kind: FieldKind,
+}
+
+pub enum FieldKind {
+    Scalar,
+    Array(&'static [usize]),
+    Record(&'static str, &'static [Field]),
+}
+
+impl Field {
+    pub fn words(&self) -> usize {
+        match &self.kind {
+            FieldKind::Scalar => 1,
+            FieldKind::Array(d) => d.iter().product(),
+            FieldKind::Record(_, f) => f.iter().map(Field::words).sum(),
+        }
+    }
+}
+
+use crate::physics::scene::MAX_CONTACTS;
+use crate::physics::state::MAX_DELAY;
+use crate::physics::tree::{MAX_BODIES, MAX_DOFS};
+
+const fn scalar(name: &'static str) -> Field {
+    Field { name, kind: FieldKind::Scalar }
+}
+const fn array(name: &'static str, dims: &'static [usize]) -> Field {
+    Field { name, kind: FieldKind::Array(dims) }
+}
+
+/// `physics::State<f32>`, field for field (a test holds it to the Rust offsets).
+pub const STATE_FIELDS: &[Field] = &[
+    array("q", &[MAX_DOFS]),
+    array("qd", &[MAX_DOFS]),
+    array("q_target", &[MAX_DOFS]),
+    array("ext_force", &[3]),
+    array("applied", &[MAX_DOFS]),
+    array("spring", &[MAX_CONTACTS, 3]),
+    array("history", &[MAX_DELAY, MAX_DOFS]),
+    scalar("head"),
+    array("contact_wrench", &[6]),
+    array("estimated_wrench", &[6]),
+    array("tau_actuator", &[MAX_DOFS]),
+    array("contact_force", &[MAX_CONTACTS]),
+];
+
+pub const CONTACT_FIELDS: &[Field] =
+    &[scalar("stiffness"), scalar("damping"), scalar("tangential_stiffness"), scalar("tangential_damping"), scalar("friction")];
+
+/// `physics::Params<f32>`, field for field.
+pub const PARAMS_FIELDS: &[Field] = &[
+    array("kp", &[MAX_DOFS]),
+    array("kd", &[MAX_DOFS]),
+    array("damping", &[MAX_DOFS]),
+    array("friction", &[MAX_DOFS]),
+    array("q_offset", &[MAX_DOFS]),
+    array("mass_scale", &[MAX_BODIES]),
+    array("inertia_scale", &[MAX_BODIES]),
+    scalar("gravity_comp"),
+    scalar("payload_mass"),
+    array("payload_com", &[3]),
+    scalar("delay"),
+    array("robot_base", &[4]),
+    array("cabinet_base", &[4]),
+    scalar("handle_radius"),
+    scalar("handle_half_length"),
+    Field { name: "contact", kind: FieldKind::Record("ContactParams", CONTACT_FIELDS) },
+];
+
+fn wgsl_type(f: &Field) -> String {
+    match &f.kind {
+        FieldKind::Scalar => "f32".into(),
+        FieldKind::Array(dims) => dims.iter().rev().fold("f32".to_string(), |inner, d| format!("array<{inner}, {d}>")),
+        FieldKind::Record(name, _) => name.to_string(),
+    }
+}
+
+/// WGSL declaration of a record and the functions that gather it from and scatter it to a
+/// structure-of-arrays buffer (`buf[word * n_envs + env]`), in the same word order as Rust.
+pub fn wgsl_record(name: &str, fields: &'static [Field], buffer: &str, writable: bool) -> String {
+    let mut out = String::new();
+    let mut nested = Vec::new();
+    collect_records(fields, &mut nested);
+    for (rname, rfields) in nested {
+        out += &format!("struct {rname} {{\n");
+        for f in rfields {
+            out += &format!("    {}: {},\n", f.name, wgsl_type(f));
+        }
+        out += "}\n";
+    }
+    out += &format!("struct {name} {{\n");
+    for f in fields {
+        out += &format!("    {}: {},\n", f.name, wgsl_type(f));
+    }
+    out += "}\n";
+    let lname = name.to_lowercase();
+    let mut load = format!("fn load_{lname}(env: u32) -> {name} {{\n    var r: {name};\n    let n = n_envs();\n");
+    let mut store = format!("fn store_{lname}(env: u32, r: ptr<function, {name}>) {{\n    let n = n_envs();\n");
+    let mut word = 0usize;
+    emit_access(fields, "r", &mut word, buffer, &mut load, &mut store);
+    load += "    return r;\n}\n";
+    store += "}\n";
+    out += &load;
+    if writable {
+        out += &store;
+    }
+    out
+}
+
+fn collect_records(fields: &'static [Field], out: &mut Vec<(&'static str, &'static [Field])>) {
+    for f in fields {
+        if let FieldKind::Record(n, sub) = &f.kind {
+            collect_records(sub, out);
+            if !out.iter().any(|(m, _)| m == n) {
+                out.push((n, sub));
+            }
+        }
+    }
+}
+
+fn emit_access(fields: &[Field], path: &str, word: &mut usize, buffer: &str, load: &mut String, store: &mut String) {
+    for f in fields {
+        let p = format!("{path}.{}", f.name);
+        match &f.kind {
+            FieldKind::Scalar => {
+                *load += &format!("    {p} = {buffer}[{}u * n + env];\n", *word);
+                *store += &format!("    {buffer}[{}u * n + env] = (*r){};\n", *word, &p[1..]);
+                *word += 1;
+            }
+            FieldKind::Array(dims) => {
+                let words: usize = dims.iter().product();
+                let (idx, sub) = match dims.len() {
+                    1 => ("i".to_string(), "[i]".to_string()),
+                    2 => (format!("i * {}u + j", dims[1]), "[i][j]".to_string()),
+                    _ => unreachable!("records hold arrays of rank 1 or 2"),
+                };
+                let (open, close) = match dims.len() {
+                    1 => (format!("    for (var i = 0u; i < {}u; i++) {{\n", dims[0]), "    }\n".to_string()),
+                    _ => (
+                        format!("    for (var i = 0u; i < {}u; i++) {{ for (var j = 0u; j < {}u; j++) {{\n", dims[0], dims[1]),
+                        "    } }\n".to_string(),
+                    ),
+                };
+                *load += &format!("{open}        {p}{sub} = {buffer}[({}u + {idx}) * n + env];\n{close}", *word);
+                *store += &format!("{open}        {buffer}[({}u + {idx}) * n + env] = (*r){}{sub};\n{close}", *word, &p[1..]);
+                *word += words;
+            }
+            FieldKind::Record(_, sub) => emit_access(sub, &p, word, buffer, load, store),
+        }
+    }
+}

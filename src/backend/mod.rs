@@ -2,4 +2,5 @@
 //! the structure-of-arrays layout of `layout`, which the GPU engine will share.
 
 pub mod cpu;
+pub mod gpu;
 pub mod layout;

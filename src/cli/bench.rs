@@ -82,7 +82,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     for &d in &scene.arm_dofs {
                         let dof = &scene.tree.dofs[d];
                         // The released code's action scale: target += dt * a * 0.5 rad/s, a in [-1, 1].
-                        s.target[d] = (s.target[d] + control_dt * 0.5 * rng.uniform(-1.0, 1.0)).clamp(dof.lower, dof.upper);
+                        s.q_target[d] = (s.q_target[d] + control_dt * 0.5 * rng.uniform(-1.0, 1.0)).clamp(dof.lower, dof.upper);
                     }
                 });
                 step_count += 1;

@@ -76,7 +76,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             solve_ik(&scene.tree, &roots, q, &scene.arm_dofs, &target, 0.05, 10);
             let mut s = batch.state.get(e);
             for &a in &scene.arm_dofs {
-                s.target[a] = q[a];
+                s.q_target[a] = q[a];
             }
             batch.state.set(e, &s);
         }

@@ -16,7 +16,7 @@ pub struct State<T> {
     pub q: [T; MAX_DOFS],
     pub qd: [T; MAX_DOFS],
     /// Input: position-mode targets for the driven DOFs (rad or m).
-    pub target: [T; MAX_DOFS],
+    pub q_target: [T; MAX_DOFS],
     /// Input: an external force at the end-effector point, world frame (N); for tests and perturbations.
     pub ext_force: [T; 3],
     /// Input: generalised forces applied directly to the DOFs (N m or N), as MuJoCo's `qfrc_applied`.
@@ -131,7 +131,7 @@ impl<T: Real> State<T> {
         let mut s = State {
             q: [T::ZERO; MAX_DOFS],
             qd: [T::ZERO; MAX_DOFS],
-            target: [T::ZERO; MAX_DOFS],
+            q_target: [T::ZERO; MAX_DOFS],
             ext_force: [T::ZERO; 3],
             applied: [T::ZERO; MAX_DOFS],
             spring: [[T::ZERO; 3]; MAX_CONTACTS],
@@ -143,7 +143,7 @@ impl<T: Real> State<T> {
             contact_force: [T::ZERO; MAX_CONTACTS],
         };
         s.q[..q.len()].copy_from_slice(q);
-        s.target = s.q;
+        s.q_target = s.q;
         s.history = [s.q; MAX_DELAY];
         s
     }

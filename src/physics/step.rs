@@ -38,14 +38,14 @@ pub fn control_step<T: Real>(scene: &Scene<T>, p: &Params<T>, s: &mut State<T>, 
 pub fn physics_step<T: Real>(scene: &Scene<T>, p: &Params<T>, s: &mut State<T>, h: T, sense: bool) -> Result<(), StepError> {
     let tree = &scene.tree;
     let n = tree.n_dofs();
-    if !(0..n).all(|d| s.target[d].is_finite() && s.applied[d].is_finite()) || !s.ext_force.iter().all(|f| f.is_finite()) {
+    if !(0..n).all(|d| s.q_target[d].is_finite() && s.applied[d].is_finite()) || !s.ext_force.iter().all(|f| f.is_finite()) {
         return Err(StepError::NonFiniteInput);
     }
 
     // Actuation delay: the drives see the target written `delay` physics steps ago.
     let head = (s.head.to_f64() as usize + 1) % MAX_DELAY;
     s.head = T::of(head as f64);
-    s.history[head] = s.target;
+    s.history[head] = s.q_target;
     let delay = (p.delay.to_f64().max(0.0) as usize).min(MAX_DELAY - 1);
     let delayed = s.history[(head + MAX_DELAY - delay) % MAX_DELAY];
 

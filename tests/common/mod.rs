@@ -56,7 +56,7 @@ impl World {
         let (q, ep, er) = self.scene.grasp_configuration(&self.roots(p), &self.scene.reset_configuration(), 0.015);
         assert!(ep < 1e-4 && er < 1e-3, "grasp IK did not converge: {ep} m, {er} rad");
         let mut s = State::at_rest(&q);
-        s.target[self.scene.gripper_dof] = 0.0;
+        s.q_target[self.scene.gripper_dof] = 0.0;
         self.steps(p, &mut s, self.seconds(settle));
         s
     }

@@ -1,0 +1,1 @@
+// Mirror of src/physics/collision.rs (in progress).

@@ -1,0 +1,6 @@
+//! The GPU engine: the solver's stages as WGSL compute shaders (`shaders/`), one thread per environment,
+//! state in structure-of-arrays storage buffers.
+
+pub mod context;
+pub mod shaders;
+pub use context::{AdapterChoice, GpuContext, GpuError};
