@@ -28,6 +28,12 @@ impl<R: Pod> Soa<R> {
         self.envs
     }
 
+    /// Wraps words laid out as `[word][env]` (a buffer read back from the GPU).
+    pub fn from_words(envs: usize, words: Vec<f32>) -> Soa<R> {
+        assert_eq!(words.len(), Self::WORDS * envs, "a {}-word record for {envs} environments", Self::WORDS);
+        Soa { envs, words, _record: PhantomData }
+    }
+
     pub fn get(&self, e: usize) -> R {
         let mut r = R::zeroed();
         let dst: &mut [f32] = bytemuck::cast_slice_mut(std::slice::from_mut(&mut r));

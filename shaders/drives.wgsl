@@ -1,0 +1,75 @@
+// Mirror of src/physics/drives.rs: position-mode PD with effort limits and gravity compensation, passive
+// damping (all linearised into `sys_a` / `rhs`), the applied actuator torque, and the joint rows.
+
+var<private> drive_linear: array<bool, MAX_DOFS>;
+var<private> drive_tau: array<f32, MAX_DOFS>;
+
+fn add_drives(h: f32) {
+    for (var d = 0u; d < N_DOFS; d++) {
+        drive_linear[d] = false;
+        drive_tau[d] = 0.0;
+    }
+    for (var k = 0u; k < N_ROBOT_DOFS; k++) {
+        let d = ROBOT_DOFS[k];
+        let kp = param(P_KP + d);
+        let kd = param(P_KD + d);
+        let tau = kp * (delayed[d] - (q[d] + param(P_Q_OFFSET + d))) - kd * qd[d] + comp[d];
+        let effort = DOF_EFFORT[d];
+        if (abs(tau) <= effort) {
+            drive_linear[d] = true;
+            sys_a[d * STRIDE + d] += h * kd + h * h * kp;
+            rhs[d] += h * tau - h * h * kp * qd[d];
+            drive_tau[d] = tau;
+        } else {
+            let sat = min(max(tau, -effort), effort);
+            rhs[d] += h * sat;
+            drive_tau[d] = sat;
+        }
+    }
+    for (var d = 0u; d < N_DOFS; d++) {
+        let c = param(P_DAMPING + d);
+        sys_a[d * STRIDE + d] += h * c;
+        rhs[d] -= h * c * qd[d];
+    }
+}
+
+fn applied_torque(h: f32) {
+    for (var k = 0u; k < N_ROBOT_DOFS; k++) {
+        let d = ROBOT_DOFS[k];
+        var t = drive_tau[d];
+        if (drive_linear[d]) {
+            t = drive_tau[d] - param(P_KD + d) * (qd_new[d] - qd[d]) - param(P_KP + d) * h * qd_new[d];
+        }
+        set_state(S_TAU_ACTUATOR + d, t);
+    }
+}
+
+struct JointRow {
+    dof: u32,
+    lo: f32,
+    hi: f32,
+    target_velocity: f32,
+}
+
+var<private> rows: array<JointRow, MAX_ROWS>;
+
+fn joint_rows(h: f32) -> u32 {
+    var n = 0u;
+    let inf = 3.4028235e38;
+    for (var d = 0u; d < N_DOFS; d++) {
+        let f = param(P_FRICTION + d);
+        if (f > 0.0) {
+            rows[n] = JointRow(d, -h * f, h * f, 0.0);
+            n++;
+        }
+        let next = q[d] + h * qd_new[d];
+        if (next < DOF_LOWER[d]) {
+            rows[n] = JointRow(d, 0.0, inf, (DOF_LOWER[d] - q[d]) / h);
+            n++;
+        } else if (next > DOF_UPPER[d]) {
+            rows[n] = JointRow(d, -inf, 0.0, (DOF_UPPER[d] - q[d]) / h);
+            n++;
+        }
+    }
+    return n;
+}
