@@ -9,3 +9,4 @@ pub const CONTACTS: &str = include_str!("../../../shaders/contacts.wgsl");
 pub const SENSING: &str = include_str!("../../../shaders/sensing.wgsl");
 pub const INTEGRATION: &str = include_str!("../../../shaders/integration.wgsl");
 pub const STEP: &str = include_str!("../../../shaders/step.wgsl");
+pub const RANDOM: &str = include_str!("../../../shaders/random.wgsl");
