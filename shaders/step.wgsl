@@ -121,7 +121,7 @@ fn physics_step(h: f32, sense: bool) -> u32 {
 @compute @workgroup_size(WORKGROUP_SIZE)
 fn control_step(@builtin(global_invocation_id) id: vec3<u32>) {
     ENV = id.x;
-    if (ENV >= n_envs() || status[ENV] != 0u) {
+    if (ENV >= n_envs()) {
         return;
     }
     for (var d = 0u; d < MAX_DOFS; d++) {
@@ -140,5 +140,26 @@ fn control_step(@builtin(global_invocation_id) id: vec3<u32>) {
         set_state(S_Q + d, q[d]);
         set_state(S_QD + d, qd[d]);
     }
-    status[ENV] = err;
+    // The guard: a failed environment goes back to the reset state and is counted; its error stays.
+    if (err != 0u) {
+        reset_env();
+        guard_resets[ENV] = guard_resets[ENV] + 1u;
+        status[ENV] = err;
+    }
+}
+
+fn reset_env() {
+    for (var w = 0u; w < STATE_WORDS; w++) {
+        set_state(w, reset_state[w]);
+    }
+}
+
+@compute @workgroup_size(WORKGROUP_SIZE)
+fn reset_masked(@builtin(global_invocation_id) id: vec3<u32>) {
+    ENV = id.x;
+    if (ENV >= n_envs() || reset_mask[ENV] == 0u) {
+        return;
+    }
+    reset_env();
+    status[ENV] = 0u;
 }

@@ -6,10 +6,12 @@
 //!   integration), generic over `f32` (what the simulator and the shaders use) and `f64` (checks);
 //! - [`backend`]: batched engines over many environments (structure-of-arrays state, rayon on the CPU);
 //! - [`config`]: the TOML configuration embedded in the binary;
+//! - [`io`]: files, run folders and plots (PNG);
 //! - [`cli`]: the command line, the only place that wires everything together.
 
 pub mod backend;
 pub mod cli;
 pub mod config;
+pub mod io;
 pub mod model;
 pub mod physics;

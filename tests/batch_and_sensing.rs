@@ -65,16 +65,20 @@ fn batch_matches_single_environment_stepping_bit_for_bit() {
 }
 
 #[test]
-fn a_failed_environment_is_flagged_and_the_others_go_on() {
+fn the_guard_resets_a_failed_environment_and_counts_it() {
     let w = World::new();
     let start = State::at_rest(&w.scene.reset_configuration());
     let mut batch = CpuBatch::new(Arc::new(w.scene.clone()), &w.params, &start, 4, w.h, w.cfg.physics.substeps);
     let mut s = batch.state.get(2);
     s.q_target[0] = f32::NAN;
+    s.q[1] += 0.3;
     batch.state.set(2, &s);
     batch.step();
+    assert_eq!(batch.failed[2], Some(simtwin::physics::StepError::NonFiniteInput));
+    assert_eq!(batch.guard_resets, vec![0, 0, 1, 0]);
+    assert_eq!(batch.state.get(2).q, start.q, "the failed environment is back at the reset state");
     batch.step();
-    assert!(batch.failed[2].is_some());
+    assert_eq!(batch.guard_resets, vec![0, 0, 1, 0], "after the reset it steps normally");
     assert!(batch.failed.iter().enumerate().all(|(e, f)| e == 2 || f.is_none()));
 }
 

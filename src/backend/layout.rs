@@ -55,6 +55,10 @@ impl<R: Pod> Soa<R> {
         &self.words
     }
 
+    pub fn words_mut(&mut self) -> &mut [f32] {
+        &mut self.words
+    }
+
     /// A handle for writing distinct environments from several threads at once.
     pub fn shared(&mut self) -> SharedSoa<'_, R> {
         SharedSoa { envs: self.envs, ptr: self.words.as_mut_ptr(), _borrow: PhantomData }

@@ -1,21 +1,33 @@
-//! `simtwin bench`: environment steps per second of the batched solver, with the gripper closed on the
-//! handle (contacts active) and random joint-velocity actions.
+//! `simtwin bench`: environment steps per second and memory per environment against the number of
+//! environments, for each backend, in one run (so the figures are comparable), with the gripper closed on
+//! the handle (contacts active) and random joint-velocity actions. Writes a table, CSV, JSON and a PNG
+//! plot to the run folder.
 
-use crate::backend::cpu::CpuBatch;
-use crate::cli::common::{grasped_state, Rng};
+use crate::backend::layout::Soa;
+use crate::backend::random::{Draws, Stream};
+use crate::backend::{create, AdapterKind, BackendKind, EngineSpec};
+use crate::cli::common::grasped_state;
+use crate::cli::rollout::{apply_action, ACTION_DIM};
 use crate::config::Config;
+use crate::io::plot::{palette, LinePlot, Scale, Series};
+use crate::physics::tree::MAX_DOFS;
+use crate::physics::{Params, State};
+use rayon::prelude::*;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Instant;
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// Engine: only `cpu` exists so far.
-    #[arg(long, default_value = "cpu")]
-    pub backend: String,
-    /// Environments; without it the sweep 1, 64, 1024, 4096 runs.
-    #[arg(long)]
-    pub envs: Option<usize>,
+    /// Backends to measure, comma separated: cpu, gpu, auto.
+    #[arg(long, value_enum, value_delimiter = ',', default_value = "cpu")]
+    pub backend: Vec<BackendKind>,
+    /// With the GPU backend: `software` measures the shaders on a software adapter (lavapipe).
+    #[arg(long, value_enum, default_value = "hardware")]
+    pub adapter: AdapterKind,
+    /// Environment counts, comma separated (default: 1,64,1024,4096; on a GPU up to 65536).
+    #[arg(long, value_delimiter = ',')]
+    pub envs: Option<Vec<usize>>,
     /// Control steps per timed repeat.
     #[arg(long, default_value_t = 200)]
     pub steps: usize,
@@ -25,24 +37,39 @@ pub struct Args {
     /// Reset every environment to the grasp every N control steps (0: never), so contacts stay active.
     #[arg(long, default_value_t = 100)]
     pub episode_steps: usize,
-    /// Worker threads (default: rayon's choice, one per core).
+    /// Worker threads of the CPU backend (default: one per core).
     #[arg(long)]
     pub threads: Option<usize>,
-    #[arg(long)]
-    pub seed: Option<u64>,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
     #[arg(long)]
     pub config: Option<PathBuf>,
-    /// Print one JSON object per run instead of a table.
+    /// Print one JSON object per measurement instead of a table.
     #[arg(long)]
     pub json: bool,
+    /// Run folder (default: runs/bench-<unix time>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+pub struct Measurement {
+    pub backend: String,
+    pub adapter: String,
+    pub envs: usize,
+    pub env_steps_per_s: f64,
+    pub all: Vec<f64>,
+    pub memory_per_env_bytes: usize,
+    pub mean_active_contacts: f64,
+    pub guard_resets: u32,
+}
+
+/// Bytes of device or host memory one environment takes: its state and parameter records and the three
+/// per-environment words (status, reset mask, guard count).
+pub fn memory_per_env() -> usize {
+    (Soa::<State<f32>>::WORDS + Soa::<Params<f32>>::WORDS + 3) * 4
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    anyhow::ensure!(
-        args.backend == "cpu",
-        "--backend {}: only the cpu backend exists so far (the GPU backend comes with its own issue)",
-        args.backend
-    );
     anyhow::ensure!(args.steps > 0 && args.repeats > 0, "--steps and --repeats must be at least 1");
     if let Some(t) = args.threads {
         rayon::ThreadPoolBuilder::new().num_threads(t).build_global().map_err(|e| anyhow::anyhow!("--threads {t}: {e}"))?;
@@ -50,83 +77,177 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let cfg = Config::load(args.config.as_deref())?;
     let (scene, params) = cfg.build()?;
     let scene = Arc::new(scene);
-    let sizes = args.envs.map(|n| vec![n]).unwrap_or_else(|| vec![1, 64, 1024, 4096]);
+    let start = grasped_state(&scene, &params, &cfg.physics);
+    let out = args.out.clone().unwrap_or_else(|| {
+        let stamp = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
+        PathBuf::from("runs").join(format!("bench-{stamp}"))
+    });
     if !args.json {
-        println!("{:>6} {:>14} {:>16} {:>10} {:>8}", "envs", "env-steps/s", "physics-steps/s", "contacts", "threads");
+        println!(
+            "{:<44} {:>6} {:>14} {:>16} {:>10} {:>9}",
+            "backend", "envs", "env-steps/s", "physics-steps/s", "contacts", "bytes/env"
+        );
     }
-    for envs in sizes {
-        anyhow::ensure!(envs > 0, "--envs must be at least 1");
-        let start = grasped_state(&scene, &params, &cfg.physics);
-        let mut batch =
-            CpuBatch::new(scene.clone(), &params, &start, envs, cfg.physics.physics_dt() as f32, cfg.physics.substeps);
-        let seed = args.seed.unwrap_or(0);
-        let mut step_count = 0u64;
-        let control_dt = cfg.physics.control_dt as f32;
-        let mut rates = Vec::new();
-        let mut contact_sum = 0.0f64;
-        let mut contact_samples = 0usize;
-        let mut step_in_episode = 0usize;
-        // One untimed repeat warms caches and the thread pool.
-        for repeat in 0..=args.repeats {
-            let t0 = Instant::now();
-            for _ in 0..args.steps {
-                if args.episode_steps > 0 && step_in_episode == args.episode_steps {
-                    for e in 0..envs {
-                        batch.set_state(e, &start);
-                    }
-                    step_in_episode = 0;
+    let mut results: Vec<Measurement> = Vec::new();
+    for &kind in &args.backend {
+        let sizes = args.envs.clone().unwrap_or_else(|| match kind {
+            BackendKind::Cpu => vec![1, 64, 1024, 4096],
+            _ => vec![1, 64, 1024, 4096, 16384, 65536],
+        });
+        for envs in sizes {
+            anyhow::ensure!(envs > 0, "--envs must be at least 1");
+            let spec = EngineSpec {
+                scene: scene.clone(),
+                params: &params,
+                reset_state: &start,
+                envs,
+                physics_dt: cfg.physics.physics_dt() as f32,
+                substeps: cfg.physics.substeps,
+            };
+            let mut engine = match create(kind, args.adapter, spec) {
+                Ok(e) => e,
+                // Too many environments for this device's buffers: the sweep ends here for it.
+                Err(e)
+                    if e.downcast_ref::<crate::backend::gpu::GpuError>()
+                        .is_some_and(|g| matches!(g, crate::backend::gpu::GpuError::BufferLimit { .. })) =>
+                {
+                    eprintln!("{kind:?} at {envs} environments: {e}");
+                    break;
                 }
-                let step_key = step_count;
-                batch.step_with(|e, s| {
-                    let mut rng = Rng::keyed(seed, e as u64, step_key);
-                    for &d in &scene.arm_dofs {
-                        let dof = &scene.tree.dofs[d];
-                        // The released code's action scale: target += dt * a * 0.5 rad/s, a in [-1, 1].
-                        s.q_target[d] = (s.q_target[d] + control_dt * 0.5 * rng.uniform(-1.0, 1.0)).clamp(dof.lower, dof.upper);
+                Err(e) => return Err(e),
+            };
+            let dt = cfg.physics.control_dt as f32;
+            let mut targets = vec![0.0f32; MAX_DOFS * envs];
+            let reset_targets = |t: &mut [f32]| {
+                for d in 0..MAX_DOFS {
+                    t[d * envs..(d + 1) * envs].fill(start.q_target[d]);
+                }
+            };
+            reset_targets(&mut targets);
+            let mut rates = Vec::new();
+            let (mut step_count, mut in_episode) = (0u32, 0usize);
+            // One untimed repeat warms caches, the thread pool and the shader pipeline.
+            for repeat in 0..=args.repeats {
+                let t0 = Instant::now();
+                for _ in 0..args.steps {
+                    if args.episode_steps > 0 && in_episode == args.episode_steps {
+                        engine.reset(&vec![true; envs])?;
+                        reset_targets(&mut targets);
+                        in_episode = 0;
                     }
-                });
-                step_count += 1;
-                step_in_episode += 1;
+                    // Random actions drawn per environment in parallel, then laid out [dof][env].
+                    let actions: Vec<[f32; ACTION_DIM]> = (0..envs)
+                        .into_par_iter()
+                        .map(|e| {
+                            let mut d = Draws::new(args.seed, e as u32, step_count, Stream::Action);
+                            let mut a = [0.0f32; ACTION_DIM];
+                            for v in a.iter_mut().take(7) {
+                                *v = 2.0 * d.uniform() - 1.0;
+                            }
+                            a[7] = -1.0;
+                            a
+                        })
+                        .collect();
+                    for (e, a) in actions.iter().enumerate() {
+                        apply_action(&scene, a, dt, &mut targets, envs, e);
+                    }
+                    engine.set_targets(&targets)?;
+                    engine.step()?;
+                    step_count += 1;
+                    in_episode += 1;
+                }
+                engine.finish()?;
+                if repeat > 0 {
+                    rates.push((envs * args.steps) as f64 / t0.elapsed().as_secs_f64());
+                }
             }
-            let elapsed = t0.elapsed().as_secs_f64();
-            if repeat > 0 {
-                rates.push((envs * args.steps) as f64 / elapsed);
+            let forces =
+                engine.read_words(std::mem::offset_of!(State<f32>, contact_force) / 4, crate::physics::scene::MAX_CONTACTS)?;
+            let contacts = forces.iter().filter(|f| **f > 0.0).count() as f64 / envs as f64;
+            let guard_resets: u32 = engine.guard_resets()?.iter().sum();
+            let mut sorted = rates.clone();
+            sorted.sort_by(|a, b| a.partial_cmp(b).unwrap());
+            let m = Measurement {
+                backend: format!("{kind:?}").to_lowercase(),
+                adapter: engine.describe(),
+                envs,
+                env_steps_per_s: sorted[sorted.len() / 2],
+                all: rates,
+                memory_per_env_bytes: memory_per_env(),
+                mean_active_contacts: contacts,
+                guard_resets,
+            };
+            if args.json {
+                println!("{}", json(&m, &args, &cfg));
+            } else {
+                println!(
+                    "{:<44} {:>6} {:>14.0} {:>16.0} {:>10.2} {:>9}",
+                    m.adapter.chars().take(44).collect::<String>(),
+                    envs,
+                    m.env_steps_per_s,
+                    m.env_steps_per_s * cfg.physics.substeps as f64,
+                    m.mean_active_contacts,
+                    m.memory_per_env_bytes
+                );
             }
-            for e in 0..envs.min(64) {
-                let s = batch.state.get(e);
-                contact_sum += s.contact_force.iter().filter(|f| **f > 0.0).count() as f64;
-                contact_samples += 1;
-            }
-        }
-        let failed = batch.failed.iter().filter(|f| f.is_some()).count();
-        anyhow::ensure!(failed == 0, "{failed} of {envs} environments failed during the benchmark");
-        rates.sort_by(|a, b| a.partial_cmp(b).unwrap());
-        let median = rates[rates.len() / 2];
-        let threads = rayon::current_num_threads();
-        let mean_contacts = contact_sum / contact_samples.max(1) as f64;
-        if args.json {
-            let j = serde_json::json!({
-                "backend": "cpu",
-                "envs": envs,
-                "steps": args.steps,
-                "repeats": args.repeats,
-                "env_steps_per_s": median,
-                "env_steps_per_s_all": rates,
-                "physics_steps_per_s": median * cfg.physics.substeps as f64,
-                "control_dt": cfg.physics.control_dt,
-                "physics_dt": cfg.physics.physics_dt(),
-                "substeps": cfg.physics.substeps,
-                "threads": threads,
-                "episode_steps": args.episode_steps,
-                "mean_active_contacts": mean_contacts,
-            });
-            println!("{j}");
-        } else {
-            println!(
-                "{envs:>6} {median:>14.0} {:>16.0} {mean_contacts:>10.2} {threads:>8}",
-                median * cfg.physics.substeps as f64
-            );
+            anyhow::ensure!(guard_resets == 0, "{guard_resets} solver failures during the benchmark on {}", m.adapter);
+            results.push(m);
         }
     }
+    write_run(&out, &results, &args, &cfg)?;
+    if !args.json {
+        println!("run folder: {}", out.display());
+    }
+    Ok(())
+}
+
+fn json(m: &Measurement, args: &Args, cfg: &Config) -> serde_json::Value {
+    serde_json::json!({
+        "backend": m.backend,
+        "adapter": m.adapter,
+        "envs": m.envs,
+        "steps": args.steps,
+        "repeats": args.repeats,
+        "env_steps_per_s": m.env_steps_per_s,
+        "env_steps_per_s_all": m.all,
+        "physics_steps_per_s": m.env_steps_per_s * cfg.physics.substeps as f64,
+        "control_dt": cfg.physics.control_dt,
+        "physics_dt": cfg.physics.physics_dt(),
+        "substeps": cfg.physics.substeps,
+        "threads": rayon::current_num_threads(),
+        "episode_steps": args.episode_steps,
+        "memory_per_env_bytes": m.memory_per_env_bytes,
+        "mean_active_contacts": m.mean_active_contacts,
+        "guard_resets": m.guard_resets,
+    })
+}
+
+fn write_run(out: &std::path::Path, results: &[Measurement], args: &Args, cfg: &Config) -> anyhow::Result<()> {
+    std::fs::create_dir_all(out).map_err(|e| anyhow::anyhow!("{}: cannot create the run folder: {e}", out.display()))?;
+    let mut csv = String::from("backend,adapter,envs,env_steps_per_s,memory_per_env_bytes,mean_active_contacts\n");
+    for m in results {
+        csv += &format!(
+            "{},\"{}\",{},{},{},{}\n",
+            m.backend,
+            m.adapter.replace('"', "'"),
+            m.envs,
+            m.env_steps_per_s,
+            m.memory_per_env_bytes,
+            m.mean_active_contacts
+        );
+    }
+    crate::io::write_atomic(&out.join("bench.csv"), csv.as_bytes())?;
+    let all: Vec<serde_json::Value> = results.iter().map(|m| json(m, args, cfg)).collect();
+    crate::io::write_atomic(&out.join("bench.json"), serde_json::to_string_pretty(&all)?.as_bytes())?;
+    let mut plot = LinePlot::new("SimTwin: Baxter + cabinet, contacts active", "environments", "env-steps/s");
+    plot.x_scale = Scale::Log10;
+    plot.y_scale = Scale::Log10;
+    let mut adapters: Vec<&str> = results.iter().map(|m| m.adapter.as_str()).collect();
+    adapters.dedup();
+    for (i, a) in adapters.iter().enumerate() {
+        let points = results.iter().filter(|m| m.adapter == *a).map(|m| (m.envs as f64, m.env_steps_per_s)).collect();
+        plot.series.push(Series { label: a.chars().take(40).collect(), points, color: palette(i), markers: true });
+    }
+    plot.save_png(&out.join("throughput.png"))?;
     Ok(())
 }

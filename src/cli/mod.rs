@@ -4,6 +4,7 @@ pub mod bench;
 pub mod common;
 pub mod demo;
 pub mod dynamics;
+pub mod rollout;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -25,6 +26,8 @@ pub enum Command {
     Dynamics(dynamics::Args),
     /// A bounded simulation: a scripted arm grasps the handle and opens the drawer in many environments.
     Demo(demo::Args),
+    /// Step N environments under given actions and write joint states, drawer and wrench as CSV.
+    Rollout(rollout::Args),
     /// Environment steps per second of the batched solver, gripper on the handle, random actions.
     Bench(bench::Args),
 }
@@ -34,6 +37,7 @@ pub fn main() -> ExitCode {
     let result = match cli.command {
         Some(Command::Dynamics(a)) => dynamics::run(a),
         Some(Command::Bench(a)) => bench::run(a),
+        Some(Command::Rollout(a)) => rollout::run(a),
         Some(Command::Demo(a)) => demo::run(a),
         // The main job on its embedded default configuration.
         None => demo::run(demo::Args::default()),

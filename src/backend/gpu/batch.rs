@@ -6,6 +6,8 @@ use super::context::{GpuContext, GpuError};
 use super::prelude::{prelude, WORKGROUP_SIZE};
 use super::shaders;
 use crate::backend::layout::Soa;
+use crate::backend::Engine;
+use crate::physics::tree::MAX_DOFS;
 use crate::physics::{Params, Scene, State, StepError};
 use std::sync::Arc;
 
@@ -21,11 +23,14 @@ struct Control {
 pub struct GpuBatch {
     pub ctx: Arc<GpuContext>,
     envs: usize,
-    pipeline: wgpu::ComputePipeline,
+    step_pipeline: wgpu::ComputePipeline,
+    reset_pipeline: wgpu::ComputePipeline,
     bind: wgpu::BindGroup,
     state: wgpu::Buffer,
     params: wgpu::Buffer,
     status: wgpu::Buffer,
+    mask: wgpu::Buffer,
+    guard: wgpu::Buffer,
 }
 
 /// The whole solver shader for a scene: the generated prelude, then every stage.
@@ -45,38 +50,75 @@ pub fn solver_source(scene: &Scene<f32>) -> String {
     .join("\n")
 }
 
+fn entry(binding: u32, ty: wgpu::BufferBindingType) -> wgpu::BindGroupLayoutEntry {
+    wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility: wgpu::ShaderStages::COMPUTE,
+        ty: wgpu::BindingType::Buffer { ty, has_dynamic_offset: false, min_binding_size: None },
+        count: None,
+    }
+}
+
 impl GpuBatch {
     pub fn new(
         ctx: Arc<GpuContext>,
         scene: &Scene<f32>,
         params: &Params<f32>,
-        initial: &State<f32>,
+        reset_state: &State<f32>,
         envs: usize,
         physics_dt: f32,
         substeps: usize,
     ) -> Result<GpuBatch, GpuError> {
-        let state_bytes = (Soa::<State<f32>>::WORDS * envs * 4) as u64;
-        let limit = ctx.device.limits().max_storage_buffer_binding_size as u64;
-        if state_bytes > limit {
-            return Err(GpuError::BufferLimit {
-                what: format!("the state of {envs} environments"),
-                needed: state_bytes,
-                limit,
-                adapter: ctx.info.name.clone(),
-            });
+        let limits = ctx.device.limits();
+        let limit = (limits.max_storage_buffer_binding_size as u64).min(limits.max_buffer_size);
+        for (what, words) in [("state", Soa::<State<f32>>::WORDS), ("parameters", Soa::<Params<f32>>::WORDS)] {
+            let needed = (words * envs * 4) as u64;
+            if needed > limit {
+                return Err(GpuError::BufferLimit {
+                    what: format!("the {what} of {envs} environments"),
+                    needed,
+                    limit,
+                    adapter: ctx.info.name.clone(),
+                });
+            }
         }
         let module = ctx.shader("simtwin solver", &solver_source(scene))?;
-        let pipeline = ctx.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-            label: Some("control_step"),
-            layout: None,
-            module: &module,
-            entry_point: Some("control_step"),
-            compilation_options: Default::default(),
-            cache: None,
+        use wgpu::BufferBindingType::{Storage, Uniform};
+        let layout = ctx.device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("solver"),
+            entries: &[
+                entry(0, Storage { read_only: false }),
+                entry(1, Storage { read_only: true }),
+                entry(2, Uniform),
+                entry(3, Storage { read_only: false }),
+                entry(4, Storage { read_only: true }),
+                entry(5, Storage { read_only: true }),
+                entry(6, Storage { read_only: false }),
+            ],
         });
-        let state = ctx.storage("state", Soa::new(envs, initial).words());
+        let pipeline_layout = ctx.device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("solver"),
+            bind_group_layouts: &[Some(&layout)],
+            immediate_size: 0,
+        });
+        let pipeline = |name: &str| {
+            ctx.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some(name),
+                layout: Some(&pipeline_layout),
+                module: &module,
+                entry_point: Some(name),
+                compilation_options: Default::default(),
+                cache: None,
+            })
+        };
+        let (step_pipeline, reset_pipeline) = (pipeline("control_step"), pipeline("reset_masked"));
+        let state = ctx.storage("state", Soa::new(envs, reset_state).words());
         let params_buf = ctx.storage("params", Soa::new(envs, params).words());
-        let status = ctx.storage("status", &vec![0.0f32; envs]);
+        let zeros = vec![0.0f32; envs];
+        let status = ctx.storage("status", &zeros);
+        let mask = ctx.storage("reset mask", &zeros);
+        let guard = ctx.storage("guard resets", &zeros);
+        let reset = ctx.storage("reset state", bytemuck::cast_slice(std::slice::from_ref(reset_state)));
         use wgpu::util::DeviceExt;
         let control = Control { n_envs: envs as u32, substeps: substeps as u32, physics_dt, pad: 0 };
         let control_buf = ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -85,33 +127,35 @@ impl GpuBatch {
             usage: wgpu::BufferUsages::UNIFORM,
         });
         let bind = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("control_step"),
-            layout: &pipeline.get_bind_group_layout(0),
+            label: Some("solver"),
+            layout: &layout,
             entries: &[
                 wgpu::BindGroupEntry { binding: 0, resource: state.as_entire_binding() },
                 wgpu::BindGroupEntry { binding: 1, resource: params_buf.as_entire_binding() },
                 wgpu::BindGroupEntry { binding: 2, resource: control_buf.as_entire_binding() },
                 wgpu::BindGroupEntry { binding: 3, resource: status.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 4, resource: reset.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 5, resource: mask.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 6, resource: guard.as_entire_binding() },
             ],
         });
-        Ok(GpuBatch { ctx, envs, pipeline, bind, state, params: params_buf, status })
+        Ok(GpuBatch { ctx, envs, step_pipeline, reset_pipeline, bind, state, params: params_buf, status, mask, guard })
     }
 
-    pub fn envs(&self) -> usize {
-        self.envs
-    }
-
-    /// One control step of every environment: one submission, nothing read back.
-    pub fn step(&self) {
-        let mut enc = self.ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("control_step") });
+    fn dispatch(&self, pipeline: &wgpu::ComputePipeline, label: &str) {
+        let mut enc = self.ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(label) });
         {
-            let mut pass =
-                enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("control_step"), timestamp_writes: None });
-            pass.set_pipeline(&self.pipeline);
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(label), timestamp_writes: None });
+            pass.set_pipeline(pipeline);
             pass.set_bind_group(0, &self.bind, &[]);
             pass.dispatch_workgroups((self.envs as u32).div_ceil(WORKGROUP_SIZE), 1, 1);
         }
         self.ctx.queue.submit([enc.finish()]);
+    }
+
+    /// One control step of every environment: one submission, nothing read back.
+    pub fn step(&self) {
+        self.dispatch(&self.step_pipeline, "control_step");
     }
 
     pub fn write_state(&self, soa: &Soa<State<f32>>) {
@@ -124,7 +168,7 @@ impl GpuBatch {
         self.ctx.queue.write_buffer(&self.params, 0, bytemuck::cast_slice(soa.words()));
     }
 
-    /// Writes one field's words for every environment (for example the targets), `words` long per env.
+    /// Writes state words from `first_word` on for every environment (`[word][env]`).
     pub fn write_state_words(&self, first_word: usize, words: &[f32]) {
         self.ctx.queue.write_buffer(&self.state, (first_word * self.envs * 4) as u64, bytemuck::cast_slice(words));
     }
@@ -134,7 +178,7 @@ impl GpuBatch {
         Ok(Soa::from_words(self.envs, words))
     }
 
-    /// The failure of each environment, if any (a failed environment is not stepped again).
+    /// The last failure of each environment (the guard has put it back to the reset state).
     pub fn failures(&self) -> Result<Vec<Option<StepError>>, GpuError> {
         let words = self.ctx.read(&self.status)?;
         Ok(words
@@ -146,5 +190,76 @@ impl GpuBatch {
                 _ => Some(StepError::NotPositiveDefinite),
             })
             .collect())
+    }
+}
+
+impl Engine for GpuBatch {
+    fn describe(&self) -> String {
+        format!("gpu: {}", self.ctx.describe())
+    }
+    fn envs(&self) -> usize {
+        self.envs
+    }
+    fn set_targets(&mut self, targets: &[f32]) -> anyhow::Result<()> {
+        anyhow::ensure!(
+            targets.len() == MAX_DOFS * self.envs,
+            "targets: {} values for {} environments",
+            targets.len(),
+            self.envs
+        );
+        self.write_state_words(std::mem::offset_of!(State<f32>, q_target) / 4, targets);
+        Ok(())
+    }
+    fn set_params(&mut self, params: &Soa<Params<f32>>) -> anyhow::Result<()> {
+        anyhow::ensure!(
+            params.envs() == self.envs,
+            "parameters for {} environments, the engine has {}",
+            params.envs(),
+            self.envs
+        );
+        self.write_params(params);
+        Ok(())
+    }
+    fn step(&mut self) -> anyhow::Result<()> {
+        GpuBatch::step(self);
+        Ok(())
+    }
+    fn read_words(&mut self, first: usize, count: usize) -> anyhow::Result<Vec<f32>> {
+        let bytes = (count * self.envs * 4) as u64;
+        let staging = self.ctx.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("read words"),
+            size: bytes,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let mut enc = self.ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("read words") });
+        enc.copy_buffer_to_buffer(&self.state, (first * self.envs * 4) as u64, &staging, 0, bytes);
+        self.ctx.queue.submit([enc.finish()]);
+        Ok(self.ctx.read(&staging)?)
+    }
+    fn read_state(&mut self) -> anyhow::Result<Soa<State<f32>>> {
+        Ok(GpuBatch::read_state(self)?)
+    }
+    fn write_state(&mut self, state: &Soa<State<f32>>) -> anyhow::Result<()> {
+        anyhow::ensure!(state.envs() == self.envs, "a state of {} environments, the engine has {}", state.envs(), self.envs);
+        GpuBatch::write_state(self, state);
+        Ok(())
+    }
+    fn reset(&mut self, mask: &[bool]) -> anyhow::Result<()> {
+        anyhow::ensure!(mask.len() == self.envs, "reset mask of {} for {} environments", mask.len(), self.envs);
+        let words: Vec<u32> = mask.iter().map(|&m| m as u32).collect();
+        self.ctx.queue.write_buffer(&self.mask, 0, bytemuck::cast_slice(&words));
+        self.dispatch(&self.reset_pipeline, "reset_masked");
+        Ok(())
+    }
+    fn guard_resets(&mut self) -> anyhow::Result<Vec<u32>> {
+        Ok(self.ctx.read(&self.guard)?.iter().map(|w| w.to_bits()).collect())
+    }
+    fn finish(&mut self) -> anyhow::Result<()> {
+        self.ctx
+            .device
+            .poll(wgpu::PollType::Wait { submission_index: None, timeout: Some(std::time::Duration::from_secs(120)) })
+            .map_err(|e| super::GpuError::Lost { doing: "waiting for the control steps", message: e.to_string() })?;
+        Ok(())
     }
 }

@@ -88,7 +88,7 @@ impl GpuContext {
     }
 
     pub fn describe(&self) -> String {
-        format!("{} ({:?}, {:?}, driver {})", self.info.name, self.info.device_type, self.info.backend, self.info.driver_info)
+        format!("{} ({:?}, {:?})", self.info.name, self.info.device_type, self.info.backend)
     }
 
     /// Compiles WGSL, reporting errors with the label instead of panicking in wgpu's error handler.

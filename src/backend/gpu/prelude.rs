@@ -115,6 +115,9 @@ struct Control {
 @group(0) @binding(1) var<storage, read> params_buf: array<f32>;
 @group(0) @binding(2) var<uniform> control: Control;
 @group(0) @binding(3) var<storage, read_write> status: array<u32>;
+@group(0) @binding(4) var<storage, read> reset_state: array<f32>;
+@group(0) @binding(5) var<storage, read> reset_mask: array<u32>;
+@group(0) @binding(6) var<storage, read_write> guard_resets: array<u32>;
 
 // The environment this invocation steps.
 var<private> ENV: u32;

@@ -1,0 +1,207 @@
+//! `simtwin rollout`: step N environments under given actions and write what happened, per step and
+//! environment, as CSV: the user's way to look at a simulation and the interface for comparing backends.
+
+use crate::backend::random::{Draws, Stream};
+use crate::backend::{create, AdapterKind, BackendKind, EngineSpec};
+use crate::cli::common::grasped_state;
+use crate::config::Config;
+use crate::physics::tree::MAX_DOFS;
+use crate::physics::State;
+use indicatif::{ProgressBar, ProgressStyle};
+use std::io::Write;
+use std::mem::offset_of;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    #[arg(long, value_enum, default_value = "auto")]
+    pub backend: BackendKind,
+    /// With the GPU backend: `software` runs the shaders on a software adapter (lavapipe) on purpose.
+    #[arg(long, value_enum, default_value = "hardware")]
+    pub adapter: AdapterKind,
+    #[arg(long, default_value_t = 4)]
+    pub envs: usize,
+    #[arg(long, default_value_t = 300)]
+    pub steps: usize,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// `random` (uniform in [-1, 1]), `zero`, or a CSV file with a header `step,a0,..,a7` or
+    /// `step,env,a0,..,a7`: seven arm joint-velocity actions (target += dt * a * 0.5 rad/s) and the
+    /// gripper (-1 closed, +1 open), as in the paper's released code.
+    #[arg(long, default_value = "random")]
+    pub actions: String,
+    /// Start from the paper's reset pose or with the gripper closed on the handle.
+    #[arg(long, value_enum, default_value = "reset")]
+    pub start: Start,
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Start {
+    Reset,
+    Grasp,
+}
+
+/// Action dimension: seven arm joints and the gripper.
+pub const ACTION_DIM: usize = 8;
+
+enum Actions {
+    Random(u64),
+    Zero,
+    /// Per step: either one action for every environment or one per environment.
+    File(Vec<(usize, Option<usize>, [f32; ACTION_DIM])>),
+}
+
+fn read_actions(path: &Path) -> anyhow::Result<Vec<(usize, Option<usize>, [f32; ACTION_DIM])>> {
+    let text = std::fs::read_to_string(path).map_err(|e| anyhow::anyhow!("--actions {}: cannot read: {e}", path.display()))?;
+    let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
+    let (_, header) = lines.next().ok_or_else(|| anyhow::anyhow!("--actions {}: the file is empty", path.display()))?;
+    let cols: Vec<&str> = header.split(',').map(str::trim).collect();
+    let with_env = cols.get(1) == Some(&"env");
+    let first_action = if with_env { 2 } else { 1 };
+    let expected: Vec<String> = (0..ACTION_DIM).map(|i| format!("a{i}")).collect();
+    anyhow::ensure!(
+        cols.first() == Some(&"step") && cols[first_action..] == expected.iter().map(String::as_str).collect::<Vec<_>>()[..],
+        "--actions {}: the header must be `step,a0,..,a7` or `step,env,a0,..,a7`, not `{header}`",
+        path.display()
+    );
+    let mut out = Vec::new();
+    for (i, line) in lines {
+        let f: Vec<&str> = line.split(',').map(str::trim).collect();
+        let bad = |what: String| anyhow::anyhow!("--actions {} line {}: {what}", path.display(), i + 1);
+        anyhow::ensure!(f.len() == cols.len(), bad(format!("{} fields, the header has {}", f.len(), cols.len())));
+        let step = f[0].parse::<usize>().map_err(|e| bad(format!("step `{}`: {e}", f[0])))?;
+        let env = if with_env { Some(f[1].parse::<usize>().map_err(|e| bad(format!("env `{}`: {e}", f[1])))?) } else { None };
+        let mut a = [0.0f32; ACTION_DIM];
+        for (k, v) in f[first_action..].iter().enumerate() {
+            a[k] = v.parse::<f32>().map_err(|e| bad(format!("a{k} `{v}`: {e}")))?;
+            anyhow::ensure!(a[k].is_finite(), bad(format!("a{k} is {v}; actions must be finite numbers in [-1, 1]")));
+        }
+        out.push((step, env, a));
+    }
+    Ok(out)
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    anyhow::ensure!(args.envs > 0 && args.steps > 0, "--envs and --steps must be at least 1");
+    let cfg = Config::load(args.config.as_deref())?;
+    let (scene, params) = cfg.build()?;
+    let scene = Arc::new(scene);
+    let actions = match args.actions.as_str() {
+        "random" => Actions::Random(args.seed),
+        "zero" => Actions::Zero,
+        file => Actions::File(read_actions(Path::new(file))?),
+    };
+    let start = match args.start {
+        Start::Reset => State::at_rest(&scene.reset_configuration()),
+        Start::Grasp => grasped_state(&scene, &params, &cfg.physics),
+    };
+    let envs = args.envs;
+    let spec = EngineSpec {
+        scene: scene.clone(),
+        params: &params,
+        reset_state: &start,
+        envs,
+        physics_dt: cfg.physics.physics_dt() as f32,
+        substeps: cfg.physics.substeps,
+    };
+    let mut engine = create(args.backend, args.adapter, spec)?;
+    eprintln!("rollout on {}", engine.describe());
+
+    let robot: Vec<usize> = scene.robot_dofs.clone();
+    let names: Vec<&str> = robot.iter().map(|&d| scene.tree.dofs[d].name.as_str()).collect();
+    let tmp = args.out.with_extension("csv.tmp");
+    let file = std::fs::File::create(&tmp).map_err(|e| anyhow::anyhow!("--out {}: {e}", tmp.display()))?;
+    let mut out = std::io::BufWriter::new(file);
+    let header: Vec<String> = ["step".to_string(), "env".to_string()]
+        .into_iter()
+        .chain(names.iter().map(|n| format!("q.{n}")))
+        .chain(names.iter().map(|n| format!("qd.{n}")))
+        .chain(["drawer", "fx", "fy", "fz"].iter().map(|s| s.to_string()))
+        .collect();
+    writeln!(out, "{}", header.join(","))?;
+
+    let dt = cfg.physics.control_dt as f32;
+    let mut targets = vec![0.0f32; MAX_DOFS * envs];
+    for d in 0..MAX_DOFS {
+        for e in 0..envs {
+            targets[d * envs + e] = start.q_target[d];
+        }
+    }
+    let (q_word, qd_word, w_word) =
+        (offset_of!(State<f32>, q) / 4, offset_of!(State<f32>, qd) / 4, offset_of!(State<f32>, contact_wrench) / 4);
+    let bar = ProgressBar::new(args.steps as u64);
+    bar.set_style(ProgressStyle::with_template("{bar:40} {pos}/{len} steps {elapsed}").unwrap());
+    for step in 0..args.steps {
+        for e in 0..envs {
+            let a = match &actions {
+                Actions::Random(seed) => {
+                    let mut d = Draws::new(*seed, e as u32, step as u32, Stream::Action);
+                    let mut a = [0.0f32; ACTION_DIM];
+                    for v in a.iter_mut() {
+                        *v = 2.0 * d.uniform() - 1.0;
+                    }
+                    a
+                }
+                Actions::Zero => [0.0; ACTION_DIM],
+                Actions::File(rows) => rows
+                    .iter()
+                    .rev()
+                    .find(|(s, env, _)| *s <= step && env.is_none_or(|x| x == e))
+                    .map(|r| r.2)
+                    .unwrap_or([0.0; ACTION_DIM]),
+            };
+            apply_action(&scene, &a, dt, &mut targets, envs, e);
+        }
+        engine.set_targets(&targets)?;
+        engine.step()?;
+        let q = engine.read_words(q_word, MAX_DOFS)?;
+        let qd = engine.read_words(qd_word, MAX_DOFS)?;
+        let w = engine.read_words(w_word, 3)?;
+        for e in 0..envs {
+            let mut row = format!("{step},{e}");
+            for &d in &robot {
+                row += &format!(",{}", q[d * envs + e]);
+            }
+            for &d in &robot {
+                row += &format!(",{}", qd[d * envs + e]);
+            }
+            row += &format!(",{}", q[scene.drawer_dof * envs + e]);
+            for k in 0..3 {
+                row += &format!(",{}", w[k * envs + e]);
+            }
+            writeln!(out, "{row}")?;
+        }
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    out.flush()?;
+    drop(out);
+    std::fs::rename(&tmp, &args.out).map_err(|e| anyhow::anyhow!("--out {}: {e}", args.out.display()))?;
+    let resets: u32 = engine.guard_resets()?.iter().sum();
+    eprintln!("wrote {} ({} steps x {} envs); guard resets: {resets}", args.out.display(), args.steps, envs);
+    Ok(())
+}
+
+/// The released code's action convention: arm targets move by `dt * a * 0.5` rad, clamped to the joint
+/// limits; the gripper target is absolute, -1 closed and +1 open.
+pub fn apply_action(
+    scene: &crate::physics::Scene<f32>,
+    a: &[f32; ACTION_DIM],
+    dt: f32,
+    targets: &mut [f32],
+    envs: usize,
+    e: usize,
+) {
+    for (i, &d) in scene.arm_dofs.iter().enumerate() {
+        let dof = &scene.tree.dofs[d];
+        let t = &mut targets[d * envs + e];
+        *t = (*t + dt * 0.5 * a[i].clamp(-1.0, 1.0)).clamp(dof.lower, dof.upper);
+    }
+    let g = &scene.tree.dofs[scene.gripper_dof];
+    targets[scene.gripper_dof * envs + e] = g.lower + 0.5 * (a[7].clamp(-1.0, 1.0) + 1.0) * (g.upper - g.lower);
+}

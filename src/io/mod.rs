@@ -1,0 +1,8 @@
+//! Files a run writes. For now: its figures, as PNG ([`plot`]), drawn with a built-in bitmap font
+//! ([`font`]) so that no plotting or font stack is needed.
+
+pub mod files;
+pub mod font;
+pub mod plot;
+
+pub use files::write_atomic;
