@@ -1,5 +1,5 @@
-//! Files a run writes. For now: its figures, as PNG ([`plot`]), drawn with a built-in bitmap font
-//! ([`font`]) so that no plotting or font stack is needed.
+//! Files a run writes to its folder: data files, written atomically ([`files`]), and figures as PNG
+//! ([`plot`]), drawn with a built-in bitmap font ([`font`]) so that no plotting or font stack is needed.
 
 pub mod files;
 pub mod font;

@@ -321,11 +321,11 @@ pub fn nice_ticks(lo: f64, hi: f64, max_ticks: usize) -> Vec<f64> {
     if !span.is_finite() {
         return vec![lo, hi]; // the range overflows f64; no step can cover it
     }
-    // Start one decade at or below the step that would give exactly max_ticks, then widen.
-    let mut exp = (span / (max_ticks - 1) as f64).log10().floor() as i32;
+    // Start at the power of ten at or below the step that would give exactly max_ticks, then widen.
+    let first_exp = (span / (max_ticks - 1) as f64).log10().floor() as i32;
     // Once the step reaches the span at most 3 ticks are needed, so this ends within two decades;
     // the bound only guards against surprises at the extremes of f64.
-    for _ in 0..64 {
+    for exp in first_exp..first_exp.saturating_add(64) {
         for m in [1.0, 2.0, 5.0] {
             let step = m * pow10(exp);
             if !(step > 0.0 && step.is_finite()) {
@@ -338,7 +338,6 @@ pub fn nice_ticks(lo: f64, hi: f64, max_ticks: usize) -> Vec<f64> {
                 return (0..n).map(|i| tick_value(k0 + i as f64, m, exp)).collect();
             }
         }
-        exp += 1;
     }
     vec![lo, hi]
 }
@@ -368,6 +367,9 @@ fn decade_label(v: f64, scientific: bool) -> String {
     }
 }
 
+/// A range of values, `(min, max)`.
+type Span = (f64, f64);
+
 /// One fitted axis: its range in axis space (after [`Scale::forward`]) and its ticks in data units.
 #[derive(Clone, Debug)]
 struct Axis {
@@ -381,7 +383,7 @@ impl Axis {
     /// Fits an axis to the data range `data` (finite, placeable values; `None` if there are none), or to
     /// `fixed` when that is given and usable. Linear axes round out to nice ticks; log axes to whole
     /// decades (every `k`-th decade labelled when there are too many).
-    fn fit(scale: Scale, data: Option<(f64, f64)>, fixed: Option<(f64, f64)>, max_ticks: usize) -> Axis {
+    fn fit(scale: Scale, data: Option<Span>, fixed: Option<Span>, max_ticks: usize) -> Axis {
         let max_ticks = max_ticks.max(3);
         let fixed = fixed.map(|(a, b)| (a.min(b), a.max(b))).filter(|&(a, b)| a.is_finite() && b.is_finite() && a < b);
         match scale {
@@ -557,8 +559,8 @@ impl LinePlot {
     }
 
     /// Data ranges (min, max) over all drawable points, per axis; `None` when there are none.
-    fn data_ranges(&self) -> (Option<(f64, f64)>, Option<(f64, f64)>) {
-        let widen = |r: Option<(f64, f64)>, v: f64| Some(r.map_or((v, v), |(lo, hi)| (lo.min(v), hi.max(v))));
+    fn data_ranges(&self) -> (Option<Span>, Option<Span>) {
+        let widen = |r: Option<Span>, v: f64| Some(r.map_or((v, v), |(lo, hi)| (lo.min(v), hi.max(v))));
         let (mut xr, mut yr) = (None, None);
         for &p in self.series.iter().flat_map(|s| &s.points) {
             if self.placeable(p) {
