@@ -13,15 +13,16 @@ fn add_drives(h: f32) {
         let d = ROBOT_DOFS[k];
         let kp = param(P_KP + d);
         let kd = param(P_KD + d);
-        let tau = kp * (delayed[d] - (q[d] + param(P_Q_OFFSET + d))) - kd * qd[d] + comp[d];
+        // The effort limit bounds the position loop; the gravity compensation comes on top.
+        let drive = kp * (delayed[d] - (q[d] + param(P_Q_OFFSET + d))) - kd * qd[d];
         let effort = DOF_EFFORT[d];
-        if (abs(tau) <= effort) {
+        if (abs(drive) <= effort) {
             drive_linear[d] = true;
             sys_a[d * STRIDE + d] += h * kd + h * h * kp;
-            rhs[d] += h * tau - h * h * kp * qd[d];
-            drive_tau[d] = tau;
+            rhs[d] += h * (drive + comp[d]) - h * h * kp * qd[d];
+            drive_tau[d] = drive + comp[d];
         } else {
-            let sat = min(max(tau, -effort), effort);
+            let sat = min(max(drive, -effort), effort) + comp[d];
             rhs[d] += h * sat;
             drive_tau[d] = sat;
         }

@@ -14,6 +14,7 @@ pub const DEFAULT_NAME: &str = "configs/cabinet.toml (embedded)";
 pub struct Config {
     pub scene: SceneSpec,
     pub physics: SolverConfig,
+    pub task: crate::task::TaskConfig,
 }
 
 impl Config {

@@ -15,3 +15,4 @@ pub mod config;
 pub mod io;
 pub mod model;
 pub mod physics;
+pub mod task;

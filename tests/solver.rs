@@ -211,13 +211,12 @@ fn joint_limits_hold_under_full_effort() {
             let mut s = State::at_rest(&w.scene.reset_configuration());
             s.q_target[d] = target;
             let mut worst = f32::MIN;
-            let mut saturated = false;
             for _ in 0..w.seconds(3.0) {
                 w.steps(&w.params, &mut s, 1);
                 worst = worst.max(if target > limit { s.q[d] - limit } else { limit - s.q[d] });
-                saturated |= s.tau_actuator[d].abs() >= dof.effort * 0.999;
+                // The premise: the position loop demands more than the effort limit all along.
+                assert!(w.params.kp[d] * (target - s.q[d]).abs() > dof.effort, "{}: the drive is not saturated", dof.name);
             }
-            assert!(saturated, "{}: the drive never reached its effort limit", dof.name);
             assert!(worst < 1e-3, "{} passed its limit {limit} by {worst} rad", dof.name);
             assert!(worst > -1e-3, "{} never reached its limit {limit} (stopped {} rad short)", dof.name, -worst);
         }

@@ -12,7 +12,7 @@ use layout::Soa;
 use std::sync::Arc;
 
 /// N environments of one scene, stepped together.
-pub trait Engine {
+pub trait Engine: Send + Sync {
     /// Which engine and device, for reports.
     fn describe(&self) -> String;
     fn envs(&self) -> usize;

@@ -62,6 +62,14 @@ impl Draws {
         Draws { key: [seed as u32, (seed >> 32) as u32], counter: [0, episode, env, stream as u32], block: [0; 4], used: 4 }
     }
 
+    /// The same numbers from block `block` on (four per block): a stream that needs a fresh, disjoint
+    /// range every control step starts at `step * blocks_per_step`.
+    pub fn starting_at(mut self, block: u32) -> Draws {
+        self.counter[0] = block;
+        self.used = 4;
+        self
+    }
+
     pub fn next_u32(&mut self) -> u32 {
         if self.used == 4 {
             self.block = philox4x32_10(self.counter, self.key);

@@ -4,6 +4,7 @@ pub mod bench;
 pub mod common;
 pub mod demo;
 pub mod dynamics;
+pub mod eval;
 pub mod rollout;
 
 use clap::{Parser, Subcommand};
@@ -28,6 +29,8 @@ pub enum Command {
     Demo(demo::Args),
     /// Step N environments under given actions and write joint states, drawer and wrench as CSV.
     Rollout(rollout::Args),
+    /// Success rate, opening and return of a policy under randomisation.
+    Eval(eval::Args),
     /// Environment steps per second of the batched solver, gripper on the handle, random actions.
     Bench(bench::Args),
 }
@@ -37,6 +40,7 @@ pub fn main() -> ExitCode {
     let result = match cli.command {
         Some(Command::Dynamics(a)) => dynamics::run(a),
         Some(Command::Bench(a)) => bench::run(a),
+        Some(Command::Eval(a)) => eval::run(a),
         Some(Command::Rollout(a)) => rollout::run(a),
         Some(Command::Demo(a)) => demo::run(a),
         // The main job on its embedded default configuration.

@@ -1,4 +1,5 @@
-//! Baxter's position mode as PD torques with effort limits, the robot's own gravity compensation,
+//! Baxter's position mode as PD torques with effort limits, the robot's own gravity compensation (not
+//! bounded by the effort limit),
 //! passive joint damping, and the joint-space constraints (position limits, Coulomb friction).
 //!
 //! Stiff gains at a coarse physics step are kept stable by treating the PD and damping terms implicitly:
@@ -35,15 +36,17 @@ pub fn add_drives<T: Real>(
     let mut terms = DriveTerms { linear: [false; MAX_DOFS], tau: [T::ZERO; MAX_DOFS] };
     for &d in &scene.robot_dofs {
         let (kp, kd) = (p.kp[d], p.kd[d]);
-        let tau = kp * (target[d] - (q[d] + p.q_offset[d])) - kd * qd[d] + gravity_comp[d];
+        // The effort limit bounds the position loop; the gravity compensation comes on top (Baxter
+        // carries its own weight with a spring on s1 and a feed-forward that the limit does not cut).
+        let drive = kp * (target[d] - (q[d] + p.q_offset[d])) - kd * qd[d];
         let effort = scene.tree.dofs[d].effort;
-        if tau.abs() <= effort {
+        if drive.abs() <= effort {
             terms.linear[d] = true;
             a[d * STRIDE + d] += h * kd + h * h * kp;
-            rhs[d] += h * tau - h * h * kp * qd[d];
-            terms.tau[d] = tau;
+            rhs[d] += h * (drive + gravity_comp[d]) - h * h * kp * qd[d];
+            terms.tau[d] = drive + gravity_comp[d];
         } else {
-            let sat = tau.clamp(-effort, effort);
+            let sat = drive.clamp(-effort, effort) + gravity_comp[d];
             rhs[d] += h * sat;
             terms.tau[d] = sat;
         }

@@ -1,0 +1,313 @@
+//! The open-cabinet task as a batched environment over any [`Engine`]: reset, step(actions) ->
+//! observations, rewards, dones and per-environment info, with automatic resets (a finished
+//! environment starts its next episode, with fresh randomisation, in the same step).
+//!
+//! The observations, rewards and resets are computed on the host from the state the engine returns; on
+//! the GPU backend that is one read-back per step (moving them into the shaders is still to do).
+
+use super::abstract_state::{abstract_state, AbstractState};
+use super::config::{NonFinite, Preset, TaskConfig};
+use super::demo::demo_action;
+use super::observation::{features, observe, Features, TaskFrames, OBS_DIM};
+use super::randomization::{action_noise, observation_noise, randomize};
+use super::reward::reward;
+use crate::backend::layout::Soa;
+use crate::backend::{create, AdapterKind, BackendKind, Engine, EngineSpec};
+use crate::config::Config;
+use crate::physics::math::{Transform, Vec3};
+use crate::physics::step::base_transform;
+use crate::physics::tree::MAX_DOFS;
+use crate::physics::{Params, Scene, State};
+use rayon::prelude::*;
+use std::sync::Arc;
+
+#[derive(Clone, Copy, Debug, serde::Serialize)]
+pub struct Info {
+    pub opening: f32,
+    pub abstract_state: AbstractState,
+    /// Contact force on the gripper and Baxter's estimate of it, robot base frame (N).
+    pub wrench: [f32; 3],
+    pub estimated_wrench: [f32; 3],
+    /// Set on the step that ends an episode.
+    pub episode_end: Option<EpisodeStats>,
+}
+
+#[derive(Clone, Copy, Debug, serde::Serialize)]
+pub struct EpisodeStats {
+    pub env: usize,
+    pub episode: u32,
+    pub episode_return: f32,
+    pub opening: f32,
+    pub success: bool,
+    /// The episode ended early because the solver failed (the guard reset the environment).
+    pub solver_failure: bool,
+}
+
+pub struct StepOutput {
+    pub obs: Vec<[f32; OBS_DIM]>,
+    pub reward: Vec<f32>,
+    pub done: Vec<bool>,
+    pub info: Vec<Info>,
+}
+
+pub struct CabinetEnv {
+    pub scene: Arc<Scene<f32>>,
+    pub task: TaskConfig,
+    pub frames: TaskFrames,
+    pub engine: Box<dyn Engine>,
+    nominal: Params<f32>,
+    pub params: Soa<Params<f32>>,
+    reset_state: State<f32>,
+    seed: u64,
+    dt: f32,
+    envs: usize,
+    pub episode: Vec<u32>,
+    pub step_in_episode: Vec<u32>,
+    /// Position targets `[dof][env]`, integrated from the actions.
+    targets: Vec<f32>,
+    gripped: Vec<bool>,
+    returns: Vec<f32>,
+    handle_start: Vec<Vec3<f32>>,
+    pub last_features: Vec<Features>,
+    guard_seen: Vec<u32>,
+    /// Non-finite actions replaced by zero (with `non_finite_actions = "zero"`).
+    pub replaced_actions: u64,
+}
+
+impl CabinetEnv {
+    pub fn new(cfg: &Config, backend: BackendKind, adapter: AdapterKind, envs: usize, seed: u64) -> anyhow::Result<CabinetEnv> {
+        let (scene, nominal) = cfg.build()?;
+        let scene = Arc::new(scene);
+        let frames = TaskFrames::new(&scene)?;
+        let reset_state = State::at_rest(&scene.reset_configuration());
+        let spec = EngineSpec {
+            scene: scene.clone(),
+            params: &nominal,
+            reset_state: &reset_state,
+            envs,
+            physics_dt: cfg.physics.physics_dt() as f32,
+            substeps: cfg.physics.substeps,
+        };
+        let engine = create(backend, adapter, spec)?;
+        let first = features(&scene, &frames, &nominal, &reset_state);
+        let mut env = CabinetEnv {
+            scene,
+            task: cfg.task.clone(),
+            frames,
+            engine,
+            nominal,
+            params: Soa::new(envs, &nominal),
+            reset_state,
+            seed,
+            dt: cfg.physics.control_dt as f32,
+            envs,
+            episode: vec![0; envs],
+            step_in_episode: vec![0; envs],
+            targets: vec![0.0; MAX_DOFS * envs],
+            gripped: vec![false; envs],
+            returns: vec![0.0; envs],
+            handle_start: vec![first.handle_point; envs],
+            last_features: vec![first; envs],
+            guard_seen: vec![0; envs],
+            replaced_actions: 0,
+        };
+        env.reset_all()?;
+        Ok(env)
+    }
+
+    pub fn envs(&self) -> usize {
+        self.envs
+    }
+
+    pub fn action_dim(&self) -> usize {
+        match self.task.preset {
+            Preset::Released => 8,
+            Preset::Paper => 6,
+        }
+    }
+
+    pub fn describe(&self) -> String {
+        self.engine.describe()
+    }
+
+    fn begin_episode(&mut self, e: usize) {
+        let p = randomize(&self.scene, &self.nominal, &self.task.randomization, self.seed, e as u32, self.episode[e]);
+        self.params.set(e, &p);
+        for d in 0..MAX_DOFS {
+            self.targets[d * self.envs + e] = self.reset_state.q_target[d];
+        }
+        self.step_in_episode[e] = 0;
+        self.returns[e] = 0.0;
+        self.gripped[e] = false;
+        let f = features(&self.scene, &self.frames, &p, &self.reset_state);
+        self.handle_start[e] = f.handle_point;
+        self.last_features[e] = f;
+    }
+
+    fn observation(&self, e: usize, s: &State<f32>, f: &Features) -> [f32; OBS_DIM] {
+        let mut o = observe(self.task.preset, &self.scene, &self.frames, s, f);
+        observation_noise(self.task.observation_noise, self.seed, e as u32, self.episode[e], self.step_in_episode[e], &mut o);
+        o
+    }
+
+    /// Starts every environment's first episode; returns the observations.
+    pub fn reset_all(&mut self) -> anyhow::Result<Vec<[f32; OBS_DIM]>> {
+        for e in 0..self.envs {
+            self.episode[e] = 0;
+            self.begin_episode(e);
+        }
+        self.engine.set_params(&self.params)?;
+        self.engine.reset(&vec![true; self.envs])?;
+        self.engine.set_targets(&self.targets)?;
+        let s = self.reset_state;
+        Ok((0..self.envs).map(|e| self.observation(e, &s, &self.last_features[e])).collect())
+    }
+
+    /// One control step of every environment with `actions` (`envs x action_dim`, row per environment).
+    pub fn step(&mut self, actions: &[f32]) -> anyhow::Result<StepOutput> {
+        let (n, k) = (self.envs, self.action_dim());
+        anyhow::ensure!(
+            actions.len() == n * k,
+            "actions: {} values, expected {n} environments x {k} action components",
+            actions.len()
+        );
+        let mut acts = actions.to_vec();
+        for (i, a) in acts.iter_mut().enumerate() {
+            if !a.is_finite() {
+                match self.task.non_finite_actions {
+                    NonFinite::Error => anyhow::bail!(
+                        "actions: environment {} component {} is {a}; actions must be finite (or set task.non_finite_actions = \"zero\")",
+                        i / k,
+                        i % k
+                    ),
+                    NonFinite::Zero => {
+                        *a = 0.0;
+                        self.replaced_actions += 1;
+                    }
+                }
+            }
+        }
+        let mut noise = vec![0.0f32; k];
+        for e in 0..n {
+            action_noise(&self.task.randomization, self.seed, e as u32, self.episode[e], self.step_in_episode[e], &mut noise);
+            let a: Vec<f32> = (0..k).map(|j| acts[e * k + j] + noise[j]).collect();
+            self.apply(e, &a);
+        }
+        self.engine.set_targets(&self.targets)?;
+        self.engine.step()?;
+        let state = self.engine.read_state()?;
+        let guard = self.engine.guard_resets()?;
+
+        let results: Vec<_> = (0..n)
+            .into_par_iter()
+            .map(|e| {
+                let s = state.get(e);
+                let p = self.params.get(e);
+                let f = features(&self.scene, &self.frames, &p, &s);
+                let r = reward(&self.task.reward, &f, &acts[e * k..(e + 1) * k]).total;
+                let a = abstract_state(&self.task.abstract_state, &self.frames, &s, f.opening_rate);
+                (s, f, r, a)
+            })
+            .collect();
+        let mut out = StepOutput {
+            obs: Vec::with_capacity(n),
+            reward: Vec::with_capacity(n),
+            done: vec![false; n],
+            info: Vec::with_capacity(n),
+        };
+        let mut mask = vec![false; n];
+        for (e, (s, f, r, a)) in results.into_iter().enumerate() {
+            self.step_in_episode[e] += 1;
+            self.returns[e] += r;
+            let failed = guard[e] != self.guard_seen[e];
+            self.guard_seen[e] = guard[e];
+            let mut info = Info {
+                opening: f.opening,
+                abstract_state: a,
+                wrench: [s.contact_wrench[0], s.contact_wrench[1], s.contact_wrench[2]],
+                estimated_wrench: [s.estimated_wrench[0], s.estimated_wrench[1], s.estimated_wrench[2]],
+                episode_end: None,
+            };
+            self.last_features[e] = f;
+            let mut obs = self.observation(e, &s, &f);
+            if failed || self.step_in_episode[e] as usize >= self.task.episode_steps {
+                info.episode_end = Some(EpisodeStats {
+                    env: e,
+                    episode: self.episode[e],
+                    episode_return: self.returns[e],
+                    opening: f.opening,
+                    success: !failed && f.opening as f64 >= self.task.success_opening,
+                    solver_failure: failed,
+                });
+                out.done[e] = true;
+                mask[e] = true;
+                self.episode[e] += 1;
+                self.begin_episode(e);
+                let rs = self.reset_state;
+                obs = self.observation(e, &rs, &self.last_features[e]);
+            }
+            out.obs.push(obs);
+            out.reward.push(r);
+            out.info.push(info);
+        }
+        if mask.iter().any(|m| *m) {
+            self.engine.set_params(&self.params)?;
+            self.engine.reset(&mask)?;
+            self.engine.set_targets(&self.targets)?;
+        }
+        Ok(out)
+    }
+
+    /// Integrates one environment's action onto its position targets (the released code's mapping).
+    fn apply(&mut self, e: usize, a: &[f32]) {
+        let (n, scale) = (self.envs, self.dt * self.task.action_speed as f32);
+        let dofs: Vec<usize> = match self.task.preset {
+            Preset::Released => self.scene.arm_dofs.clone(),
+            Preset::Paper => self.frames.paper_dofs.clone(),
+        };
+        for (i, &d) in dofs.iter().enumerate() {
+            let dof = &self.scene.tree.dofs[d];
+            let t = &mut self.targets[d * n + e];
+            *t = (*t + scale * a[i].clamp(-1.0, 1.0)).clamp(dof.lower, dof.upper);
+        }
+        let g = &self.scene.tree.dofs[self.scene.gripper_dof];
+        let open_fraction = match self.task.preset {
+            Preset::Released => 0.5 * (a[7].clamp(-1.0, 1.0) + 1.0),
+            Preset::Paper => {
+                let f = &self.last_features[e];
+                if (f.grasp_point - f.handle_point).length() < self.task.auto_grip_distance as f32 {
+                    self.gripped[e] = true;
+                }
+                if self.gripped[e] {
+                    0.0
+                } else {
+                    1.0
+                }
+            }
+        };
+        self.targets[self.scene.gripper_dof * n + e] = g.lower + open_fraction * (g.upper - g.lower);
+    }
+
+    /// The scripted demonstration's actions for every environment at their current step.
+    pub fn demo_actions(&self) -> Vec<f32> {
+        let k = self.action_dim();
+        let mut out = vec![0.0f32; self.envs * k];
+        out.par_chunks_mut(k).enumerate().for_each(|(e, a)| {
+            let p = self.params.get(e);
+            let roots: [Transform<f32>; 2] = [base_transform(&p.robot_base), base_transform(&p.cabinet_base)];
+            let q_target: Vec<f32> = (0..MAX_DOFS).map(|d| self.targets[d * self.envs + e]).collect();
+            demo_action(
+                &self.scene,
+                &self.task,
+                &roots,
+                &q_target,
+                &self.last_features[e],
+                self.handle_start[e],
+                self.step_in_episode[e] as usize,
+                self.dt,
+                a,
+            );
+        });
+        out
+    }
+}
