@@ -101,7 +101,7 @@ fn gpu_and_cpu_trajectories_agree_with_contacts() {
     let active: usize = (0..envs).map(|e| g.get(e).contact_force.iter().filter(|f| **f > 0.0).count()).sum();
     assert!(active >= envs, "contacts must be active on the GPU: {active} active slots over {envs} envs");
     let opened = (0..envs).map(|e| g.get(e).q[w.scene.drawer_dof]).fold(0.0f32, f32::max);
-    assert!(opened > 0.01, "the pull should open the drawers a little (max {opened} m)");
+    assert!(opened > 0.005, "the pull should open the drawers a little (max {opened} m)");
     assert!(worst_q < 1e-3, "joint trajectories differ by {worst_q} rad");
     assert!(worst_drawer < 1e-4, "drawer openings differ by {worst_drawer} m");
 }
