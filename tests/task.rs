@@ -1,0 +1,177 @@
+//! The open-cabinet task: configuration errors, randomisation statistics, observations, reward terms,
+//! abstract states along the demonstration, the demonstration's success rate under randomisation, bad
+//! actions, and the task on the GPU engine against the CPU engine.
+
+use simtwin::backend::{AdapterKind, BackendKind};
+use simtwin::config::Config;
+use simtwin::task::abstract_state::AbstractState;
+use simtwin::task::config::{NonFinite, Preset};
+use simtwin::task::randomization::randomize;
+use simtwin::task::CabinetEnv;
+
+fn cfg() -> Config {
+    Config::default_embedded()
+}
+
+#[test]
+fn unknown_config_keys_name_the_key_and_the_file() {
+    let text = simtwin::config::DEFAULT_TOML.replace("success_opening = 0.3", "sucess_opening = 0.3");
+    let err = Config::parse(&text, "my.toml").unwrap_err().to_string();
+    assert!(err.contains("my.toml") && err.contains("sucess_opening"), "{err}");
+    let text = simtwin::config::DEFAULT_TOML.replace("preset = \"released\"", "preset = \"relased\"");
+    let err = Config::parse(&text, "my.toml").unwrap_err().to_string();
+    assert!(err.contains("my.toml") && err.contains("relased"), "{err}");
+}
+
+#[test]
+fn randomisation_has_the_configured_means_and_spreads() {
+    let c = cfg();
+    let (scene, nominal) = c.build().unwrap();
+    let r = &c.task.randomization;
+    let n = 4000;
+    let draws: Vec<_> = (0..n).map(|e| randomize(&scene, &nominal, r, 11, e, 3)).collect();
+    let stats = |f: &dyn Fn(&simtwin::physics::Params<f32>) -> f32| {
+        let v: Vec<f64> = draws.iter().map(|p| f(p) as f64).collect();
+        let m = v.iter().sum::<f64>() / n as f64;
+        let s = (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt();
+        (m, s)
+    };
+    let d = scene.drawer_dof;
+    let drawer_body = scene.tree.dofs[d].body;
+    let shoulder = scene.tree.dofs[scene.arm_dofs[0]].body;
+    let checks: Vec<(&str, (f64, f64), f64, f64)> = vec![
+        ("cabinet x", stats(&|p| p.cabinet_base[0] - nominal.cabinet_base[0]), 0.0, 0.05),
+        ("cabinet y", stats(&|p| p.cabinet_base[1] - nominal.cabinet_base[1]), 0.0, 0.05),
+        ("cabinet z", stats(&|p| p.cabinet_base[2] - nominal.cabinet_base[2]), 0.0, 0.0),
+        ("shoulder inertia", stats(&|p| p.inertia_scale[shoulder]), 1.0, 0.15),
+        ("baxter damping", stats(&|p| p.damping[0] / nominal.damping[0]), 1.0, 0.15),
+        ("drawer damping", stats(&|p| p.damping[d] / nominal.damping[d]), 1.0, 0.15),
+        ("contact friction", stats(&|p| p.contact.friction / nominal.contact.friction), 1.0, 0.15),
+        ("drawer mass", stats(&|p| p.mass_scale[drawer_body]), 1.0, 0.15),
+    ];
+    for (name, (m, s), mean, std) in checks {
+        // Standard errors at n = 4000: 0.016 std for the mean, about 0.011 std for the spread.
+        assert!((m - mean).abs() < 0.05 * std.max(0.01) + 4.0 * std / (n as f64).sqrt(), "{name}: mean {m}, expected {mean}");
+        assert!((s - std).abs() < 0.05 * std + 1e-6, "{name}: spread {s}, expected {std}");
+    }
+    // The cabinet's own body is not the drawer: its mass scale stays 1; one switch turns all off.
+    let mut off = r.clone();
+    off.enabled = false;
+    let p = randomize(&scene, &nominal, &off, 11, 0, 3);
+    assert_eq!(p.cabinet_base, nominal.cabinet_base);
+    assert_eq!(p.damping, nominal.damping);
+    // Same key, same draw; another episode, another draw.
+    assert_eq!(randomize(&scene, &nominal, r, 11, 5, 3).cabinet_base, draws[5].cabinet_base);
+    assert_ne!(randomize(&scene, &nominal, r, 11, 5, 4).cabinet_base, draws[5].cabinet_base);
+}
+
+#[test]
+fn observations_have_the_documented_layout() {
+    for preset in [Preset::Released, Preset::Paper] {
+        let mut c = cfg();
+        c.task.preset = preset;
+        c.task.observation_noise = 0.0;
+        c.task.randomization.enabled = false;
+        let mut env = CabinetEnv::new(&c, BackendKind::Cpu, AdapterKind::Hardware, 2, 0).unwrap();
+        let obs = env.reset_all().unwrap();
+        let f = env.last_features[0];
+        match preset {
+            Preset::Released => {
+                assert_eq!(env.action_dim(), 8);
+                assert!(obs[0][..9].iter().all(|v| (-1.0..=1.0).contains(v)), "scaled joints {:?}", &obs[0][..9]);
+                // The gripper starts open: the left finger at the top of its range, the mirrored right
+                // finger (range -0.0208..0) at the bottom of its own.
+                assert!((obs[0][7] - 1.0).abs() < 1e-5 && (obs[0][8] + 1.0).abs() < 1e-5, "{:?}", &obs[0][7..9]);
+                let d = f.base.rot.tmul_vec(f.handle_point - f.grasp_point);
+                assert!((obs[0][9] - d.x).abs() < 1e-6 && (obs[0][11] - d.z).abs() < 1e-6);
+            }
+            Preset::Paper => {
+                assert_eq!(env.action_dim(), 6);
+                let h = f.base.inv_point(f.handle_point);
+                assert!((obs[0][6] - h.x).abs() < 1e-6 && (obs[0][8] - h.z).abs() < 1e-6);
+                // The robot faces the cabinet: the handle is in front of the base (+x) and about 1.05 m away.
+                assert!(h.x > 0.9 && h.x < 1.2, "handle at {h:?} in the base frame");
+            }
+        }
+        assert_eq!(obs[0][15], 0.0, "the drawer starts closed");
+    }
+}
+
+/// Runs one demonstration episode on one environment, returning the abstract states and final opening.
+fn demo_episode(c: &Config, backend: BackendKind, adapter: AdapterKind) -> (Vec<AbstractState>, Vec<Vec<f32>>, Vec<f32>, f32) {
+    let mut env = CabinetEnv::new(c, backend, adapter, 2, 7).unwrap();
+    let (mut states, mut obs, mut rewards) = (Vec::new(), Vec::new(), Vec::new());
+    for _ in 0..c.task.episode_steps - 1 {
+        let a = env.demo_actions();
+        let out = env.step(&a).unwrap();
+        states.push(out.info[0].abstract_state);
+        obs.push(out.obs[0].to_vec());
+        rewards.push(out.reward[0]);
+    }
+    let opening = env.last_features[0].opening;
+    (states, obs, rewards, opening)
+}
+
+#[test]
+fn the_demonstration_passes_through_the_abstract_states_in_order() {
+    let (states, _, rewards, opening) = demo_episode(&cfg(), BackendKind::Cpu, AdapterKind::Hardware);
+    let first = |s| states.iter().position(|x| *x == s);
+    let (g, p) = (first(AbstractState::Grasping).expect("never grasped"), first(AbstractState::PullingBack).expect("never pulled"));
+    assert!(states[0] == AbstractState::NotGrasping && g < p, "states: grasp at {g}, pull at {p}");
+    assert!(opening > 0.3, "opened {opening} m");
+    // The reward rises as the drawer opens (the opening term and the bonus ladder).
+    assert!(rewards[p + 100] > rewards[g] + 2.0, "reward at grasp {} vs pulling {}", rewards[g], rewards[p + 100]);
+}
+
+#[test]
+fn the_demonstration_opens_the_drawer_in_95_percent_of_randomised_episodes() {
+    let c = cfg();
+    assert!(c.task.randomization.enabled);
+    let episodes = 400;
+    let mut env = CabinetEnv::new(&c, BackendKind::Cpu, AdapterKind::Hardware, 200, 3).unwrap();
+    let stats = simtwin::cli::eval::evaluate_demo(&mut env, episodes).unwrap();
+    let e = simtwin::cli::eval::summarize("demo", env.describe(), &stats);
+    eprintln!("demonstration: {:.1}% of {} randomised episodes, mean opening {:.3} m", 100.0 * e.success_rate, e.episodes, e.mean_opening);
+    assert_eq!(e.episodes, episodes);
+    assert_eq!(e.solver_failures, 0);
+    // With 400 episodes a true rate of 95% would show below 97% with probability ~0.97: pass at 96.5%
+    // so that the claim "95% or more" is honest.
+    assert!(e.success_rate >= 0.965, "the demonstration opened {:.1}% of drawers", 100.0 * e.success_rate);
+}
+
+#[test]
+fn bad_actions_are_named_or_counted() {
+    let mut c = cfg();
+    let mut env = CabinetEnv::new(&c, BackendKind::Cpu, AdapterKind::Hardware, 3, 0).unwrap();
+    let mut a = vec![0.0f32; 3 * 8];
+    a[2 * 8 + 5] = f32::NAN;
+    let err = env.step(&a).err().expect("a NaN action must be an error").to_string();
+    assert!(err.contains("environment 2") && err.contains("component 5"), "{err}");
+    let err = env.step(&[0.0; 7]).err().expect("a wrong shape must be an error").to_string();
+    assert!(err.contains("3 environments x 8"), "{err}");
+    c.task.non_finite_actions = NonFinite::Zero;
+    let mut env = CabinetEnv::new(&c, BackendKind::Cpu, AdapterKind::Hardware, 3, 0).unwrap();
+    env.step(&a).unwrap();
+    assert_eq!(env.replaced_actions, 1);
+}
+
+#[test]
+fn the_task_on_the_gpu_engine_matches_the_cpu_engine() {
+    if simtwin::backend::gpu::GpuContext::new(simtwin::backend::gpu::AdapterChoice::Software).is_err() {
+        assert!(std::env::var_os("CI").is_none(), "CI must provide a software Vulkan adapter");
+        eprintln!("SKIPPED: no software adapter");
+        return;
+    }
+    let mut c = cfg();
+    c.task.episode_steps = 260;
+    let (sc, oc, rc, _) = demo_episode(&c, BackendKind::Cpu, AdapterKind::Hardware);
+    let (sg, og, rg, _) = demo_episode(&c, BackendKind::Gpu, AdapterKind::Software);
+    let mismatched = sc.iter().zip(&sg).filter(|(a, b)| a != b).count();
+    let worst_obs = oc.iter().zip(&og).flat_map(|(a, b)| a.iter().zip(b).map(|(x, y)| (x - y).abs())).fold(0.0f32, f32::max);
+    let worst_reward = rc.iter().zip(&rg).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+    eprintln!("task parity: {mismatched} abstract-state mismatches, worst observation {worst_obs:.2e}, worst reward {worst_reward:.2e}");
+    // A contact can switch one step earlier on one backend; allow one such step per switch.
+    assert!(mismatched <= 3, "{mismatched} steps with different abstract states");
+    assert!(worst_obs < 2e-3, "observations differ by {worst_obs}");
+    assert!(worst_reward < 0.05, "rewards differ by {worst_reward}");
+}
