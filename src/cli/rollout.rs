@@ -31,6 +31,9 @@ pub struct Args {
     /// gripper (-1 closed, +1 open), as in the paper's released code.
     #[arg(long, default_value = "random")]
     pub actions: String,
+    /// `demo`: the task's scripted demonstration under full randomisation (replaces --actions and --start).
+    #[arg(long)]
+    pub policy: Option<String>,
     /// Start from the paper's reset pose or with the gripper closed on the handle.
     #[arg(long, value_enum, default_value = "reset")]
     pub start: Start,
@@ -86,79 +89,111 @@ fn read_actions(path: &Path) -> anyhow::Result<Vec<(usize, Option<usize>, [f32; 
     Ok(out)
 }
 
+/// Per step: joint positions, velocities (`[dof][env]`, MAX_DOFS rows) and contact force (3 rows).
+struct Trace {
+    envs: usize,
+    opening: Vec<Vec<f32>>,
+    force: Vec<Vec<f32>>,
+}
+
 pub fn run(args: Args) -> anyhow::Result<()> {
     anyhow::ensure!(args.envs > 0 && args.steps > 0, "--envs and --steps must be at least 1");
     let cfg = Config::load(args.config.as_deref())?;
     let (scene, params) = cfg.build()?;
     let scene = Arc::new(scene);
-    let actions = match args.actions.as_str() {
-        "random" => Actions::Random(args.seed),
-        "zero" => Actions::Zero,
-        file => Actions::File(read_actions(Path::new(file))?),
-    };
-    let start = match args.start {
-        Start::Reset => State::at_rest(&scene.reset_configuration()),
-        Start::Grasp => grasped_state(&scene, &params, &cfg.physics),
-    };
     let envs = args.envs;
-    let spec = EngineSpec {
-        scene: scene.clone(),
-        params: &params,
-        reset_state: &start,
-        envs,
-        physics_dt: cfg.physics.physics_dt() as f32,
-        substeps: cfg.physics.substeps,
-    };
-    let mut engine = create(args.backend, args.adapter, spec)?;
-    eprintln!("rollout on {}", engine.describe());
-
     let robot: Vec<usize> = scene.robot_dofs.clone();
     let names: Vec<&str> = robot.iter().map(|&d| scene.tree.dofs[d].name.as_str()).collect();
     let tmp = args.out.with_extension("csv.tmp");
-    let file = std::fs::File::create(&tmp).map_err(|e| anyhow::anyhow!("--out {}: {e}", tmp.display()))?;
-    let mut out = std::io::BufWriter::new(file);
     let header: Vec<String> = ["step".to_string(), "env".to_string()]
         .into_iter()
         .chain(names.iter().map(|n| format!("q.{n}")))
         .chain(names.iter().map(|n| format!("qd.{n}")))
         .chain(["drawer", "fx", "fy", "fz"].iter().map(|s| s.to_string()))
         .collect();
-    writeln!(out, "{}", header.join(","))?;
 
-    let dt = cfg.physics.control_dt as f32;
-    let mut targets = vec![0.0f32; MAX_DOFS * envs];
-    for d in 0..MAX_DOFS {
-        for e in 0..envs {
-            targets[d * envs + e] = start.q_target[d];
-        }
+    // Either the task's demonstration or open-loop actions on a bare engine; both yield the words.
+    enum Source {
+        Demo(Box<crate::task::CabinetEnv>),
+        Open(Box<dyn crate::backend::Engine>, Actions, Vec<f32>),
     }
+    let mut source = match args.policy.as_deref() {
+        Some("demo") => Source::Demo(Box::new(crate::task::CabinetEnv::new(&cfg, args.backend, args.adapter, envs, args.seed)?)),
+        Some(other) => anyhow::bail!("--policy {other}: only `demo` exists until training lands"),
+        None => {
+            let actions = match args.actions.as_str() {
+                "random" => Actions::Random(args.seed),
+                "zero" => Actions::Zero,
+                file => Actions::File(read_actions(Path::new(file))?),
+            };
+            let start = match args.start {
+                Start::Reset => State::at_rest(&scene.reset_configuration()),
+                Start::Grasp => grasped_state(&scene, &params, &cfg.physics),
+            };
+            let spec = EngineSpec {
+                scene: scene.clone(),
+                params: &params,
+                reset_state: &start,
+                envs,
+                physics_dt: cfg.physics.physics_dt() as f32,
+                substeps: cfg.physics.substeps,
+            };
+            let engine = create(args.backend, args.adapter, spec)?;
+            let mut targets = vec![0.0f32; MAX_DOFS * envs];
+            for d in 0..MAX_DOFS {
+                targets[d * envs..(d + 1) * envs].fill(start.q_target[d]);
+            }
+            Source::Open(engine, actions, targets)
+        }
+    };
+    let device = match &source {
+        Source::Demo(env) => env.describe(),
+        Source::Open(engine, _, _) => engine.describe(),
+    };
+    eprintln!("rollout on {device}");
+
+    let file = std::fs::File::create(&tmp).map_err(|e| anyhow::anyhow!("--out {}: {e}", tmp.display()))?;
+    let mut out = std::io::BufWriter::new(file);
+    writeln!(out, "{}", header.join(","))?;
+    let dt = cfg.physics.control_dt as f32;
     let (q_word, qd_word, w_word) =
         (offset_of!(State<f32>, q) / 4, offset_of!(State<f32>, qd) / 4, offset_of!(State<f32>, contact_wrench) / 4);
+    let mut trace = Trace { envs: envs.min(4), opening: vec![Vec::new(); envs.min(4)], force: vec![Vec::new(); envs.min(4)] };
     let bar = ProgressBar::new(args.steps as u64);
     bar.set_style(ProgressStyle::with_template("{bar:40} {pos}/{len} steps {elapsed}").unwrap());
     for step in 0..args.steps {
-        for e in 0..envs {
-            let a = match &actions {
-                Actions::Random(seed) => {
-                    let mut d = Draws::new(*seed, e as u32, step as u32, Stream::Action);
-                    let mut a = [0.0f32; ACTION_DIM];
-                    for v in a.iter_mut() {
-                        *v = 2.0 * d.uniform() - 1.0;
-                    }
-                    a
+        let engine: &mut dyn crate::backend::Engine = match &mut source {
+            Source::Demo(env) => {
+                let a = env.demo_actions();
+                env.step(&a)?;
+                env.engine.as_mut()
+            }
+            Source::Open(engine, actions, targets) => {
+                for e in 0..envs {
+                    let a = match &*actions {
+                        Actions::Random(seed) => {
+                            let mut d = Draws::new(*seed, e as u32, step as u32, Stream::Action);
+                            let mut a = [0.0f32; ACTION_DIM];
+                            for v in a.iter_mut() {
+                                *v = 2.0 * d.uniform() - 1.0;
+                            }
+                            a
+                        }
+                        Actions::Zero => [0.0; ACTION_DIM],
+                        Actions::File(rows) => rows
+                            .iter()
+                            .rev()
+                            .find(|(s, env, _)| *s <= step && env.is_none_or(|x| x == e))
+                            .map(|r| r.2)
+                            .unwrap_or([0.0; ACTION_DIM]),
+                    };
+                    apply_action(&scene, &a, dt, targets, envs, e);
                 }
-                Actions::Zero => [0.0; ACTION_DIM],
-                Actions::File(rows) => rows
-                    .iter()
-                    .rev()
-                    .find(|(s, env, _)| *s <= step && env.is_none_or(|x| x == e))
-                    .map(|r| r.2)
-                    .unwrap_or([0.0; ACTION_DIM]),
-            };
-            apply_action(&scene, &a, dt, &mut targets, envs, e);
-        }
-        engine.set_targets(&targets)?;
-        engine.step()?;
+                engine.set_targets(targets)?;
+                engine.step()?;
+                engine.as_mut()
+            }
+        };
         let q = engine.read_words(q_word, MAX_DOFS)?;
         let qd = engine.read_words(qd_word, MAX_DOFS)?;
         let w = engine.read_words(w_word, 3)?;
@@ -175,6 +210,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 row += &format!(",{}", w[k * envs + e]);
             }
             writeln!(out, "{row}")?;
+            if e < trace.envs {
+                trace.opening[e].push(q[scene.drawer_dof * envs + e]);
+                let f = (0..3).map(|k| w[k * envs + e].powi(2)).sum::<f32>().sqrt();
+                trace.force[e].push(f);
+            }
         }
         bar.inc(1);
     }
@@ -182,9 +222,34 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     out.flush()?;
     drop(out);
     std::fs::rename(&tmp, &args.out).map_err(|e| anyhow::anyhow!("--out {}: {e}", args.out.display()))?;
-    let resets: u32 = engine.guard_resets()?.iter().sum();
-    eprintln!("wrote {} ({} steps x {} envs); guard resets: {resets}", args.out.display(), args.steps, envs);
+    let resets: u32 = match &mut source {
+        Source::Demo(env) => env.engine.guard_resets()?.iter().sum(),
+        Source::Open(engine, _, _) => engine.guard_resets()?.iter().sum(),
+    };
+    let pngs = plot_trace(&trace, dt, &args.out)?;
+    eprintln!("wrote {} ({} steps x {} envs) and {}; guard resets: {resets}", args.out.display(), args.steps, envs, pngs.join(", "));
     Ok(())
+}
+
+/// The drawer opening and the contact force on the gripper over time, for the first environments.
+fn plot_trace(trace: &Trace, dt: f32, out: &Path) -> anyhow::Result<Vec<String>> {
+    use crate::io::plot::{palette, LinePlot, Series};
+    let stem = out.with_extension("");
+    let mut written = Vec::new();
+    for (name, title, unit, data) in [
+        ("opening", "Drawer opening", "opening (m)", &trace.opening),
+        ("force", "Contact force on the gripper", "|F| (N)", &trace.force),
+    ] {
+        let mut plot = LinePlot::new(title, "time (s)", unit);
+        for (e, values) in data.iter().enumerate() {
+            let points = values.iter().enumerate().map(|(i, v)| ((i + 1) as f64 * dt as f64, *v as f64)).collect();
+            plot.series.push(Series { label: format!("env {e}"), points, color: palette(e), markers: false });
+        }
+        let path = PathBuf::from(format!("{}.{name}.png", stem.display()));
+        plot.save_png(&path)?;
+        written.push(path.display().to_string());
+    }
+    Ok(written)
 }
 
 /// The released code's action convention: arm targets move by `dt * a * 0.5` rad, clamped to the joint
