@@ -116,7 +116,8 @@ fn demo_episode(c: &Config, backend: BackendKind, adapter: AdapterKind) -> (Vec<
 fn the_demonstration_passes_through_the_abstract_states_in_order() {
     let (states, _, rewards, opening) = demo_episode(&cfg(), BackendKind::Cpu, AdapterKind::Hardware);
     let first = |s| states.iter().position(|x| *x == s);
-    let (g, p) = (first(AbstractState::Grasping).expect("never grasped"), first(AbstractState::PullingBack).expect("never pulled"));
+    let (g, p) =
+        (first(AbstractState::Grasping).expect("never grasped"), first(AbstractState::PullingBack).expect("never pulled"));
     assert!(states[0] == AbstractState::NotGrasping && g < p, "states: grasp at {g}, pull at {p}");
     assert!(opening > 0.3, "opened {opening} m");
     // The reward rises as the drawer opens (the opening term and the bonus ladder).
@@ -131,7 +132,12 @@ fn the_demonstration_opens_the_drawer_in_95_percent_of_randomised_episodes() {
     let mut env = CabinetEnv::new(&c, BackendKind::Cpu, AdapterKind::Hardware, 200, 3).unwrap();
     let stats = simtwin::cli::eval::evaluate_demo(&mut env, episodes).unwrap();
     let e = simtwin::cli::eval::summarize("demo", env.describe(), &stats);
-    eprintln!("demonstration: {:.1}% of {} randomised episodes, mean opening {:.3} m", 100.0 * e.success_rate, e.episodes, e.mean_opening);
+    eprintln!(
+        "demonstration: {:.1}% of {} randomised episodes, mean opening {:.3} m",
+        100.0 * e.success_rate,
+        e.episodes,
+        e.mean_opening
+    );
     assert_eq!(e.episodes, episodes);
     assert_eq!(e.solver_failures, 0);
     // With 400 episodes a true rate of 95% would show below 97% with probability ~0.97: pass at 96.5%
@@ -169,7 +175,9 @@ fn the_task_on_the_gpu_engine_matches_the_cpu_engine() {
     let mismatched = sc.iter().zip(&sg).filter(|(a, b)| a != b).count();
     let worst_obs = oc.iter().zip(&og).flat_map(|(a, b)| a.iter().zip(b).map(|(x, y)| (x - y).abs())).fold(0.0f32, f32::max);
     let worst_reward = rc.iter().zip(&rg).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
-    eprintln!("task parity: {mismatched} abstract-state mismatches, worst observation {worst_obs:.2e}, worst reward {worst_reward:.2e}");
+    eprintln!(
+        "task parity: {mismatched} abstract-state mismatches, worst observation {worst_obs:.2e}, worst reward {worst_reward:.2e}"
+    );
     // A contact can switch one step earlier on one backend; allow one such step per switch.
     assert!(mismatched <= 3, "{mismatched} steps with different abstract states");
     assert!(worst_obs < 2e-3, "observations differ by {worst_obs}");

@@ -28,12 +28,33 @@ pub struct Args {
     /// Print the result as one JSON object.
     #[arg(long)]
     pub json: bool,
+    /// Run folder (default: runs/eval-<unix time>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+impl Default for Args {
+    /// The main job until training lands: the demonstration on 256 randomised episodes.
+    fn default() -> Args {
+        Args {
+            policy: "demo".into(),
+            episodes: 256,
+            envs: None,
+            backend: BackendKind::Auto,
+            adapter: AdapterKind::Hardware,
+            seed: 1,
+            config: None,
+            json: false,
+            out: None,
+        }
+    }
 }
 
 #[derive(Debug, serde::Serialize)]
 pub struct Evaluation {
     pub policy: String,
     pub device: String,
+    pub wall_time_s: f64,
     pub episodes: usize,
     pub success_rate: f64,
     pub mean_opening: f64,
@@ -68,6 +89,7 @@ pub fn summarize(policy: &str, device: String, stats: &[EpisodeStats]) -> Evalua
     Evaluation {
         policy: policy.to_string(),
         device,
+        wall_time_s: 0.0,
         episodes: stats.len(),
         success_rate: stats.iter().filter(|s| s.success).count() as f64 / n,
         mean_opening: stats.iter().map(|s| s.opening as f64).sum::<f64>() / n,
@@ -86,27 +108,63 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     anyhow::ensure!(args.episodes > 0, "--episodes must be at least 1");
     let cfg = Config::load(args.config.as_deref())?;
     let envs = args.envs.unwrap_or(args.episodes.min(256));
+    let t0 = std::time::Instant::now();
     let mut env = CabinetEnv::new(&cfg, args.backend, args.adapter, envs, args.seed)?;
     let stats = evaluate_demo(&mut env, args.episodes)?;
-    let e = summarize(&args.policy, env.describe(), &stats);
+    let mut e = summarize(&args.policy, env.describe(), &stats);
+    e.wall_time_s = t0.elapsed().as_secs_f64();
+    let out = args.out.unwrap_or_else(|| {
+        let stamp = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
+        PathBuf::from("runs").join(format!("eval-{stamp}"))
+    });
+    write_run(&out, &e, &stats, cfg.task.success_opening)?;
     if args.json {
         println!("{}", serde_json::to_string(&e)?);
     } else {
         println!(
-            "| policy | device | episodes | success (>= {} m) | mean opening | min opening | mean return |",
+            "| policy | device | envs | episodes | wall time | success (>= {} m) | mean opening | min opening | mean return |",
             cfg.task.success_opening
         );
-        println!("|---|---|---|---|---|---|---|");
+        println!("|---|---|---|---|---|---|---|---|---|");
         println!(
-            "| {} | {} | {} | {:.1}% | {:.3} m | {:.3} m | {:.1} |",
+            "| {} | {} | {envs} | {} | {:.1} s | {:.1}% | {:.3} m | {:.3} m | {:.1} |",
             e.policy,
             e.device,
             e.episodes,
+            e.wall_time_s,
             100.0 * e.success_rate,
             e.mean_opening,
             e.min_opening,
             e.mean_return
         );
+        println!("run folder: {}", out.display());
     }
+    Ok(())
+}
+
+/// eval.json, episodes.csv and openings.png (every episode's final opening, sorted, with the threshold).
+fn write_run(out: &std::path::Path, e: &Evaluation, stats: &[EpisodeStats], threshold: f64) -> anyhow::Result<()> {
+    use crate::io::plot::{palette, LinePlot, Series};
+    std::fs::create_dir_all(out).map_err(|err| anyhow::anyhow!("{}: cannot create the run folder: {err}", out.display()))?;
+    crate::io::write_atomic(&out.join("eval.json"), serde_json::to_string_pretty(e)?.as_bytes())?;
+    let mut csv = String::from("env,episode,return,opening,success,solver_failure\n");
+    for s in stats {
+        csv += &format!("{},{},{},{},{},{}\n", s.env, s.episode, s.episode_return, s.opening, s.success, s.solver_failure);
+    }
+    crate::io::write_atomic(&out.join("episodes.csv"), csv.as_bytes())?;
+    let mut openings: Vec<f64> = stats.iter().map(|s| s.opening as f64).collect();
+    openings.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    let n = openings.len().max(1) as f64;
+    let mut plot =
+        LinePlot::new(format!("{}: final drawer opening per episode", e.policy), "fraction of episodes", "opening (m)");
+    let points = openings.iter().enumerate().map(|(i, o)| ((i as f64 + 0.5) / n, *o)).collect();
+    plot.series.push(Series { label: "episodes (sorted)".into(), points, color: palette(0), markers: false });
+    plot.series.push(Series {
+        label: format!("success threshold {threshold} m"),
+        points: vec![(0.0, threshold), (1.0, threshold)],
+        color: palette(3),
+        markers: false,
+    });
+    plot.save_png(&out.join("openings.png"))?;
     Ok(())
 }

@@ -2,7 +2,6 @@
 
 pub mod bench;
 pub mod common;
-pub mod demo;
 pub mod dynamics;
 pub mod eval;
 pub mod rollout;
@@ -25,8 +24,6 @@ pub struct Cli {
 pub enum Command {
     /// Rigid-body terms (mass matrix, bias, gravity, qdd, link poses) of a URDF at states read as JSON lines.
     Dynamics(dynamics::Args),
-    /// A bounded simulation: a scripted arm grasps the handle and opens the drawer in many environments.
-    Demo(demo::Args),
     /// Step N environments under given actions and write joint states, drawer and wrench as CSV.
     Rollout(rollout::Args),
     /// Success rate, opening and return of a policy under randomisation.
@@ -42,9 +39,9 @@ pub fn main() -> ExitCode {
         Some(Command::Bench(a)) => bench::run(a),
         Some(Command::Eval(a)) => eval::run(a),
         Some(Command::Rollout(a)) => rollout::run(a),
-        Some(Command::Demo(a)) => demo::run(a),
-        // The main job on its embedded default configuration.
-        None => demo::run(demo::Args::default()),
+        // The main job on its embedded default configuration (until training lands: the scripted
+        // demonstration evaluated under full randomisation).
+        None => eval::run(eval::Args::default()),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -227,7 +227,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Source::Open(engine, _, _) => engine.guard_resets()?.iter().sum(),
     };
     let pngs = plot_trace(&trace, dt, &args.out)?;
-    eprintln!("wrote {} ({} steps x {} envs) and {}; guard resets: {resets}", args.out.display(), args.steps, envs, pngs.join(", "));
+    eprintln!(
+        "wrote {} ({} steps x {} envs) and {}; guard resets: {resets}",
+        args.out.display(),
+        args.steps,
+        envs,
+        pngs.join(", ")
+    );
     Ok(())
 }
 
