@@ -50,14 +50,15 @@ fn next_u32(d: ptr<function, Draws>) -> u32 {
     return (*d).block[(*d).used - 1u];
 }
 
-fn uniform(d: ptr<function, Draws>) -> f32 {
+// `uniform` in Rust; WGSL reserves the name for an address space.
+fn uniform01(d: ptr<function, Draws>) -> f32 {
     return f32(next_u32(d) >> 8u) * (1.0 / 16777216.0);
 }
 
 fn normal(d: ptr<function, Draws>) -> f32 {
     var s = 0.0;
     for (var i = 0u; i < 12u; i++) {
-        s += uniform(d);
+        s += uniform01(d);
     }
     return s - 6.0;
 }

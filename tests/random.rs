@@ -67,7 +67,7 @@ fn gpu_draws_the_same_bits() {
            let t = id.x; if (t >= {threads}u) {{ return; }}\n\
            var d = draws_new({}u, {}u, t, t / 7u, 1u);\n\
            for (var i = 0u; i < 4u; i++) {{ out[t * {per}u + i] = bitcast<f32>(next_u32(&d)); }}\n\
-           out[t * {per}u + 4u] = uniform(&d); out[t * {per}u + 5u] = uniform(&d);\n\
+           out[t * {per}u + 4u] = uniform01(&d); out[t * {per}u + 5u] = uniform01(&d);\n\
            out[t * {per}u + 6u] = normal(&d); out[t * {per}u + 7u] = normal(&d);\n}}\n",
         shaders::RANDOM,
         seed as u32,

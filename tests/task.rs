@@ -97,19 +97,33 @@ fn observations_have_the_documented_layout() {
     }
 }
 
-/// Runs one demonstration episode on one environment, returning the abstract states and final opening.
-fn demo_episode(c: &Config, backend: BackendKind, adapter: AdapterKind) -> (Vec<AbstractState>, Vec<Vec<f32>>, Vec<f32>, f32) {
+/// Runs `steps` control steps of the demonstration on two environments (episodes end and restart on
+/// their own), returning environment 0's abstract states, observations and rewards, every finished
+/// episode, and its final opening.
+#[allow(clippy::type_complexity)]
+fn demo_run(
+    c: &Config,
+    backend: BackendKind,
+    adapter: AdapterKind,
+    steps: usize,
+) -> (Vec<AbstractState>, Vec<Vec<f32>>, Vec<f32>, Vec<simtwin::task::EpisodeStats>, f32) {
     let mut env = CabinetEnv::new(c, backend, adapter, 2, 7).unwrap();
-    let (mut states, mut obs, mut rewards) = (Vec::new(), Vec::new(), Vec::new());
-    for _ in 0..c.task.episode_steps - 1 {
+    let (mut states, mut obs, mut rewards, mut ends) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for _ in 0..steps {
         let a = env.demo_actions();
         let out = env.step(&a).unwrap();
         states.push(out.info[0].abstract_state);
         obs.push(out.obs[0].to_vec());
         rewards.push(out.reward[0]);
+        ends.extend(out.info.iter().filter_map(|i| i.episode_end));
     }
     let opening = env.last_features[0].opening;
-    (states, obs, rewards, opening)
+    (states, obs, rewards, ends, opening)
+}
+
+fn demo_episode(c: &Config, backend: BackendKind, adapter: AdapterKind) -> (Vec<AbstractState>, Vec<Vec<f32>>, Vec<f32>, f32) {
+    let (s, o, r, _, opening) = demo_run(c, backend, adapter, c.task.episode_steps - 1);
+    (s, o, r, opening)
 }
 
 #[test]
@@ -169,17 +183,27 @@ fn the_task_on_the_gpu_engine_matches_the_cpu_engine() {
         return;
     }
     let mut c = cfg();
-    c.task.episode_steps = 260;
-    let (sc, oc, rc, _) = demo_episode(&c, BackendKind::Cpu, AdapterKind::Hardware);
-    let (sg, og, rg, _) = demo_episode(&c, BackendKind::Gpu, AdapterKind::Software);
+    // Long enough to grasp and pull, short enough that an episode ends, is scored and restarts with a
+    // fresh randomisation drawn on the device.
+    c.task.episode_steps = 240;
+    let steps = 250;
+    let (sc, oc, rc, ec, _) = demo_run(&c, BackendKind::Cpu, AdapterKind::Hardware, steps);
+    let (sg, og, rg, eg, _) = demo_run(&c, BackendKind::Gpu, AdapterKind::Software, steps);
     let mismatched = sc.iter().zip(&sg).filter(|(a, b)| a != b).count();
     let worst_obs = oc.iter().zip(&og).flat_map(|(a, b)| a.iter().zip(b).map(|(x, y)| (x - y).abs())).fold(0.0f32, f32::max);
     let worst_reward = rc.iter().zip(&rg).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
     eprintln!(
         "task parity: {mismatched} abstract-state mismatches, worst observation {worst_obs:.2e}, worst reward {worst_reward:.2e}"
     );
+    assert!(sc.contains(&AbstractState::PullingBack), "the demonstration must reach the pull within the test");
     // A contact can switch one step earlier on one backend; allow one such step per switch.
     assert!(mismatched <= 3, "{mismatched} steps with different abstract states");
     assert!(worst_obs < 2e-3, "observations differ by {worst_obs}");
     assert!(worst_reward < 0.05, "rewards differ by {worst_reward}");
+    assert_eq!(ec.len(), 2, "both environments end one episode");
+    assert_eq!(ec.len(), eg.len());
+    for (a, b) in ec.iter().zip(&eg) {
+        assert_eq!((a.env, a.episode, a.success), (b.env, b.episode, b.success));
+        assert!((a.episode_return - b.episode_return).abs() < 0.5 && (a.opening - b.opening).abs() < 1e-3, "{a:?} vs {b:?}");
+    }
 }

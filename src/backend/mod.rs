@@ -31,6 +31,10 @@ pub trait Engine: Send + Sync {
     fn reset(&mut self, mask: &[bool]) -> anyhow::Result<()>;
     /// How many times the guard has reset each environment after a solver failure.
     fn guard_resets(&mut self) -> anyhow::Result<Vec<u32>>;
+    /// The GPU engine behind this trait object, for callers that add their own kernels.
+    fn as_gpu(&self) -> Option<&gpu::GpuBatch> {
+        None
+    }
     /// Waits until all submitted work has finished (for timing).
     fn finish(&mut self) -> anyhow::Result<()> {
         Ok(())
@@ -64,13 +68,30 @@ pub struct EngineSpec<'a> {
     pub substeps: usize,
 }
 
-pub fn create(kind: BackendKind, adapter: AdapterKind, spec: EngineSpec) -> anyhow::Result<Box<dyn Engine>> {
+/// Which device `--backend` and `--adapter` select: `None` for the CPU, else the GPU context.
+pub fn resolve(kind: BackendKind, adapter: AdapterKind) -> anyhow::Result<Option<Arc<gpu::GpuContext>>> {
     let choice = match adapter {
         AdapterKind::Hardware => gpu::AdapterChoice::Hardware,
         AdapterKind::Software => gpu::AdapterChoice::Software,
     };
-    let gpu_engine = |ctx| -> anyhow::Result<Box<dyn Engine>> {
-        Ok(Box::new(gpu::GpuBatch::new(
+    Ok(match (kind, adapter) {
+        (BackendKind::Cpu, _) => None,
+        (BackendKind::Gpu, _) | (BackendKind::Auto, AdapterKind::Software) => Some(gpu::GpuContext::new(choice)?),
+        (BackendKind::Auto, AdapterKind::Hardware) => gpu::GpuContext::hardware_if_any(),
+    })
+}
+
+pub fn create(kind: BackendKind, adapter: AdapterKind, spec: EngineSpec) -> anyhow::Result<Box<dyn Engine>> {
+    Ok(match resolve(kind, adapter)? {
+        None => Box::new(cpu::CpuBatch::new(
+            spec.scene.clone(),
+            spec.params,
+            spec.reset_state,
+            spec.envs,
+            spec.physics_dt,
+            spec.substeps,
+        )),
+        Some(ctx) => Box::new(gpu::GpuBatch::new(
             ctx,
             &spec.scene,
             spec.params,
@@ -78,29 +99,6 @@ pub fn create(kind: BackendKind, adapter: AdapterKind, spec: EngineSpec) -> anyh
             spec.envs,
             spec.physics_dt,
             spec.substeps,
-        )?))
-    };
-    match kind {
-        BackendKind::Cpu => Ok(Box::new(cpu::CpuBatch::new(
-            spec.scene.clone(),
-            spec.params,
-            spec.reset_state,
-            spec.envs,
-            spec.physics_dt,
-            spec.substeps,
-        ))),
-        BackendKind::Gpu => gpu_engine(gpu::GpuContext::new(choice)?),
-        BackendKind::Auto => match (adapter, gpu::GpuContext::hardware_if_any()) {
-            (AdapterKind::Software, _) => gpu_engine(gpu::GpuContext::new(choice)?),
-            (_, Some(ctx)) => gpu_engine(ctx),
-            (_, None) => Ok(Box::new(cpu::CpuBatch::new(
-                spec.scene.clone(),
-                spec.params,
-                spec.reset_state,
-                spec.envs,
-                spec.physics_dt,
-                spec.substeps,
-            ))),
-        },
-    }
+        )?),
+    })
 }

@@ -2,8 +2,9 @@
 //! observations, rewards, dones and per-environment info, with automatic resets (a finished
 //! environment starts its next episode, with fresh randomisation, in the same step).
 //!
-//! The observations, rewards and resets are computed on the host from the state the engine returns; on
-//! the GPU backend that is one read-back per step (moving them into the shaders is still to do).
+//! On the CPU the task is computed here from the engine's state; on a GPU the same task runs in the
+//! kernels of `shaders/task.wgsl` (see `task::gpu`), one submission per control step, and only the
+//! small output buffer comes back.
 
 use super::abstract_state::{abstract_state, AbstractState};
 use super::config::{NonFinite, Preset, TaskConfig};
@@ -12,7 +13,7 @@ use super::observation::{features, observe, Features, TaskFrames, OBS_DIM};
 use super::randomization::{action_noise, observation_noise, randomize};
 use super::reward::reward;
 use crate::backend::layout::Soa;
-use crate::backend::{create, AdapterKind, BackendKind, Engine, EngineSpec};
+use crate::backend::{cpu::CpuBatch, resolve, AdapterKind, BackendKind, Engine};
 use crate::config::Config;
 use crate::physics::math::{Transform, Vec3};
 use crate::physics::step::base_transform;
@@ -72,6 +73,10 @@ pub struct CabinetEnv {
     guard_seen: Vec<u32>,
     /// Non-finite actions replaced by zero (with `non_finite_actions = "zero"`).
     pub replaced_actions: u64,
+    /// On a GPU the task runs in kernels beside the solver; the host mirrors above are then refreshed
+    /// only when something on the host needs them (the demonstration).
+    device: Option<super::gpu::DeviceTask>,
+    mirrors_stale: bool,
 }
 
 impl CabinetEnv {
@@ -80,15 +85,26 @@ impl CabinetEnv {
         let scene = Arc::new(scene);
         let frames = TaskFrames::new(&scene)?;
         let reset_state = State::at_rest(&scene.reset_configuration());
-        let spec = EngineSpec {
-            scene: scene.clone(),
-            params: &nominal,
-            reset_state: &reset_state,
-            envs,
-            physics_dt: cfg.physics.physics_dt() as f32,
-            substeps: cfg.physics.substeps,
+        let (physics_dt, substeps) = (cfg.physics.physics_dt() as f32, cfg.physics.substeps);
+        let (engine, device): (Box<dyn Engine>, _) = match resolve(backend, adapter)? {
+            None => (Box::new(CpuBatch::new(scene.clone(), &nominal, &reset_state, envs, physics_dt, substeps)), None),
+            Some(ctx) => {
+                let (batch, device) = super::gpu::DeviceTask::build(
+                    ctx,
+                    &scene,
+                    &cfg.task,
+                    &frames,
+                    &nominal,
+                    &reset_state,
+                    envs,
+                    physics_dt,
+                    substeps,
+                    cfg.physics.control_dt as f32,
+                    seed,
+                )?;
+                (Box::new(batch), Some(device))
+            }
         };
-        let engine = create(backend, adapter, spec)?;
         let first = features(&scene, &frames, &nominal, &reset_state);
         let mut env = CabinetEnv {
             scene,
@@ -110,6 +126,8 @@ impl CabinetEnv {
             last_features: vec![first; envs],
             guard_seen: vec![0; envs],
             replaced_actions: 0,
+            device,
+            mirrors_stale: false,
         };
         env.reset_all()?;
         Ok(env)
@@ -159,6 +177,19 @@ impl CabinetEnv {
         self.engine.set_params(&self.params)?;
         self.engine.reset(&vec![true; self.envs])?;
         self.engine.set_targets(&self.targets)?;
+        self.guard_seen = self.engine.guard_resets()?;
+        if let Some(device) = &self.device {
+            use super::gpu::*;
+            let n = self.envs;
+            let mut words = vec![0.0f32; TS_WORDS * n];
+            for e in 0..n {
+                words[TS_GUARD_SEEN * n + e] = self.guard_seen[e] as f32;
+                let f = &self.last_features[e];
+                words[TS_GRIP_DIST * n + e] = (f.grasp_point - f.handle_point).length();
+            }
+            let gpu = self.engine.as_gpu().expect("the device task runs on the GPU engine");
+            gpu.ctx.queue.write_buffer(&device.task_state, 0, bytemuck::cast_slice(&words));
+        }
         let s = self.reset_state;
         Ok((0..self.envs).map(|e| self.observation(e, &s, &self.last_features[e])).collect())
     }
@@ -186,6 +217,9 @@ impl CabinetEnv {
                     }
                 }
             }
+        }
+        if self.device.is_some() {
+            return self.step_on_device(&acts);
         }
         let mut noise = vec![0.0f32; k];
         for e in 0..n {
@@ -258,6 +292,81 @@ impl CabinetEnv {
         Ok(out)
     }
 
+    fn step_on_device(&mut self, acts: &[f32]) -> anyhow::Result<StepOutput> {
+        use super::gpu::*;
+        let n = self.envs;
+        let device = self.device.as_ref().unwrap();
+        let gpu = self.engine.as_gpu().expect("the device task runs on the GPU engine");
+        gpu.ctx.queue.write_buffer(&device.actions, 0, bytemuck::cast_slice(acts));
+        gpu.run_sequence(&["apply_actions", "control_step", "task_observe"]);
+        let o = gpu.ctx.read(&device.outputs)?;
+        let w = |word: usize, e: usize| o[word * n + e];
+        let mut out = StepOutput {
+            obs: Vec::with_capacity(n),
+            reward: Vec::with_capacity(n),
+            done: vec![false; n],
+            info: Vec::with_capacity(n),
+        };
+        for e in 0..n {
+            let mut obs = [0.0f32; OBS_DIM];
+            for (i, v) in obs.iter_mut().enumerate() {
+                *v = w(O_OBS + i, e);
+            }
+            let abstract_state = match w(O_STATE, e) as u32 {
+                0 => AbstractState::NotGrasping,
+                1 => AbstractState::Grasping,
+                _ => AbstractState::PullingBack,
+            };
+            let done = w(O_DONE, e) != 0.0;
+            let episode_end = done.then(|| EpisodeStats {
+                env: e,
+                episode: w(O_END_EPISODE, e) as u32,
+                episode_return: w(O_END_RETURN, e),
+                opening: w(O_END_OPENING, e),
+                success: w(O_SUCCESS, e) != 0.0,
+                solver_failure: w(O_FAILURE, e) != 0.0,
+            });
+            self.step_in_episode[e] += 1;
+            if done {
+                self.episode[e] += 1;
+                self.step_in_episode[e] = 0;
+            }
+            out.done[e] = done;
+            out.obs.push(obs);
+            out.reward.push(w(O_REWARD, e));
+            out.info.push(Info {
+                opening: w(O_OPENING, e),
+                abstract_state,
+                wrench: [w(O_WRENCH, e), w(O_WRENCH + 1, e), w(O_WRENCH + 2, e)],
+                estimated_wrench: [w(O_EST, e), w(O_EST + 1, e), w(O_EST + 2, e)],
+                episode_end,
+            });
+        }
+        self.mirrors_stale = true;
+        Ok(out)
+    }
+
+    /// Brings the host mirrors (targets, parameters, features, handle start) up to date with the device.
+    fn refresh_mirrors(&mut self) -> anyhow::Result<()> {
+        if !self.mirrors_stale {
+            return Ok(());
+        }
+        let state = self.engine.read_state()?;
+        let gpu = self.engine.as_gpu().expect("mirrors go stale only on the GPU engine");
+        self.params = gpu.read_params()?;
+        for e in 0..self.envs {
+            let s = state.get(e);
+            let p = self.params.get(e);
+            for d in 0..MAX_DOFS {
+                self.targets[d * self.envs + e] = s.q_target[d];
+            }
+            self.last_features[e] = features(&self.scene, &self.frames, &p, &s);
+            self.handle_start[e] = features(&self.scene, &self.frames, &p, &self.reset_state).handle_point;
+        }
+        self.mirrors_stale = false;
+        Ok(())
+    }
+
     /// Integrates one environment's action onto its position targets (the released code's mapping).
     fn apply(&mut self, e: usize, a: &[f32]) {
         let (n, scale) = (self.envs, self.dt * self.task.action_speed as f32);
@@ -289,7 +398,8 @@ impl CabinetEnv {
     }
 
     /// The scripted demonstration's actions for every environment at their current step.
-    pub fn demo_actions(&self) -> Vec<f32> {
+    pub fn demo_actions(&mut self) -> Vec<f32> {
+        self.refresh_mirrors().expect("reading the device state back for the demonstration");
         let k = self.action_dim();
         let mut out = vec![0.0f32; self.envs * k];
         out.par_chunks_mut(k).enumerate().for_each(|(e, a)| {

@@ -20,11 +20,20 @@ struct Control {
     pad: u32,
 }
 
+/// More WGSL on top of the solver (the task's kernels), with its storage buffers bound at 7, 8, ... and
+/// the entry points to build pipelines for.
+pub struct Extension {
+    pub source: String,
+    pub buffers: Vec<wgpu::Buffer>,
+    pub entries: Vec<&'static str>,
+}
+
 pub struct GpuBatch {
     pub ctx: Arc<GpuContext>,
     envs: usize,
     step_pipeline: wgpu::ComputePipeline,
     reset_pipeline: wgpu::ComputePipeline,
+    extra_pipelines: Vec<(&'static str, wgpu::ComputePipeline)>,
     bind: wgpu::BindGroup,
     state: wgpu::Buffer,
     params: wgpu::Buffer,
@@ -69,6 +78,20 @@ impl GpuBatch {
         physics_dt: f32,
         substeps: usize,
     ) -> Result<GpuBatch, GpuError> {
+        GpuBatch::with_extension(ctx, scene, params, reset_state, envs, physics_dt, substeps, None)
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    pub fn with_extension(
+        ctx: Arc<GpuContext>,
+        scene: &Scene<f32>,
+        params: &Params<f32>,
+        reset_state: &State<f32>,
+        envs: usize,
+        physics_dt: f32,
+        substeps: usize,
+        extension: Option<Extension>,
+    ) -> Result<GpuBatch, GpuError> {
         let limits = ctx.device.limits();
         let limit = (limits.max_storage_buffer_binding_size as u64).min(limits.max_buffer_size);
         for (what, words) in [("state", Soa::<State<f32>>::WORDS), ("parameters", Soa::<Params<f32>>::WORDS)] {
@@ -82,20 +105,28 @@ impl GpuBatch {
                 });
             }
         }
-        let module = ctx.shader("simtwin solver", &solver_source(scene))?;
+        let mut source = solver_source(scene);
+        if let Some(x) = &extension {
+            source = format!("{source}\n{}", x.source);
+        }
+        let module = ctx.shader("simtwin solver", &source)?;
         use wgpu::BufferBindingType::{Storage, Uniform};
-        let layout = ctx.device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("solver"),
-            entries: &[
-                entry(0, Storage { read_only: false }),
-                entry(1, Storage { read_only: true }),
-                entry(2, Uniform),
-                entry(3, Storage { read_only: false }),
-                entry(4, Storage { read_only: true }),
-                entry(5, Storage { read_only: true }),
-                entry(6, Storage { read_only: false }),
-            ],
-        });
+        let mut layout_entries = vec![
+            entry(0, Storage { read_only: false }),
+            entry(1, Storage { read_only: false }),
+            entry(2, Uniform),
+            entry(3, Storage { read_only: false }),
+            entry(4, Storage { read_only: true }),
+            entry(5, Storage { read_only: true }),
+            entry(6, Storage { read_only: false }),
+        ];
+        let extra_buffers = extension.as_ref().map_or(0, |x| x.buffers.len());
+        for k in 0..extra_buffers {
+            layout_entries.push(entry(7 + k as u32, Storage { read_only: false }));
+        }
+        let layout = ctx
+            .device
+            .create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some("solver"), entries: &layout_entries });
         let pipeline_layout = ctx.device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("solver"),
             bind_group_layouts: &[Some(&layout)],
@@ -111,7 +142,14 @@ impl GpuBatch {
                 cache: None,
             })
         };
+        // Pipeline errors (a binding that does not match the layout) come back as errors, not panics.
+        let scope = ctx.device.push_error_scope(wgpu::ErrorFilter::Validation);
         let (step_pipeline, reset_pipeline) = (pipeline("control_step"), pipeline("reset_masked"));
+        let extra_pipelines: Vec<_> =
+            extension.as_ref().map_or(Vec::new(), |x| x.entries.iter().map(|e| (*e, pipeline(e))).collect());
+        if let Some(err) = pollster::block_on(scope.pop()) {
+            return Err(GpuError::Shader { label: "simtwin solver pipelines".into(), message: err.to_string() });
+        }
         let state = ctx.storage("state", Soa::new(envs, reset_state).words());
         let params_buf = ctx.storage("params", Soa::new(envs, params).words());
         let zeros = vec![0.0f32; envs];
@@ -126,20 +164,38 @@ impl GpuBatch {
             contents: bytemuck::bytes_of(&control),
             usage: wgpu::BufferUsages::UNIFORM,
         });
+        let mut entries = vec![
+            wgpu::BindGroupEntry { binding: 0, resource: state.as_entire_binding() },
+            wgpu::BindGroupEntry { binding: 1, resource: params_buf.as_entire_binding() },
+            wgpu::BindGroupEntry { binding: 2, resource: control_buf.as_entire_binding() },
+            wgpu::BindGroupEntry { binding: 3, resource: status.as_entire_binding() },
+            wgpu::BindGroupEntry { binding: 4, resource: reset.as_entire_binding() },
+            wgpu::BindGroupEntry { binding: 5, resource: mask.as_entire_binding() },
+            wgpu::BindGroupEntry { binding: 6, resource: guard.as_entire_binding() },
+        ];
+        if let Some(x) = &extension {
+            for (k, b) in x.buffers.iter().enumerate() {
+                entries.push(wgpu::BindGroupEntry { binding: 7 + k as u32, resource: b.as_entire_binding() });
+            }
+        }
         let bind = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("solver"),
             layout: &layout,
-            entries: &[
-                wgpu::BindGroupEntry { binding: 0, resource: state.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 1, resource: params_buf.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 2, resource: control_buf.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 3, resource: status.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 4, resource: reset.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 5, resource: mask.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 6, resource: guard.as_entire_binding() },
-            ],
+            entries: &entries,
         });
-        Ok(GpuBatch { ctx, envs, step_pipeline, reset_pipeline, bind, state, params: params_buf, status, mask, guard })
+        Ok(GpuBatch {
+            ctx,
+            envs,
+            step_pipeline,
+            reset_pipeline,
+            extra_pipelines,
+            bind,
+            state,
+            params: params_buf,
+            status,
+            mask,
+            guard,
+        })
     }
 
     fn dispatch(&self, pipeline: &wgpu::ComputePipeline, label: &str) {
@@ -151,6 +207,35 @@ impl GpuBatch {
             pass.dispatch_workgroups((self.envs as u32).div_ceil(WORKGROUP_SIZE), 1, 1);
         }
         self.ctx.queue.submit([enc.finish()]);
+    }
+
+    /// Runs the named entry points (the solver's `control_step` and `reset_masked`, or an extension's)
+    /// one after the other in one submission.
+    pub fn run_sequence(&self, names: &[&str]) {
+        let mut enc = self.ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("sequence") });
+        for name in names {
+            let pipeline = match *name {
+                "control_step" => &self.step_pipeline,
+                "reset_masked" => &self.reset_pipeline,
+                other => {
+                    &self.extra_pipelines.iter().find(|(n, _)| *n == other).unwrap_or_else(|| panic!("no entry point {other}")).1
+                }
+            };
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(name), timestamp_writes: None });
+            pass.set_pipeline(pipeline);
+            pass.set_bind_group(0, &self.bind, &[]);
+            pass.dispatch_workgroups((self.envs as u32).div_ceil(WORKGROUP_SIZE), 1, 1);
+        }
+        self.ctx.queue.submit([enc.finish()]);
+    }
+
+    pub fn write_mask(&self, mask: &[bool]) {
+        let words: Vec<u32> = mask.iter().map(|&m| m as u32).collect();
+        self.ctx.queue.write_buffer(&self.mask, 0, bytemuck::cast_slice(&words));
+    }
+
+    pub fn read_params(&self) -> Result<Soa<Params<f32>>, GpuError> {
+        Ok(Soa::from_words(self.envs, self.ctx.read(&self.params)?))
     }
 
     /// One control step of every environment: one submission, nothing read back.
@@ -254,6 +339,9 @@ impl Engine for GpuBatch {
     }
     fn guard_resets(&mut self) -> anyhow::Result<Vec<u32>> {
         Ok(self.ctx.read(&self.guard)?.iter().map(|w| w.to_bits()).collect())
+    }
+    fn as_gpu(&self) -> Option<&GpuBatch> {
+        Some(self)
     }
     fn finish(&mut self) -> anyhow::Result<()> {
         self.ctx

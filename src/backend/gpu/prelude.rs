@@ -32,7 +32,7 @@ fn offsets(prefix: &str, fields: &[Field], word: &mut usize, out: &mut String) {
     }
 }
 
-fn f(v: f32) -> String {
+pub fn f(v: f32) -> String {
     // Exact decimal round trip of an f32, always with a point or exponent so WGSL reads an f32.
     let s = format!("{v:?}");
     if s.contains('.') || s.contains('e') || s.contains("inf") || s.contains("NaN") {
@@ -42,7 +42,7 @@ fn f(v: f32) -> String {
     }
 }
 
-fn v3(v: Vec3<f32>) -> String {
+pub fn v3(v: Vec3<f32>) -> String {
     format!("vec3<f32>({}, {}, {})", f(v.x), f(v.y), f(v.z))
 }
 
@@ -51,11 +51,11 @@ fn m3(m: &Mat3<f32>) -> String {
     format!("mat3x3<f32>({}, {}, {})", v3(m.col(0)), v3(m.col(1)), v3(m.col(2)))
 }
 
-fn tr(t: &Transform<f32>) -> String {
+pub fn tr(t: &Transform<f32>) -> String {
     format!("Transform({}, {})", m3(&t.rot), v3(t.pos))
 }
 
-fn table<T>(out: &mut String, name: &str, ty: &str, items: &[T], show: impl Fn(&T) -> String) {
+pub fn table<T>(out: &mut String, name: &str, ty: &str, items: &[T], show: impl Fn(&T) -> String) {
     let body: Vec<String> = items.iter().map(show).collect();
     // A module-scope private copy: indexing a `const` array at run time makes naga copy the whole array
     // at every access, while a private variable is initialised once per invocation.
@@ -112,7 +112,7 @@ struct Control {
     pad: u32,
 }
 @group(0) @binding(0) var<storage, read_write> state_buf: array<f32>;
-@group(0) @binding(1) var<storage, read> params_buf: array<f32>;
+@group(0) @binding(1) var<storage, read_write> params_buf: array<f32>;
 @group(0) @binding(2) var<uniform> control: Control;
 @group(0) @binding(3) var<storage, read_write> status: array<u32>;
 @group(0) @binding(4) var<storage, read> reset_state: array<f32>;
@@ -141,6 +141,8 @@ fn is_finite(x: f32) -> bool { return (bitcast<u32>(x) & 0x7f800000u) != 0x7f800
     writeln!(s, "const N_ROBOT_DOFS: u32 = {}u;", scene.robot_dofs.len()).unwrap();
     writeln!(s, "const N_ARM_DOFS: u32 = {}u;", scene.arm_dofs.len()).unwrap();
     writeln!(s, "const ENDPOINT_BODY: u32 = {}u;", scene.endpoint_body).unwrap();
+    writeln!(s, "const GRIPPER_DOF: u32 = {}u;", scene.gripper_dof).unwrap();
+    writeln!(s, "const DRAWER_DOF: u32 = {}u;", scene.drawer_dof).unwrap();
     writeln!(s, "const ENDPOINT_LOCAL = {};", v3(scene.endpoint_local)).unwrap();
     writeln!(s, "const GRAVITY = {};", v3(scene.gravity)).unwrap();
     writeln!(s, "const HANDLE_COLLIDER: i32 = {};", scene.handle_collider.map_or(-1, |h| h as i64)).unwrap();

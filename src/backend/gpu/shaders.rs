@@ -10,3 +10,4 @@ pub const SENSING: &str = include_str!("../../../shaders/sensing.wgsl");
 pub const INTEGRATION: &str = include_str!("../../../shaders/integration.wgsl");
 pub const STEP: &str = include_str!("../../../shaders/step.wgsl");
 pub const RANDOM: &str = include_str!("../../../shaders/random.wgsl");
+pub const TASK: &str = include_str!("../../../shaders/task.wgsl");
