@@ -9,6 +9,9 @@
 //! - [`io`]: files, run folders and plots (PNG);
 //! - [`cli`]: the command line, the only place that wires everything together.
 
+// `!(x > 0.0)` is deliberate throughout: it is true for NaN, which must fail those checks.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 pub mod backend;
 pub mod cli;
 pub mod config;

@@ -13,38 +13,8 @@ use simtwin::model::Shape;
 use simtwin::physics::collision::*;
 use simtwin::physics::math::*;
 
-/// splitmix64: tiny, deterministic, good enough to spread poses.
-struct Rng(u64);
-
-impl Rng {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^ (z >> 31)
-    }
-    /// Uniform in [0, 1).
-    fn unit(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
-    }
-    fn range(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * self.unit()
-    }
-    fn vec_in(&mut self, half: DVec3) -> DVec3 {
-        DVec3::new(self.range(-half.x, half.x), self.range(-half.y, half.y), self.range(-half.z, half.z))
-    }
-    /// A uniformly random rotation: a uniform point of the 4-ball, normalised.
-    fn quat(&mut self) -> DQuat {
-        loop {
-            let q = DQuat::from_xyzw(self.range(-1.0, 1.0), self.range(-1.0, 1.0), self.range(-1.0, 1.0), self.range(-1.0, 1.0));
-            let n2 = q.length_squared();
-            if n2 > 1e-4 && n2 <= 1.0 {
-                return q.normalize();
-            }
-        }
-    }
-}
+mod common;
+use common::Rng;
 
 /// One pose on both sides.
 #[derive(Clone, Copy)]

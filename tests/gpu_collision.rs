@@ -5,58 +5,11 @@
 
 use glam::{DMat3, DQuat, DVec3};
 use simtwin::backend::gpu::shaders::{COLLISION, MATH};
-use simtwin::backend::gpu::{AdapterChoice, GpuContext};
 use simtwin::physics::collision::*;
 use simtwin::physics::math::{Mat3, Transform, Vec3};
 
-/// A software adapter for the shader tests; CI must have one, elsewhere the caller skips.
-fn software() -> Option<std::sync::Arc<GpuContext>> {
-    match GpuContext::new(AdapterChoice::Software) {
-        Ok(c) => Some(c),
-        Err(e) => {
-            assert!(std::env::var_os("CI").is_none(), "CI must provide a software Vulkan adapter (mesa-vulkan-drivers): {e}");
-            eprintln!("SKIPPED: no software adapter: {e}");
-            None
-        }
-    }
-}
-
-/// splitmix64, as in tests/collision_parry.rs.
-struct Rng(u64);
-
-impl Rng {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^ (z >> 31)
-    }
-    fn unit(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
-    }
-    fn range(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * self.unit()
-    }
-    fn vec_in(&mut self, half: DVec3) -> DVec3 {
-        DVec3::new(self.range(-half.x, half.x), self.range(-half.y, half.y), self.range(-half.z, half.z))
-    }
-    fn quat(&mut self) -> DQuat {
-        loop {
-            let q = DQuat::from_xyzw(self.range(-1.0, 1.0), self.range(-1.0, 1.0), self.range(-1.0, 1.0), self.range(-1.0, 1.0));
-            let n2 = q.length_squared();
-            if n2 > 1e-4 && n2 <= 1.0 {
-                return q.normalize();
-            }
-        }
-    }
-    /// One of the 24 axis-aligned rotations: exercises the flat pieces, level faces and exact ties.
-    fn aligned(&mut self) -> DQuat {
-        let turn = |k: u64| k as f64 * std::f64::consts::FRAC_PI_2;
-        let q = DQuat::from_rotation_x(turn(self.next_u64() % 4)) * DQuat::from_rotation_y(turn(self.next_u64() % 4));
-        q * DQuat::from_rotation_z(turn(self.next_u64() % 4))
-    }
-}
+mod common;
+use common::{software, Rng};
 
 const PAD: DVec3 = DVec3::new(0.005, 0.00675, 0.056);
 const HANDLE_R: f64 = 0.0108;

@@ -1,22 +1,11 @@
 //! The WGSL records are generated from one Rust description, which this test holds to the Rust structs'
 //! real offsets; then a kernel gathers and scatters every word on the GPU (lavapipe where no GPU exists).
 
-use simtwin::backend::gpu::{AdapterChoice, GpuContext};
+mod common;
+use common::software;
 use simtwin::backend::layout::{wgsl_record, Field, FieldKind, Soa, PARAMS_FIELDS, STATE_FIELDS};
 use simtwin::physics::{Params, State};
 use std::mem::{offset_of, size_of};
-
-/// A software adapter for the shader tests; CI must have one, elsewhere the caller skips.
-pub fn software() -> Option<std::sync::Arc<GpuContext>> {
-    match GpuContext::new(AdapterChoice::Software) {
-        Ok(c) => Some(c),
-        Err(e) => {
-            assert!(std::env::var_os("CI").is_none(), "CI must provide a software Vulkan adapter (mesa-vulkan-drivers): {e}");
-            eprintln!("SKIPPED: no software adapter: {e}");
-            None
-        }
-    }
-}
 
 fn offsets(fields: &[Field]) -> Vec<(&'static str, usize)> {
     let mut out = Vec::new();

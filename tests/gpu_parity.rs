@@ -3,25 +3,14 @@
 //! contacts active; and the guard and masked resets on the device.
 
 mod common;
-use common::World;
-use simtwin::backend::gpu::{AdapterChoice, GpuBatch, GpuContext};
+use common::{software, World};
+use simtwin::backend::gpu::{GpuBatch, GpuContext};
 use simtwin::backend::layout::Soa;
 use simtwin::backend::{create, AdapterKind, BackendKind, Engine, EngineSpec};
 use simtwin::physics::tree::MAX_DOFS;
 use simtwin::physics::{State, StepError};
 use std::mem::offset_of;
 use std::sync::Arc;
-
-fn software() -> Option<Arc<GpuContext>> {
-    match GpuContext::new(AdapterChoice::Software) {
-        Ok(c) => Some(c),
-        Err(e) => {
-            assert!(std::env::var_os("CI").is_none(), "CI must provide a software Vulkan adapter (mesa-vulkan-drivers): {e}");
-            eprintln!("SKIPPED: no software adapter: {e}");
-            None
-        }
-    }
-}
 
 fn engines(w: &World, ctx: Arc<GpuContext>, start: &State<f32>, envs: usize) -> (Box<dyn Engine>, GpuBatch) {
     let spec = EngineSpec {

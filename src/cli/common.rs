@@ -1,5 +1,24 @@
 //! Pieces several subcommands share.
 
+use crate::backend::{AdapterKind, BackendKind};
+
+/// `--backend` and `--adapter`, for every subcommand that simulates on one device.
+#[derive(clap::Args, Debug, Clone, Copy)]
+pub struct DeviceArgs {
+    /// `auto`: a hardware GPU if there is one, else the CPU.
+    #[arg(long, value_enum, default_value = "auto")]
+    pub backend: BackendKind,
+    /// With the GPU backend: `software` runs the shaders on a software adapter (lavapipe) on purpose.
+    #[arg(long, value_enum, default_value = "hardware")]
+    pub adapter: AdapterKind,
+}
+
+impl Default for DeviceArgs {
+    fn default() -> DeviceArgs {
+        DeviceArgs { backend: BackendKind::Auto, adapter: AdapterKind::Hardware }
+    }
+}
+
 use crate::physics::step::base_transform;
 use crate::physics::{control_step, Params, Scene, SolverConfig, State};
 

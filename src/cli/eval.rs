@@ -1,7 +1,6 @@
 //! `simtwin eval`: success rate, opening and return of a policy over E episodes under randomisation.
 //! `--policy demo` evaluates the scripted demonstration; trained runs come with the SAC issue.
 
-use crate::backend::{AdapterKind, BackendKind};
 use crate::config::Config;
 use crate::task::{CabinetEnv, EpisodeStats};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -17,10 +16,8 @@ pub struct Args {
     /// Environments stepped together (default: min(episodes, 256)).
     #[arg(long)]
     pub envs: Option<usize>,
-    #[arg(long, value_enum, default_value = "auto")]
-    pub backend: BackendKind,
-    #[arg(long, value_enum, default_value = "hardware")]
-    pub adapter: AdapterKind,
+    #[command(flatten)]
+    pub device: crate::cli::common::DeviceArgs,
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     #[arg(long)]
@@ -40,8 +37,7 @@ impl Default for Args {
             policy: "demo".into(),
             episodes: 256,
             envs: None,
-            backend: BackendKind::Auto,
-            adapter: AdapterKind::Hardware,
+            device: Default::default(),
             seed: 1,
             config: None,
             json: false,
@@ -109,7 +105,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let cfg = Config::load(args.config.as_deref())?;
     let envs = args.envs.unwrap_or(args.episodes.min(256));
     let t0 = std::time::Instant::now();
-    let mut env = CabinetEnv::new(&cfg, args.backend, args.adapter, envs, args.seed)?;
+    let mut env = CabinetEnv::new(&cfg, args.device.backend, args.device.adapter, envs, args.seed)?;
     let stats = evaluate_demo(&mut env, args.episodes)?;
     let mut e = summarize(&args.policy, env.describe(), &stats);
     e.wall_time_s = t0.elapsed().as_secs_f64();

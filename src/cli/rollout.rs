@@ -2,7 +2,7 @@
 //! environment, as CSV: the user's way to look at a simulation and the interface for comparing backends.
 
 use crate::backend::random::{Draws, Stream};
-use crate::backend::{create, AdapterKind, BackendKind, EngineSpec};
+use crate::backend::{create, EngineSpec};
 use crate::cli::common::grasped_state;
 use crate::config::Config;
 use crate::physics::tree::MAX_DOFS;
@@ -15,11 +15,8 @@ use std::sync::Arc;
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    #[arg(long, value_enum, default_value = "auto")]
-    pub backend: BackendKind,
-    /// With the GPU backend: `software` runs the shaders on a software adapter (lavapipe) on purpose.
-    #[arg(long, value_enum, default_value = "hardware")]
-    pub adapter: AdapterKind,
+    #[command(flatten)]
+    pub device: crate::cli::common::DeviceArgs,
     #[arg(long, default_value_t = 4)]
     pub envs: usize,
     #[arg(long, default_value_t = 300)]
@@ -118,7 +115,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Open(Box<dyn crate::backend::Engine>, Actions, Vec<f32>),
     }
     let mut source = match args.policy.as_deref() {
-        Some("demo") => Source::Demo(Box::new(crate::task::CabinetEnv::new(&cfg, args.backend, args.adapter, envs, args.seed)?)),
+        Some("demo") => {
+            Source::Demo(Box::new(crate::task::CabinetEnv::new(&cfg, args.device.backend, args.device.adapter, envs, args.seed)?))
+        }
         Some(other) => anyhow::bail!("--policy {other}: only `demo` exists until training lands"),
         None => {
             let actions = match args.actions.as_str() {
@@ -138,7 +137,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 physics_dt: cfg.physics.physics_dt() as f32,
                 substeps: cfg.physics.substeps,
             };
-            let engine = create(args.backend, args.adapter, spec)?;
+            let engine = create(args.device.backend, args.device.adapter, spec)?;
             let mut targets = vec![0.0f32; MAX_DOFS * envs];
             for d in 0..MAX_DOFS {
                 targets[d * envs..(d + 1) * envs].fill(start.q_target[d]);

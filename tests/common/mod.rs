@@ -61,3 +61,58 @@ impl World {
         s
     }
 }
+
+/// A software adapter for the shader tests; CI must have one (with `CI` set a missing one fails),
+/// elsewhere the caller skips and says so.
+pub fn software() -> Option<std::sync::Arc<simtwin::backend::gpu::GpuContext>> {
+    use simtwin::backend::gpu::{AdapterChoice, GpuContext};
+    match GpuContext::new(AdapterChoice::Software) {
+        Ok(c) => Some(c),
+        Err(e) => {
+            assert!(std::env::var_os("CI").is_none(), "CI must provide a software Vulkan adapter (mesa-vulkan-drivers): {e}");
+            eprintln!("SKIPPED: no software adapter: {e}");
+            None
+        }
+    }
+}
+
+use glam::{DQuat, DVec3};
+
+/// splitmix64: tiny, deterministic, good enough to spread poses.
+pub struct Rng(pub u64);
+
+impl Rng {
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^ (z >> 31)
+    }
+    /// Uniform in [0, 1).
+    pub fn unit(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+    }
+    pub fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.unit()
+    }
+    pub fn vec_in(&mut self, half: DVec3) -> DVec3 {
+        DVec3::new(self.range(-half.x, half.x), self.range(-half.y, half.y), self.range(-half.z, half.z))
+    }
+    /// A uniformly random rotation: a uniform point of the 4-ball, normalised.
+    pub fn quat(&mut self) -> DQuat {
+        loop {
+            let q = DQuat::from_xyzw(self.range(-1.0, 1.0), self.range(-1.0, 1.0), self.range(-1.0, 1.0), self.range(-1.0, 1.0));
+            let n2 = q.length_squared();
+            if n2 > 1e-4 && n2 <= 1.0 {
+                return q.normalize();
+            }
+        }
+    }
+    /// A rotation by quarter turns only: shapes aligned with each other's axes (flat, level contacts).
+    pub fn aligned(&mut self) -> DQuat {
+        let turn = |k: u64| k as f64 * std::f64::consts::FRAC_PI_2;
+        let q = DQuat::from_rotation_x(turn(self.next_u64() % 4)) * DQuat::from_rotation_y(turn(self.next_u64() % 4));
+        q * DQuat::from_rotation_z(turn(self.next_u64() % 4))
+    }
+}
