@@ -5,6 +5,7 @@
 //! - [`physics`]: the reference solver in plain Rust (kinematics, dynamics, drives, contacts, sensing,
 //!   integration), generic over `f32` (what the simulator and the shaders use) and `f64` (checks);
 //! - [`backend`]: batched engines over many environments (structure-of-arrays state, rayon on the CPU);
+//! - [`task`]: the open-cabinet task (observations, reward, randomisation, demonstration) over any engine;
 //! - [`config`]: the TOML configuration embedded in the binary;
 //! - [`io`]: files, run folders and plots (PNG);
 //! - [`cli`]: the command line, the only place that wires everything together.
