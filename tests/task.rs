@@ -110,7 +110,7 @@ fn demo_run(
     let mut env = CabinetEnv::new(c, backend, adapter, 2, 7).unwrap();
     let (mut states, mut obs, mut rewards, mut ends) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for _ in 0..steps {
-        let a = env.demo_actions();
+        let a = env.demo_actions().unwrap();
         let out = env.step(&a).unwrap();
         states.push(out.info[0].abstract_state);
         obs.push(out.obs[0].to_vec());

@@ -67,7 +67,7 @@ pub fn evaluate_demo(env: &mut CabinetEnv, episodes: usize) -> anyhow::Result<Ve
     let bar = ProgressBar::new(steps as u64);
     bar.set_style(ProgressStyle::with_template("{bar:40} {pos}/{len} steps, {msg}").unwrap());
     for _ in 0..steps {
-        let actions = env.demo_actions();
+        let actions = env.demo_actions()?;
         let out = env.step(&actions)?;
         done.extend(out.info.iter().filter_map(|i| i.episode_end));
         let ok = done.iter().filter(|s| s.success).count();

@@ -163,7 +163,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     for step in 0..args.steps {
         let engine: &mut dyn crate::backend::Engine = match &mut source {
             Source::Demo(env) => {
-                let a = env.demo_actions();
+                let a = env.demo_actions()?;
                 env.step(&a)?;
                 env.engine.as_mut()
             }

@@ -398,8 +398,8 @@ impl CabinetEnv {
     }
 
     /// The scripted demonstration's actions for every environment at their current step.
-    pub fn demo_actions(&mut self) -> Vec<f32> {
-        self.refresh_mirrors().expect("reading the device state back for the demonstration");
+    pub fn demo_actions(&mut self) -> anyhow::Result<Vec<f32>> {
+        self.refresh_mirrors()?;
         let k = self.action_dim();
         let mut out = vec![0.0f32; self.envs * k];
         out.par_chunks_mut(k).enumerate().for_each(|(e, a)| {
@@ -418,6 +418,6 @@ impl CabinetEnv {
                 a,
             );
         });
-        out
+        Ok(out)
     }
 }
