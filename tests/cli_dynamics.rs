@@ -326,3 +326,28 @@ fn cabinet_drawer_dynamics() {
     let qdd = numbers(&res[1]["qdd"]);
     assert!((qdd[0] - 2.0).abs() < 1e-12, "qdd {qdd:?}");
 }
+
+#[test]
+fn a_model_beyond_the_solver_capacity_is_an_error_not_a_crash() {
+    // 13 revolute joints in a chain: the loader accepts it, the solver holds 12 DOFs.
+    let mut urdf = String::from("<robot name=\"long\"><link name=\"l0\"/>");
+    for i in 1..=13 {
+        urdf += &format!(
+            "<link name=\"l{i}\"><inertial><mass value=\"1\"/><inertia ixx=\"0.01\" ixy=\"0\" ixz=\"0\" iyy=\"0.01\" iyz=\"0\" izz=\"0.01\"/></inertial></link>\
+             <joint name=\"j{i}\" type=\"revolute\"><parent link=\"l{}\"/><child link=\"l{i}\"/><axis xyz=\"0 0 1\"/>\
+             <limit lower=\"-1\" upper=\"1\" effort=\"1\" velocity=\"1\"/></joint>",
+            i - 1
+        );
+    }
+    urdf += "</robot>";
+    let path = std::env::temp_dir().join(format!("simtwin-long-{}.urdf", std::process::id()));
+    std::fs::write(&path, urdf).unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_simtwin"))
+        .args(["dynamics", "--joints", "--urdf"])
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("13 degrees of freedom") && err.contains("MAX_DOFS"), "{err}");
+}

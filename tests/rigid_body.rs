@@ -23,7 +23,7 @@ impl Lcg {
 fn trees<T: Real>(mimics: Mimics) -> Tree<T> {
     let robot = model::baxter().unwrap();
     let cabinet = model::cabinet().unwrap();
-    Tree::build(&[&robot, &cabinet], mimics)
+    Tree::build(&[&robot, &cabinet], mimics).unwrap()
 }
 
 fn roots<T: Real>() -> [Transform<T>; 2] {

@@ -34,7 +34,7 @@ const GRAVITY: [f64; 3] = [0.0, 0.0, -9.81];
 pub fn run(args: Args) -> anyhow::Result<()> {
     let path = args.urdf.unwrap_or_else(|| model::asset_path("baxter/baxter.urdf"));
     let art = model::load_file(&path)?;
-    let tree: Tree<f64> = Tree::build(&[&art], Mimics::Independent);
+    let tree: Tree<f64> = Tree::build(&[&art], Mimics::Independent).map_err(|e| anyhow::anyhow!(e))?;
     let names: Vec<&str> = tree.dofs.iter().map(|d| d.name.as_str()).collect();
     let stdout = std::io::stdout();
     let mut out = stdout.lock();

@@ -66,6 +66,8 @@ pub enum SceneError {
     UnknownCollider { name: String, file: String, known: String },
     #[error("scene.contact_pairs: {a} ({sa}) against {b} ({sb}) is not a pair the solver collides; use box, capsule or sphere against a box or capsule")]
     UnsupportedPair { a: String, b: String, sa: &'static str, sb: &'static str },
+    #[error("scene: {0}")]
+    TooLarge(String),
     #[error("scene.contact_pairs: {count} contact slots exceed the solver's {max}")]
     TooManyContacts { count: usize, max: usize },
 }
@@ -85,7 +87,7 @@ pub fn yaw_pose<T: Real>(p: [f64; 3], yaw: f64) -> Transform<T> {
 
 impl<T: Real> Scene<T> {
     pub fn build(spec: &SceneSpec, robot: &Articulation, cabinet: &Articulation) -> Result<Scene<T>, SceneError> {
-        let tree: Tree<T> = Tree::build(&[robot, cabinet], Mimics::Coupled);
+        let tree: Tree<T> = Tree::build(&[robot, cabinet], Mimics::Coupled).map_err(SceneError::TooLarge)?;
         let first = &tree.articulation_first_body;
         let dof_of = |field: &'static str, name: &str, art: &Articulation| {
             tree.dof_index(name)

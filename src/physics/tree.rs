@@ -69,8 +69,9 @@ pub struct Tree<T> {
 }
 
 impl<T: Real> Tree<T> {
-    /// Flattens articulations into one forest; articulation `k`'s root sits at root pose `k`.
-    pub fn build(articulations: &[&Articulation], mimics: Mimics) -> Tree<T> {
+    /// Flattens articulations into one forest; articulation `k`'s root sits at root pose `k`. Fails if
+    /// the forest exceeds the solver's fixed capacities.
+    pub fn build(articulations: &[&Articulation], mimics: Mimics) -> Result<Tree<T>, String> {
         let mut bodies = Vec::new();
         let mut dofs: Vec<Dof<T>> = Vec::new();
         let mut links = Vec::new();
@@ -143,9 +144,20 @@ impl<T: Real> Tree<T> {
                 links.push((l.name.clone(), base + l.body, Transform::from_pose(&l.pose)));
             }
         }
-        assert!(bodies.len() <= MAX_BODIES, "{} bodies exceed MAX_BODIES = {MAX_BODIES}", bodies.len());
-        assert!(dofs.len() <= MAX_DOFS, "{} DOFs exceed MAX_DOFS = {MAX_DOFS}", dofs.len());
-        Tree { bodies, dofs, n_roots: articulations.len(), articulation_first_body: first, links }
+        let files = articulations.iter().map(|a| a.file.display().to_string()).collect::<Vec<_>>().join(" + ");
+        if bodies.len() > MAX_BODIES {
+            return Err(format!(
+                "{files}: {} moving and root bodies; the solver holds at most {MAX_BODIES} (physics::tree::MAX_BODIES)",
+                bodies.len()
+            ));
+        }
+        if dofs.len() > MAX_DOFS {
+            return Err(format!(
+                "{files}: {} degrees of freedom; the solver holds at most {MAX_DOFS} (physics::tree::MAX_DOFS)",
+                dofs.len()
+            ));
+        }
+        Ok(Tree { bodies, dofs, n_roots: articulations.len(), articulation_first_body: first, links })
     }
 
     pub fn n_bodies(&self) -> usize {
