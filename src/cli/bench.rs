@@ -77,7 +77,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let cfg = Config::load(args.config.as_deref())?;
     let (scene, params) = cfg.build()?;
     let scene = Arc::new(scene);
-    let start = grasped_state(&scene, &params, &cfg.physics);
+    let start = grasped_state(&scene, &params, &cfg.physics)?;
     let out = args.out.clone().unwrap_or_else(|| {
         let stamp = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
         PathBuf::from("runs").join(format!("bench-{stamp}"))

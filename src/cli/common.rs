@@ -22,14 +22,15 @@ impl Default for DeviceArgs {
 }
 
 /// The gripper closed on the handle, settled for half a second: the state benchmarks and demos start from.
-pub fn grasped_state(scene: &Scene<f32>, params: &Params<f32>, cfg: &SolverConfig) -> State<f32> {
+pub fn grasped_state(scene: &Scene<f32>, params: &Params<f32>, cfg: &SolverConfig) -> anyhow::Result<State<f32>> {
     let roots = [base_transform(&params.robot_base), base_transform(&params.cabinet_base)];
     let (q, _, _) = scene.grasp_configuration(&roots, &scene.reset_configuration(), 0.015);
     let mut s = State::at_rest(&q);
     s.q_target[scene.gripper_dof] = scene.tree.dofs[scene.gripper_dof].lower;
     let steps = (0.5 / cfg.control_dt).ceil() as usize;
     for _ in 0..steps {
-        control_step(scene, params, &mut s, cfg.physics_dt() as f32, cfg.substeps).expect("the grasp settles");
+        control_step(scene, params, &mut s, cfg.physics_dt() as f32, cfg.substeps)
+            .map_err(|e| anyhow::anyhow!("closing the gripper on the handle failed: {e}; check [physics] and the scene"))?;
     }
-    s
+    Ok(s)
 }

@@ -127,7 +127,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             };
             let start = match args.start {
                 Start::Reset => State::at_rest(&scene.reset_configuration()),
-                Start::Grasp => grasped_state(&scene, &params, &cfg.physics),
+                Start::Grasp => grasped_state(&scene, &params, &cfg.physics)?,
             };
             let spec = EngineSpec {
                 scene: scene.clone(),
