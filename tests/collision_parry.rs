@@ -14,7 +14,7 @@ use simtwin::physics::collision::*;
 use simtwin::physics::math::*;
 
 mod common;
-use common::Rng;
+use common::{box_size, capsule_size, Rng, HANDLE_HL, HANDLE_R, PAD};
 
 /// One pose on both sides.
 #[derive(Clone, Copy)]
@@ -222,28 +222,7 @@ fn core(half_length: f64) -> SharedShape {
     SharedShape::segment(-z, z)
 }
 
-const PAD: DVec3 = DVec3::new(0.005, 0.00675, 0.056);
-const HANDLE_R: f64 = 0.0108;
-const HANDLE_HL: f64 = 0.073;
 const N: usize = 2000;
-
-/// Even samples: the finger pad; odd ones: a generic box.
-fn box_size(rng: &mut Rng, i: usize) -> DVec3 {
-    if i % 2 == 0 {
-        PAD
-    } else {
-        DVec3::new(rng.range(0.005, 0.1), rng.range(0.005, 0.1), rng.range(0.005, 0.1))
-    }
-}
-
-/// Even samples: the handle; odd ones: a generic capsule (down to a sphere, half-length 0).
-fn capsule_size(rng: &mut Rng, i: usize) -> (f64, f64) {
-    if i % 2 == 0 {
-        (HANDLE_R, HANDLE_HL)
-    } else {
-        (rng.range(0.002, 0.05), rng.range(0.0, 0.15))
-    }
-}
 
 /// The two smallest face distances `h_i - |p_i|` are within `tol`: the nearest face is not unique.
 fn face_tie(p: DVec3, h: DVec3, tol: f64) -> bool {

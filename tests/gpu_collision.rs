@@ -9,11 +9,8 @@ use simtwin::physics::collision::*;
 use simtwin::physics::math::{Mat3, Transform, Vec3};
 
 mod common;
-use common::{software, Rng};
+use common::{box_size, capsule_size, software, Rng, HANDLE_R};
 
-const PAD: DVec3 = DVec3::new(0.005, 0.00675, 0.056);
-const HANDLE_R: f64 = 0.0108;
-const HANDLE_HL: f64 = 0.073;
 /// Queries per pair type.
 const N: usize = 1000;
 /// Words per query: kind, pose A (rotation rows, position), pose B, six sizes, one pad word.
@@ -25,24 +22,6 @@ const OUT: usize = 10;
 const TIE: f64 = 1e-6;
 
 const KINDS: [&str; 5] = ["point_box", "sphere_box", "capsule_box", "box_capsule", "capsule_capsule"];
-
-/// Even samples: the finger pad; odd ones: a generic box.
-fn box_size(rng: &mut Rng, i: usize) -> DVec3 {
-    if i % 2 == 0 {
-        PAD
-    } else {
-        DVec3::new(rng.range(0.005, 0.1), rng.range(0.005, 0.1), rng.range(0.005, 0.1))
-    }
-}
-
-/// Even samples: the handle; odd ones: a generic capsule (down to a sphere, half-length 0).
-fn capsule_size(rng: &mut Rng, i: usize) -> (f64, f64) {
-    if i % 2 == 0 {
-        (HANDLE_R, HANDLE_HL)
-    } else {
-        (rng.range(0.002, 0.05), rng.range(0.0, 0.15))
-    }
-}
 
 fn pose(q: DQuat, t: DVec3) -> Transform<f32> {
     Transform { rot: Mat3::from_f64(DMat3::from_quat(q)), pos: Vec3::from_f64(t) }

@@ -116,3 +116,26 @@ impl Rng {
         q * DQuat::from_rotation_z(turn(self.next_u64() % 4))
     }
 }
+
+/// The finger pad (half extents) and the handle bar (radius, half length) of the shipped assets.
+pub const PAD: DVec3 = DVec3::new(0.005, 0.00675, 0.056);
+pub const HANDLE_R: f64 = 0.0108;
+pub const HANDLE_HL: f64 = 0.073;
+
+/// Even samples: the finger pad; odd ones: a generic box.
+pub fn box_size(rng: &mut Rng, i: usize) -> DVec3 {
+    if i % 2 == 0 {
+        PAD
+    } else {
+        DVec3::new(rng.range(0.005, 0.1), rng.range(0.005, 0.1), rng.range(0.005, 0.1))
+    }
+}
+
+/// Even samples: the handle; odd ones: a generic capsule (down to a sphere, half-length 0).
+pub fn capsule_size(rng: &mut Rng, i: usize) -> (f64, f64) {
+    if i % 2 == 0 {
+        (HANDLE_R, HANDLE_HL)
+    } else {
+        (rng.range(0.002, 0.05), rng.range(0.0, 0.15))
+    }
+}
