@@ -3,7 +3,7 @@
 
 mod common;
 use common::software;
-use simtwin::backend::layout::{wgsl_record, Field, FieldKind, Soa, PARAMS_FIELDS, STATE_FIELDS};
+use simtwin::backend::layout::{wgsl_record, Field, Soa, PARAMS_FIELDS, STATE_FIELDS};
 use simtwin::physics::{Params, State};
 use std::mem::{offset_of, size_of};
 
@@ -13,7 +13,6 @@ fn offsets(fields: &[Field]) -> Vec<(&'static str, usize)> {
     for f in fields {
         out.push((f.name, w * 4));
         w += f.words();
-        if let FieldKind::Record(_, _) = f.kind {}
     }
     out
 }

@@ -120,6 +120,6 @@ fn gpu_guard_and_masked_reset() {
     gpu.reset(&[false, true, false, false, false]).unwrap();
     let q0 = gpu.read_words(offset_of!(State<f32>, q) / 4, 1).unwrap();
     assert_eq!(q0[1], start.q[0], "the masked environment was reset");
-    assert_ne!(q0[0], start.q[0] + 0.5, "sanity");
+    assert_eq!(q0[3], start.q[0], "the guard-reset environment stays at the reset state");
     assert_eq!(gpu.failures().unwrap()[1], None);
 }
