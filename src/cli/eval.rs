@@ -104,6 +104,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     anyhow::ensure!(args.episodes > 0, "--episodes must be at least 1");
     let cfg = Config::load(args.config.as_deref())?;
     let envs = args.envs.unwrap_or(args.episodes.min(256));
+    anyhow::ensure!(envs > 0, "--envs must be at least 1");
     let t0 = std::time::Instant::now();
     let mut env = CabinetEnv::new(&cfg, args.device.backend, args.device.adapter, envs, args.seed)?;
     let stats = evaluate_demo(&mut env, args.episodes)?;
