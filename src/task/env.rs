@@ -77,6 +77,8 @@ pub struct CabinetEnv {
     /// only when something on the host needs them (the demonstration).
     device: Option<super::gpu::DeviceTask>,
     mirrors_stale: bool,
+    /// The DOFs the action components move, in order.
+    action_dofs: Vec<usize>,
 }
 
 impl CabinetEnv {
@@ -106,6 +108,7 @@ impl CabinetEnv {
             }
         };
         let first = features(&scene, &frames, &nominal, &reset_state);
+        let scene_dofs = (scene.arm_dofs.clone(), frames.paper_dofs.clone());
         let mut env = CabinetEnv {
             scene,
             task: cfg.task.clone(),
@@ -128,6 +131,10 @@ impl CabinetEnv {
             replaced_actions: 0,
             device,
             mirrors_stale: false,
+            action_dofs: match cfg.task.preset {
+                Preset::Released => scene_dofs.0,
+                Preset::Paper => scene_dofs.1,
+            },
         };
         env.reset_all()?;
         Ok(env)
@@ -370,11 +377,8 @@ impl CabinetEnv {
     /// Integrates one environment's action onto its position targets (the released code's mapping).
     fn apply(&mut self, e: usize, a: &[f32]) {
         let (n, scale) = (self.envs, self.dt * self.task.action_speed as f32);
-        let dofs: Vec<usize> = match self.task.preset {
-            Preset::Released => self.scene.arm_dofs.clone(),
-            Preset::Paper => self.frames.paper_dofs.clone(),
-        };
-        for (i, &d) in dofs.iter().enumerate() {
+        for i in 0..self.action_dofs.len() {
+            let d = self.action_dofs[i];
             let dof = &self.scene.tree.dofs[d];
             let t = &mut self.targets[d * n + e];
             *t = (*t + scale * a[i].clamp(-1.0, 1.0)).clamp(dof.lower, dof.upper);
