@@ -13,14 +13,7 @@ use std::mem::offset_of;
 use std::sync::Arc;
 
 fn engines(w: &World, ctx: Arc<GpuContext>, start: &State<f32>, envs: usize) -> (Box<dyn Engine>, GpuBatch) {
-    let spec = EngineSpec {
-        scene: Arc::new(w.scene.clone()),
-        params: &w.params,
-        reset_state: start,
-        envs,
-        physics_dt: w.h,
-        substeps: w.cfg.physics.substeps,
-    };
+    let spec = EngineSpec::new(Arc::new(w.scene.clone()), &w.params, start, envs, &w.cfg.physics);
     let cpu = create(BackendKind::Cpu, AdapterKind::Hardware, spec).unwrap();
     let t0 = std::time::Instant::now();
     let gpu = GpuBatch::new(ctx, &w.scene, &w.params, start, envs, w.h, w.cfg.physics.substeps).unwrap();

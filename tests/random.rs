@@ -1,7 +1,9 @@
 //! The counter-based generator: known-answer vectors of Philox 4x32-10, the 16-bit product against
 //! 64-bit arithmetic, the moments of the draws, and the WGSL twin drawing the same bits on the GPU.
 
-use simtwin::backend::gpu::{shaders, AdapterChoice, GpuContext};
+mod common;
+
+use simtwin::backend::gpu::shaders;
 use simtwin::backend::random::{mulhilo, philox4x32_10, Draws, Stream};
 
 #[test]
@@ -50,14 +52,7 @@ fn draws_have_the_right_moments_and_differ_by_key() {
 
 #[test]
 fn gpu_draws_the_same_bits() {
-    let ctx = match GpuContext::new(AdapterChoice::Software) {
-        Ok(c) => c,
-        Err(e) => {
-            assert!(std::env::var_os("CI").is_none(), "CI must provide a software Vulkan adapter: {e}");
-            eprintln!("SKIPPED: no software adapter: {e}");
-            return;
-        }
-    };
+    let Some(ctx) = common::software() else { return };
     let threads = 256u32;
     let per = 8usize; // 4 u32 (as bits), 2 uniforms, 2 normals per thread
     let seed: u64 = 0x0123_4567_89AB_CDEF;

@@ -13,14 +13,7 @@ use std::sync::Arc;
 fn random_actions(start: State<f32>, envs: usize, steps: usize, seed: u64) {
     let w = World::new();
     let scene = Arc::new(w.scene.clone());
-    let spec = EngineSpec {
-        scene: scene.clone(),
-        params: &w.params,
-        reset_state: &start,
-        envs,
-        physics_dt: w.h,
-        substeps: w.cfg.physics.substeps,
-    };
+    let spec = EngineSpec::new(scene.clone(), &w.params, &start, envs, &w.cfg.physics);
     let mut engine = create(BackendKind::Cpu, AdapterKind::Hardware, spec).unwrap();
     let mut targets = vec![0.0f32; MAX_DOFS * envs];
     for d in 0..MAX_DOFS {

@@ -2,6 +2,8 @@
 //! abstract states along the demonstration, the demonstration's success rate under randomisation, bad
 //! actions, and the task on the GPU engine against the CPU engine.
 
+mod common;
+
 use simtwin::backend::{AdapterKind, BackendKind};
 use simtwin::config::Config;
 use simtwin::task::abstract_state::AbstractState;
@@ -177,9 +179,7 @@ fn bad_actions_are_named_or_counted() {
 
 #[test]
 fn the_task_on_the_gpu_engine_matches_the_cpu_engine() {
-    if simtwin::backend::gpu::GpuContext::new(simtwin::backend::gpu::AdapterChoice::Software).is_err() {
-        assert!(std::env::var_os("CI").is_none(), "CI must provide a software Vulkan adapter");
-        eprintln!("SKIPPED: no software adapter");
+    if common::software().is_none() {
         return;
     }
     let mut c = cfg();

@@ -68,6 +68,19 @@ pub struct EngineSpec<'a> {
     pub substeps: usize,
 }
 
+impl<'a> EngineSpec<'a> {
+    /// The rates from the solver's configuration.
+    pub fn new(
+        scene: Arc<Scene<f32>>,
+        params: &'a Params<f32>,
+        reset_state: &'a State<f32>,
+        envs: usize,
+        solver: &crate::physics::SolverConfig,
+    ) -> EngineSpec<'a> {
+        EngineSpec { scene, params, reset_state, envs, physics_dt: solver.physics_dt() as f32, substeps: solver.substeps }
+    }
+}
+
 /// Which device `--backend` and `--adapter` select: `None` for the CPU, else the GPU context.
 pub fn resolve(kind: BackendKind, adapter: AdapterKind) -> anyhow::Result<Option<Arc<gpu::GpuContext>>> {
     let choice = match adapter {

@@ -78,10 +78,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let (scene, params) = cfg.build()?;
     let scene = Arc::new(scene);
     let start = grasped_state(&scene, &params, &cfg.physics)?;
-    let out = args.out.clone().unwrap_or_else(|| {
-        let stamp = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
-        PathBuf::from("runs").join(format!("bench-{stamp}"))
-    });
     if !args.json {
         println!(
             "{:<44} {:>6} {:>14} {:>16} {:>10} {:>9}",
@@ -96,14 +92,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         });
         for envs in sizes {
             anyhow::ensure!(envs > 0, "--envs must be at least 1");
-            let spec = EngineSpec {
-                scene: scene.clone(),
-                params: &params,
-                reset_state: &start,
-                envs,
-                physics_dt: cfg.physics.physics_dt() as f32,
-                substeps: cfg.physics.substeps,
-            };
+            let spec = EngineSpec::new(scene.clone(), &params, &start, envs, &cfg.physics);
             let mut engine = match create(kind, args.adapter, spec) {
                 Ok(e) => e,
                 // Too many environments for this device's buffers: the sweep ends here for it.
@@ -194,6 +183,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             results.push(m);
         }
     }
+    let out = crate::io::run_folder("bench", args.out.clone())?;
     write_run(&out, &results, &args, &cfg)?;
     if !args.json {
         println!("run folder: {}", out.display());
@@ -223,7 +213,6 @@ fn json(m: &Measurement, args: &Args, cfg: &Config) -> serde_json::Value {
 }
 
 fn write_run(out: &std::path::Path, results: &[Measurement], args: &Args, cfg: &Config) -> anyhow::Result<()> {
-    std::fs::create_dir_all(out).map_err(|e| anyhow::anyhow!("{}: cannot create the run folder: {e}", out.display()))?;
     let mut csv = String::from("backend,adapter,envs,env_steps_per_s,memory_per_env_bytes,mean_active_contacts\n");
     for m in results {
         csv += &format!(

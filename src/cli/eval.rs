@@ -110,10 +110,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let stats = evaluate_demo(&mut env, args.episodes)?;
     let mut e = summarize(&args.policy, env.describe(), &stats);
     e.wall_time_s = t0.elapsed().as_secs_f64();
-    let out = args.out.unwrap_or_else(|| {
-        let stamp = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
-        PathBuf::from("runs").join(format!("eval-{stamp}"))
-    });
+    let out = crate::io::run_folder("eval", args.out)?;
     write_run(&out, &e, &stats, cfg.task.success_opening)?;
     if args.json {
         println!("{}", serde_json::to_string(&e)?);
@@ -142,7 +139,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 /// eval.json, episodes.csv and openings.png (every episode's final opening, sorted, with the threshold).
 fn write_run(out: &std::path::Path, e: &Evaluation, stats: &[EpisodeStats], threshold: f64) -> anyhow::Result<()> {
     use crate::io::plot::{palette, LinePlot, Series};
-    std::fs::create_dir_all(out).map_err(|err| anyhow::anyhow!("{}: cannot create the run folder: {err}", out.display()))?;
     crate::io::write_atomic(&out.join("eval.json"), serde_json::to_string_pretty(e)?.as_bytes())?;
     let mut csv = String::from("env,episode,return,opening,success,solver_failure\n");
     for s in stats {

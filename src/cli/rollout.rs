@@ -129,14 +129,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 Start::Reset => State::at_rest(&scene.reset_configuration()),
                 Start::Grasp => grasped_state(&scene, &params, &cfg.physics)?,
             };
-            let spec = EngineSpec {
-                scene: scene.clone(),
-                params: &params,
-                reset_state: &start,
-                envs,
-                physics_dt: cfg.physics.physics_dt() as f32,
-                substeps: cfg.physics.substeps,
-            };
+            let spec = EngineSpec::new(scene.clone(), &params, &start, envs, &cfg.physics);
             let engine = create(args.device.backend, args.device.adapter, spec)?;
             let mut targets = vec![0.0f32; MAX_DOFS * envs];
             for d in 0..MAX_DOFS {

@@ -14,3 +14,13 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
     std::fs::rename(&tmp, path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     Ok(())
 }
+
+/// The run folder a command writes to: `out` if given, else `runs/<kind>-<unix time>`; created.
+pub fn run_folder(kind: &str, out: Option<std::path::PathBuf>) -> anyhow::Result<std::path::PathBuf> {
+    let out = out.unwrap_or_else(|| {
+        let stamp = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
+        std::path::PathBuf::from("runs").join(format!("{kind}-{stamp}"))
+    });
+    std::fs::create_dir_all(&out).map_err(|e| anyhow::anyhow!("{}: cannot create the run folder: {e}", out.display()))?;
+    Ok(out)
+}

@@ -5,4 +5,4 @@ pub mod files;
 pub mod font;
 pub mod plot;
 
-pub use files::write_atomic;
+pub use files::{run_folder, write_atomic};

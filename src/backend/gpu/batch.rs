@@ -198,17 +198,6 @@ impl GpuBatch {
         })
     }
 
-    fn dispatch(&self, pipeline: &wgpu::ComputePipeline, label: &str) {
-        let mut enc = self.ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(label) });
-        {
-            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(label), timestamp_writes: None });
-            pass.set_pipeline(pipeline);
-            pass.set_bind_group(0, &self.bind, &[]);
-            pass.dispatch_workgroups((self.envs as u32).div_ceil(WORKGROUP_SIZE), 1, 1);
-        }
-        self.ctx.queue.submit([enc.finish()]);
-    }
-
     /// Runs the named entry points (the solver's `control_step` and `reset_masked`, or an extension's)
     /// one after the other in one submission.
     pub fn run_sequence(&self, names: &[&str]) {
@@ -240,7 +229,7 @@ impl GpuBatch {
 
     /// One control step of every environment: one submission, nothing read back.
     pub fn step(&self) {
-        self.dispatch(&self.step_pipeline, "control_step");
+        self.run_sequence(&["control_step"]);
     }
 
     pub fn write_state(&self, soa: &Soa<State<f32>>) {
@@ -332,9 +321,8 @@ impl Engine for GpuBatch {
     }
     fn reset(&mut self, mask: &[bool]) -> anyhow::Result<()> {
         anyhow::ensure!(mask.len() == self.envs, "reset mask of {} for {} environments", mask.len(), self.envs);
-        let words: Vec<u32> = mask.iter().map(|&m| m as u32).collect();
-        self.ctx.queue.write_buffer(&self.mask, 0, bytemuck::cast_slice(&words));
-        self.dispatch(&self.reset_pipeline, "reset_masked");
+        self.write_mask(mask);
+        self.run_sequence(&["reset_masked"]);
         Ok(())
     }
     fn guard_resets(&mut self) -> anyhow::Result<Vec<u32>> {
