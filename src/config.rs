@@ -15,6 +15,7 @@ pub struct Config {
     pub scene: SceneSpec,
     pub physics: SolverConfig,
     pub task: crate::task::TaskConfig,
+    pub sac: crate::rl::SacConfig,
 }
 
 impl Config {
@@ -46,6 +47,7 @@ impl Config {
         if p.substeps == 0 {
             return Err("physics.substeps must be at least 1".into());
         }
+        self.sac.validate()?;
         let c = &p.contact;
         for (k, v) in [
             ("stiffness", c.stiffness),

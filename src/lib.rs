@@ -6,6 +6,7 @@
 //!   integration), generic over `f32` (what the simulator and the shaders use) and `f64` (checks);
 //! - [`backend`]: batched engines over many environments (structure-of-arrays state, rayon on the CPU);
 //! - [`task`]: the open-cabinet task (observations, reward, randomisation, demonstration) over any engine;
+//! - [`rl`]: soft actor-critic from demonstrations on burn (networks, replay, training, checkpoints);
 //! - [`config`]: the TOML configuration embedded in the binary;
 //! - [`io`]: files, run folders and plots (PNG);
 //! - [`cli`]: the command line, the only place that wires everything together.
@@ -19,4 +20,5 @@ pub mod config;
 pub mod io;
 pub mod model;
 pub mod physics;
+pub mod rl;
 pub mod task;

@@ -45,6 +45,10 @@ pub enum Stream {
     Reset = 1,
     Action = 2,
     Observation = 3,
+    /// The learner: replay batches, exploration and reparameterisation noise.
+    Replay = 4,
+    Explore = 5,
+    Policy = 6,
     Test = 0xFFFF,
 }
 

@@ -50,6 +50,10 @@ pub struct Args {
     /// Run folder (default: runs/bench-<unix time>).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Measure the learner instead of the simulator: SAC updates per second at these batch sizes, on
+    /// the learner device of each backend (cpu: burn-ndarray; gpu: burn-wgpu on the simulator's device).
+    #[arg(long, value_delimiter = ',')]
+    pub learner: Option<Vec<usize>>,
 }
 
 pub struct Measurement {
@@ -71,6 +75,9 @@ pub fn memory_per_env() -> usize {
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     anyhow::ensure!(args.steps > 0 && args.repeats > 0, "--steps and --repeats must be at least 1");
+    if let Some(batches) = args.learner.clone() {
+        return run_learner(&args, &batches);
+    }
     if let Some(t) = args.threads {
         rayon::ThreadPoolBuilder::new().num_threads(t).build_global().map_err(|e| anyhow::anyhow!("--threads {t}: {e}"))?;
     }
@@ -238,5 +245,68 @@ fn write_run(out: &std::path::Path, results: &[Measurement], args: &Args, cfg: &
         plot.series.push(Series { label: a.chars().take(40).collect(), points, color: palette(i), markers: true });
     }
     plot.save_png(&out.join("throughput.png"))?;
+    Ok(())
+}
+
+/// SAC updates per second (median of `repeats` timed blocks of `steps` updates, after one untimed
+/// block) for each backend's learner device and batch size, networks as `[sac]` configures them.
+fn run_learner(args: &Args, batches: &[usize]) -> anyhow::Result<()> {
+    use crate::rl::replay::{Replay, Transition};
+    let cfg = Config::load(args.config.as_deref())?;
+    let mut rows = Vec::new();
+    if !args.json {
+        println!("{:<50} {:>7} {:>12}", "learner", "batch", "updates/s");
+    }
+    for &kind in &args.backend {
+        let env = crate::task::CabinetEnv::new(&cfg, kind, args.adapter, 1, args.seed)?;
+        let (device, name) = crate::rl::device::learner_device(&env)?;
+        let (obs_dim, k) = (crate::task::OBS_DIM, env.action_dim());
+        for &batch in batches {
+            anyhow::ensure!(batch > 0, "--learner: batch sizes must be positive");
+            let mut sac = crate::rl::Sac::new(&cfg.sac, obs_dim, k, &device, args.seed);
+            let mut replay = Replay::new(&device, obs_dim, k, 4 * batch.max(1024), None, args.seed);
+            let mut d = Draws::new(args.seed, 0, 0, Stream::Test);
+            let mut u = |n: usize| (0..n).map(|_| 2.0 * d.uniform() - 1.0).collect::<Vec<f32>>();
+            let fill: Vec<Transition> = (0..4 * batch.max(1024))
+                .map(|_| Transition { obs: u(obs_dim), action: u(k), ret: u(1)[0], next_obs: u(obs_dim), discount: 0.99 })
+                .collect();
+            replay.push(&fill);
+            let mut rates = Vec::new();
+            let mut draw = 0u64;
+            for repeat in 0..=args.repeats {
+                let t0 = Instant::now();
+                let mut last = None;
+                for _ in 0..args.steps {
+                    let b = replay.sample(batch, draw);
+                    last = Some(sac.update(&b, draw));
+                    draw += 1;
+                }
+                // Reading a loss waits for the device to finish the block.
+                if let Some(l) = last {
+                    l.to_host()?;
+                }
+                if repeat > 0 {
+                    rates.push(args.steps as f64 / t0.elapsed().as_secs_f64());
+                }
+            }
+            let mut sorted = rates.clone();
+            sorted.sort_by(|a, b| a.partial_cmp(b).unwrap());
+            let median = sorted[sorted.len() / 2];
+            if args.json {
+                println!(
+                    "{}",
+                    serde_json::json!({"learner": name, "batch": batch, "updates_per_s": median, "all": rates, "hidden": cfg.sac.hidden})
+                );
+            } else {
+                println!("{:<50} {:>7} {:>12.1}", name.chars().take(50).collect::<String>(), batch, median);
+            }
+            rows.push(serde_json::json!({"learner": name, "batch": batch, "updates_per_s": median, "all": rates, "hidden": cfg.sac.hidden}));
+        }
+    }
+    let out = crate::io::run_folder("bench", args.out.clone())?;
+    crate::io::write_atomic(&out.join("learner.json"), serde_json::to_string_pretty(&rows)?.as_bytes())?;
+    if !args.json {
+        println!("run folder: {}", out.display());
+    }
     Ok(())
 }

@@ -1,5 +1,6 @@
 //! `simtwin eval`: success rate, opening and return of a policy over E episodes under randomisation.
-//! `--policy demo` evaluates the scripted demonstration; trained runs come with the SAC issue.
+//! `--policy demo` evaluates the scripted demonstration, `--run RUN` a trained policy (deterministic
+//! actions: the squashed mean).
 
 use crate::config::Config;
 use crate::task::{CabinetEnv, EpisodeStats};
@@ -8,9 +9,12 @@ use std::path::PathBuf;
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// `demo`: the scripted demonstration.
+    /// `demo`: the scripted demonstration (ignored with --run).
     #[arg(long, default_value = "demo")]
     pub policy: String,
+    /// A training run folder: evaluate its trained policy on its own configuration.
+    #[arg(long)]
+    pub run: Option<PathBuf>,
     #[arg(long, default_value_t = 100)]
     pub episodes: usize,
     /// Environments stepped together (default: min(episodes, 256)).
@@ -35,6 +39,7 @@ impl Default for Args {
     fn default() -> Args {
         Args {
             policy: "demo".into(),
+            run: None,
             episodes: 256,
             envs: None,
             device: Default::default(),
@@ -59,16 +64,23 @@ pub struct Evaluation {
     pub solver_failures: usize,
 }
 
-/// Runs `episodes` episodes of the demonstration and returns every episode's statistics.
-pub fn evaluate_demo(env: &mut CabinetEnv, episodes: usize) -> anyhow::Result<Vec<EpisodeStats>> {
+/// Runs `episodes` episodes with `policy` (observations in, actions out, all environments at once) and
+/// returns every episode's statistics, in (episode, environment) order.
+pub fn evaluate(
+    env: &mut CabinetEnv,
+    episodes: usize,
+    policy: &mut dyn FnMut(&mut CabinetEnv, &[f32]) -> anyhow::Result<Vec<f32>>,
+) -> anyhow::Result<Vec<EpisodeStats>> {
     let mut done: Vec<EpisodeStats> = Vec::new();
     let rounds = episodes.div_ceil(env.envs());
     let steps = rounds * env.task.episode_steps;
     let bar = ProgressBar::new(steps as u64);
-    bar.set_style(ProgressStyle::with_template("{bar:40} {pos}/{len} steps, {msg}").unwrap());
+    bar.set_style(ProgressStyle::with_template("eval {bar:40} {pos}/{len} steps, {msg}").unwrap());
+    let mut obs: Vec<f32> = env.reset_all()?.iter().flatten().copied().collect();
     for _ in 0..steps {
-        let actions = env.demo_actions()?;
+        let actions = policy(env, &obs)?;
         let out = env.step(&actions)?;
+        obs = out.obs.iter().flatten().copied().collect();
         done.extend(out.info.iter().filter_map(|i| i.episode_end));
         let ok = done.iter().filter(|s| s.success).count();
         bar.set_message(format!("{} episodes, {ok} opened", done.len()));
@@ -78,6 +90,16 @@ pub fn evaluate_demo(env: &mut CabinetEnv, episodes: usize) -> anyhow::Result<Ve
     done.sort_by_key(|s| (s.episode, s.env));
     done.truncate(episodes);
     Ok(done)
+}
+
+/// The scripted demonstration over `episodes` episodes.
+pub fn evaluate_demo(env: &mut CabinetEnv, episodes: usize) -> anyhow::Result<Vec<EpisodeStats>> {
+    evaluate(env, episodes, &mut |env, _| env.demo_actions())
+}
+
+/// A trained policy, deterministic, over `episodes` episodes.
+pub fn evaluate_sac(env: &mut CabinetEnv, sac: &crate::rl::Sac, episodes: usize) -> anyhow::Result<Vec<EpisodeStats>> {
+    evaluate(env, episodes, &mut |_, obs| sac.act(obs, true, 0))
 }
 
 pub fn summarize(policy: &str, device: String, stats: &[EpisodeStats]) -> Evaluation {
@@ -97,18 +119,27 @@ pub fn summarize(policy: &str, device: String, stats: &[EpisodeStats]) -> Evalua
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     anyhow::ensure!(
-        args.policy == "demo",
-        "--policy {}: only `demo` exists until training lands (then `--run RUN`)",
+        args.run.is_some() || args.policy == "demo",
+        "--policy {}: give `demo` (the scripted demonstration) or --run RUN (a trained policy)",
         args.policy
     );
     anyhow::ensure!(args.episodes > 0, "--episodes must be at least 1");
-    let cfg = Config::load(args.config.as_deref())?;
+    let cfg = match &args.run {
+        Some(run) => crate::rl::train::run_config(run)?,
+        None => Config::load(args.config.as_deref())?,
+    };
     let envs = args.envs.unwrap_or(args.episodes.min(256));
     anyhow::ensure!(envs > 0, "--envs must be at least 1");
     let t0 = std::time::Instant::now();
     let mut env = CabinetEnv::new(&cfg, args.device.backend, args.device.adapter, envs, args.seed)?;
-    let stats = evaluate_demo(&mut env, args.episodes)?;
-    let mut e = summarize(&args.policy, env.describe(), &stats);
+    let (policy, stats) = match &args.run {
+        Some(run) => {
+            let sac = crate::rl::train::load_policy(run, &cfg, &env)?;
+            (format!("sac ({})", run.display()), evaluate_sac(&mut env, &sac, args.episodes)?)
+        }
+        None => ("demo".to_string(), evaluate_demo(&mut env, args.episodes)?),
+    };
+    let mut e = summarize(&policy, env.describe(), &stats);
     e.wall_time_s = t0.elapsed().as_secs_f64();
     let out = crate::io::run_folder("eval", args.out)?;
     write_run(&out, &e, &stats, cfg.task.success_opening)?;

@@ -4,7 +4,9 @@ pub mod bench;
 pub mod common;
 pub mod dynamics;
 pub mod eval;
+pub mod main_job;
 pub mod rollout;
+pub mod train;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -13,11 +15,15 @@ use std::process::ExitCode;
 #[command(
     name = "simtwin",
     version,
-    about = "Zero-shot sim-to-real RL for robot manipulation: simulate, benchmark and check Baxter + cabinet"
+    about = "Zero-shot sim-to-real RL for robot manipulation: simulate, train, evaluate and benchmark Baxter + cabinet",
+    long_about = "With no subcommand: the main job (train SAC from demonstrations on the embedded default configuration, evaluate it, print a summary).",
+    args_conflicts_with_subcommands = true
 )]
 pub struct Cli {
     #[command(subcommand)]
     pub command: Option<Command>,
+    #[command(flatten)]
+    pub main: main_job::Args,
 }
 
 #[derive(Subcommand, Debug)]
@@ -26,8 +32,12 @@ pub enum Command {
     Dynamics(dynamics::Args),
     /// Step N environments under given actions and write joint states, drawer and wrench as CSV.
     Rollout(rollout::Args),
-    /// Success rate, opening and return of a policy under randomisation.
+    /// Success rate, opening and return of a policy (the demonstration or a trained run) under randomisation.
     Eval(eval::Args),
+    /// Train SAC from demonstrations into a run folder (checkpoints, metrics, reward curve); --resume continues.
+    Train(train::Args),
+    /// The paper's Fig. 7: train with and without the demonstration and plot both reward curves.
+    Ablation(train::AblationArgs),
     /// Environment steps per second of the batched solver, gripper on the handle, random actions.
     Bench(bench::Args),
 }
@@ -39,9 +49,10 @@ pub fn main() -> ExitCode {
         Some(Command::Bench(a)) => bench::run(a),
         Some(Command::Eval(a)) => eval::run(a),
         Some(Command::Rollout(a)) => rollout::run(a),
-        // The main job on its embedded default configuration (until training lands: the scripted
-        // demonstration evaluated under full randomisation).
-        None => eval::run(eval::Args::default()),
+        Some(Command::Train(a)) => train::run(a),
+        Some(Command::Ablation(a)) => train::run_ablation(a),
+        // The main job on its embedded default configuration.
+        None => main_job::run(cli.main),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -177,8 +177,21 @@ impl CabinetEnv {
 
     /// Starts every environment's first episode; returns the observations.
     pub fn reset_all(&mut self) -> anyhow::Result<Vec<[f32; OBS_DIM]>> {
+        self.restart(&vec![0; self.envs])
+    }
+
+    /// Starts episode `episodes[e]` in every environment `e`, exactly as the automatic reset at the end of
+    /// episode `episodes[e] - 1` would (same randomisation, same noise): a run resumed from a checkpoint
+    /// taken at an episode boundary continues as the uninterrupted run would have.
+    pub fn restart(&mut self, episodes: &[u32]) -> anyhow::Result<Vec<[f32; OBS_DIM]>> {
+        anyhow::ensure!(
+            episodes.len() == self.envs,
+            "restart: {} episode numbers for {} environments",
+            episodes.len(),
+            self.envs
+        );
         for e in 0..self.envs {
-            self.episode[e] = 0;
+            self.episode[e] = episodes[e];
             self.begin_episode(e);
         }
         self.engine.set_params(&self.params)?;
@@ -190,6 +203,7 @@ impl CabinetEnv {
             let n = self.envs;
             let mut words = vec![0.0f32; TS_WORDS * n];
             for e in 0..n {
+                words[TS_EPISODE * n + e] = self.episode[e] as f32;
                 words[TS_GUARD_SEEN * n + e] = self.guard_seen[e] as f32;
                 let f = &self.last_features[e];
                 words[TS_GRIP_DIST * n + e] = (f.grasp_point - f.handle_point).length();

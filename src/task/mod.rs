@@ -12,3 +12,4 @@ pub mod reward;
 
 pub use config::TaskConfig;
 pub use env::{CabinetEnv, EpisodeStats, Info, StepOutput};
+pub use observation::OBS_DIM;

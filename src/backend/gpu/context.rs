@@ -27,6 +27,8 @@ pub enum GpuError {
 }
 
 pub struct GpuContext {
+    /// Kept so that the learner (burn) can register this very device as its own.
+    pub instance: wgpu::Instance,
     pub adapter: wgpu::Adapter,
     pub device: wgpu::Device,
     pub queue: wgpu::Queue,
@@ -79,7 +81,7 @@ impl GpuContext {
         };
         let (device, queue) = pollster::block_on(adapter.request_device(&desc))
             .map_err(|e| GpuError::Device { adapter: info.name.clone(), message: e.to_string() })?;
-        Ok(Arc::new(GpuContext { adapter, device, queue, info }))
+        Ok(Arc::new(GpuContext { instance, adapter, device, queue, info }))
     }
 
     /// A hardware adapter if there is one; `None` otherwise (the caller falls back to the CPU).

@@ -1,0 +1,137 @@
+//! The main job (`simtwin` with no subcommand, i.e. `cargo run --release`): train SAC from
+//! demonstrations on the embedded default configuration, evaluate the trained policy on fresh
+//! randomised episodes, print one summary table and leave `summary.json` in the run folder.
+
+use crate::cli::common::DeviceArgs;
+use crate::cli::eval::{evaluate_sac, summarize};
+use crate::cli::train::{run_training, Args as TrainArgs};
+use crate::rl::train::reward_plot;
+use std::path::PathBuf;
+use std::time::Instant;
+
+#[derive(clap::Args, Debug, Default)]
+pub struct Args {
+    /// A smoke-sized run (a few thousand environment steps) to try the pipeline in a minute or two.
+    #[arg(long)]
+    pub quick: bool,
+    #[command(flatten)]
+    pub device: DeviceArgs,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Evaluation episodes after training.
+    #[arg(long, default_value_t = 256)]
+    pub eval_episodes: usize,
+    /// Run folder (default: runs/main-<unix time>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+#[derive(Debug, serde::Serialize)]
+pub struct Summary {
+    pub success_rate: f64,
+    pub mean_opening: f64,
+    pub min_opening: f64,
+    pub mean_return: f64,
+    pub wall_time_s: f64,
+    pub train_wall_time_s: f64,
+    pub sim_share: f64,
+    pub learn_share: f64,
+    pub device: String,
+    pub learner: String,
+    pub envs: usize,
+    pub seed: u64,
+    pub eval_seed: u64,
+    pub env_steps: u64,
+    pub updates: u64,
+    pub eval_episodes: usize,
+    pub quick: bool,
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let t0 = Instant::now();
+    let mut train = TrainArgs {
+        regime: None,
+        no_demo: false,
+        envs: None,
+        env_steps: None,
+        seed: args.seed,
+        config: None,
+        device: args.device,
+        resume: None,
+        out: args.out.clone(),
+    };
+    if args.quick {
+        train.env_steps = Some(4_000);
+    }
+    let (setup, _) = crate::cli::train::setup(&train, "main")?;
+    let regime = setup.cfg.sac.regime(&setup.regime)?;
+    println!(
+        "SimTwin main job: SAC from demonstrations, `{}` regime, {} environments, {} environment steps, then {} evaluation episodes.",
+        setup.regime, regime.envs, regime.total_env_steps, args.eval_episodes
+    );
+    println!(
+        "{}",
+        if args.quick {
+            "--quick: a smoke-sized run (about a minute); the policy will not have learned the task."
+        } else {
+            "On a 2-core CPU this takes about 25 minutes (the default is sized to finish within 30); a GPU is faster."
+        }
+    );
+    println!("run folder: {}", setup.out.display());
+    let trained = run_training(&setup, false)?;
+    anyhow::ensure!(trained.finished, "training was stopped; continue with: simtwin train --resume {}", setup.out.display());
+
+    let eval_seed = args.seed + 1_000_000;
+    let mut env = crate::task::CabinetEnv::new(
+        &setup.cfg,
+        args.device.backend,
+        args.device.adapter,
+        args.eval_episodes.clamp(1, 256),
+        eval_seed,
+    )?;
+    let stats = evaluate_sac(&mut env, &trained.sac, args.eval_episodes)?;
+    let e = summarize("sac", env.describe(), &stats);
+    let p = &trained.progress;
+    let summary = Summary {
+        success_rate: e.success_rate,
+        mean_opening: e.mean_opening,
+        min_opening: e.min_opening,
+        mean_return: e.mean_return,
+        wall_time_s: t0.elapsed().as_secs_f64(),
+        train_wall_time_s: p.wall_time_s,
+        sim_share: p.sim_time_s / p.wall_time_s.max(1e-9),
+        learn_share: p.learn_time_s / p.wall_time_s.max(1e-9),
+        device: trained.device.clone(),
+        learner: trained.learner.clone(),
+        envs: trained.envs,
+        seed: args.seed,
+        eval_seed,
+        env_steps: p.env_steps,
+        updates: p.updates,
+        eval_episodes: stats.len(),
+        quick: args.quick,
+    };
+    crate::io::write_atomic(&setup.out.join("summary.json"), serde_json::to_string_pretty(&summary)?.as_bytes())?;
+    crate::io::write_atomic(&setup.out.join("eval.json"), serde_json::to_string_pretty(&e)?.as_bytes())?;
+    reward_plot("SAC from demonstrations: episodic reward", &[("", &p.rows)]).save_png(&setup.out.join("reward.png"))?;
+
+    println!(
+        "| device | learner | envs | env steps | wall time | success (>= {} m) | mean opening | min opening |",
+        setup.cfg.task.success_opening
+    );
+    println!("|---|---|---|---|---|---|---|---|");
+    println!(
+        "| {} | {} | {} | {} | {:.0} s | {:.1}% of {} | {:.3} m | {:.3} m |",
+        summary.device,
+        summary.learner,
+        summary.envs,
+        summary.env_steps,
+        summary.wall_time_s,
+        100.0 * summary.success_rate,
+        summary.eval_episodes,
+        summary.mean_opening,
+        summary.min_opening
+    );
+    println!("run folder: {} (evaluate again: simtwin eval --run {} --seed S)", setup.out.display(), setup.out.display());
+    Ok(())
+}

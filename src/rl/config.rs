@@ -1,0 +1,132 @@
+//! The `[sac]` table: network sizes, rates, entropy tuning, the demonstration part of the replay, and the
+//! two training regimes (the paper's small one and a large-batch one for thousands of environments).
+
+use serde::{Deserialize, Serialize};
+
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SacConfig {
+    /// Hidden layer widths of the actor and of each critic (ReLU).
+    pub hidden: Vec<usize>,
+    pub actor_lr: f64,
+    pub critic_lr: f64,
+    pub alpha_lr: f64,
+    /// Discount per control step.
+    pub gamma: f64,
+    /// Soft target update: target <- tau * online + (1 - tau) * target, after every critic update.
+    pub tau: f64,
+    /// The entropy coefficient at the start, then tuned automatically toward `target_entropy`.
+    pub initial_alpha: f64,
+    /// Target policy entropy in nats; `None` (leave the key out) means -dim(A), the paper's Eq. 4.
+    pub target_entropy: Option<f64>,
+    /// Bounds on the actor's log standard deviation (before the tanh squash).
+    pub log_std_min: f64,
+    pub log_std_max: f64,
+    pub demo: DemoReplayConfig,
+    /// `paper` or `large`: which of the regimes below `simtwin train` uses unless `--regime` says.
+    pub regime: String,
+    pub paper: Regime,
+    pub large: Regime,
+}
+
+/// The demonstration's transitions: collected in simulation before training and kept for ever.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct DemoReplayConfig {
+    /// Demonstration episodes collected at the start (each `task.episode_steps` transitions).
+    pub episodes: usize,
+    /// Share of every batch drawn from the demonstration part; `None` (key left out) samples uniformly
+    /// over both parts, as the paper does.
+    pub batch_fraction: Option<f64>,
+    /// Weight of a behaviour-cloning term on demonstration samples in the actor loss, applied only where
+    /// the critic rates the demonstrated action above the policy's (a Q filter); 0 turns it off and
+    /// leaves the paper's plain SAC.
+    pub bc_weight: f64,
+}
+
+/// How data is collected and how often the networks learn from it.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Regime {
+    /// Environments stepped together.
+    pub envs: usize,
+    pub batch_size: usize,
+    /// Gradient updates per environment step summed over all environments (the update-to-data ratio):
+    /// 1 with one environment is the paper's one update per step.
+    pub updates_per_env_step: f64,
+    /// n-step returns in the critic target (1: the ordinary one-step target).
+    pub n_step: usize,
+    pub replay_capacity: usize,
+    /// Environment steps (all environments together) of uniformly random actions before learning.
+    pub random_steps: usize,
+    /// Environment steps (all environments together) the run trains for.
+    pub total_env_steps: usize,
+    /// A checkpoint every this many updates (at the next episode boundary) and at the end.
+    pub checkpoint_updates: usize,
+}
+
+impl SacConfig {
+    pub fn regime(&self, name: &str) -> anyhow::Result<&Regime> {
+        match name {
+            "paper" => Ok(&self.paper),
+            "large" => Ok(&self.large),
+            other => anyhow::bail!("sac regime '{other}': expected `paper` or `large`"),
+        }
+    }
+
+    pub fn regime_mut(&mut self, name: &str) -> anyhow::Result<&mut Regime> {
+        match name {
+            "paper" => Ok(&mut self.paper),
+            "large" => Ok(&mut self.large),
+            other => anyhow::bail!("sac regime '{other}': expected `paper` or `large`"),
+        }
+    }
+
+    pub fn target_entropy(&self, action_dim: usize) -> f64 {
+        self.target_entropy.unwrap_or(-(action_dim as f64))
+    }
+
+    pub fn validate(&self) -> Result<(), String> {
+        if self.hidden.is_empty() || self.hidden.contains(&0) {
+            return Err(format!("sac.hidden = {:?}: give at least one positive layer width", self.hidden));
+        }
+        for (k, v) in [("actor_lr", self.actor_lr), ("critic_lr", self.critic_lr), ("alpha_lr", self.alpha_lr)] {
+            if !(v > 0.0 && v.is_finite()) {
+                return Err(format!("sac.{k} = {v} must be a positive number"));
+            }
+        }
+        if !(self.gamma > 0.0 && self.gamma < 1.0) {
+            return Err(format!("sac.gamma = {} must lie in (0, 1)", self.gamma));
+        }
+        if !(self.tau > 0.0 && self.tau <= 1.0) {
+            return Err(format!("sac.tau = {} must lie in (0, 1]", self.tau));
+        }
+        if !(self.initial_alpha > 0.0 && self.initial_alpha.is_finite()) {
+            return Err(format!("sac.initial_alpha = {} must be positive", self.initial_alpha));
+        }
+        if !(self.log_std_min < self.log_std_max) {
+            return Err("sac.log_std_min must be below sac.log_std_max".into());
+        }
+        if let Some(f) = self.demo.batch_fraction {
+            if !(0.0..=1.0).contains(&f) {
+                return Err(format!("sac.demo.batch_fraction = {f} must lie in [0, 1] (or leave it out: uniform)"));
+            }
+        }
+        if !(self.demo.bc_weight >= 0.0) {
+            return Err(format!("sac.demo.bc_weight = {} must be >= 0", self.demo.bc_weight));
+        }
+        self.regime(&self.regime).map_err(|e| e.to_string())?;
+        for (name, r) in [("paper", &self.paper), ("large", &self.large)] {
+            if r.envs == 0 || r.batch_size == 0 || r.n_step == 0 || r.replay_capacity < r.batch_size {
+                return Err(format!("sac.{name}: envs, batch_size and n_step must be >= 1 and replay_capacity >= batch_size"));
+            }
+            if !(r.updates_per_env_step > 0.0 && r.updates_per_env_step.is_finite()) {
+                return Err(format!("sac.{name}.updates_per_env_step = {} must be positive", r.updates_per_env_step));
+            }
+            if r.checkpoint_updates == 0 {
+                return Err(format!("sac.{name}.checkpoint_updates must be >= 1"));
+            }
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,135 @@
+//! The networks of SAC: a tanh-squashed Gaussian actor and twin Q critics, plain ReLU MLPs.
+
+use burn::module::{Module, Param};
+use burn::nn::{Linear, LinearConfig};
+use burn::tensor::activation::{relu, softplus, tanh};
+use burn::tensor::{Device, Tensor};
+
+/// Linear layers with ReLU between them (none after the last).
+#[derive(Module, Debug)]
+pub struct Mlp {
+    pub layers: Vec<Linear>,
+}
+
+impl Mlp {
+    pub fn new(input: usize, hidden: &[usize], output: usize, device: &Device) -> Mlp {
+        let mut widths = vec![input];
+        widths.extend_from_slice(hidden);
+        widths.push(output);
+        Mlp { layers: widths.windows(2).map(|w| LinearConfig::new(w[0], w[1]).init(device)).collect() }
+    }
+
+    pub fn forward(&self, mut x: Tensor<2>) -> Tensor<2> {
+        let last = self.layers.len() - 1;
+        for (i, layer) in self.layers.iter().enumerate() {
+            x = layer.forward(x);
+            if i < last {
+                x = relu(x);
+            }
+        }
+        x
+    }
+
+    /// Polyak averaging toward `online`: every parameter becomes tau * online + (1 - tau) * self. The
+    /// parameters keep their identities (the optimiser and the checkpoints key on them).
+    pub fn soft_update(self, online: &Mlp, tau: f64) -> Mlp {
+        let blend = |target: Param<Tensor<2>>, online: &Param<Tensor<2>>| {
+            Param::initialized(target.id, (online.val().detach() * tau + target.val().detach() * (1.0 - tau)).detach())
+        };
+        let blend1 = |target: Param<Tensor<1>>, online: &Param<Tensor<1>>| {
+            Param::initialized(target.id, (online.val().detach() * tau + target.val().detach() * (1.0 - tau)).detach())
+        };
+        let layers = self
+            .layers
+            .into_iter()
+            .zip(&online.layers)
+            .map(|(t, o)| Linear {
+                weight: blend(t.weight, &o.weight),
+                bias: match (t.bias, &o.bias) {
+                    (Some(tb), Some(ob)) => Some(blend1(tb, ob)),
+                    (b, _) => b,
+                },
+            })
+            .collect();
+        Mlp { layers }
+    }
+}
+
+/// What the actor gives for a batch of observations.
+pub struct ActorSample {
+    /// The squashed action in [-1, 1], `[batch, action_dim]`.
+    pub action: Tensor<2>,
+    /// log pi(action | obs), `[batch, 1]`, with the tanh change of variables.
+    pub log_prob: Tensor<2>,
+    /// tanh(mean): the deterministic action used in evaluation.
+    pub mean_action: Tensor<2>,
+}
+
+#[derive(Module, Debug)]
+pub struct Actor {
+    pub body: Mlp,
+    pub action_dim: usize,
+    pub log_std_min: f64,
+    pub log_std_max: f64,
+}
+
+impl Actor {
+    pub fn new(obs_dim: usize, action_dim: usize, hidden: &[usize], log_std: (f64, f64), device: &Device) -> Actor {
+        Actor {
+            body: Mlp::new(obs_dim, hidden, 2 * action_dim, device),
+            action_dim,
+            log_std_min: log_std.0,
+            log_std_max: log_std.1,
+        }
+    }
+
+    /// The Gaussian's mean and log standard deviation before the squash.
+    pub fn distribution(&self, obs: Tensor<2>) -> (Tensor<2>, Tensor<2>) {
+        let out = self.body.forward(obs);
+        let [batch, _] = out.dims();
+        let mean = out.clone().slice([0..batch, 0..self.action_dim]);
+        let raw = out.slice([0..batch, self.action_dim..2 * self.action_dim]);
+        // A smooth squash of the raw output into [log_std_min, log_std_max], as CleanRL does: clamping
+        // instead would stop the gradient at the bounds.
+        let log_std = (tanh(raw) + 1.0) * (0.5 * (self.log_std_max - self.log_std_min)) + self.log_std_min;
+        (mean, log_std)
+    }
+
+    /// A reparameterised sample: `noise` is standard normal, `[batch, action_dim]`.
+    pub fn sample(&self, obs: Tensor<2>, noise: Tensor<2>) -> ActorSample {
+        let (mean, log_std) = self.distribution(obs);
+        let pre = mean.clone() + log_std.clone().exp() * noise.clone();
+        let action = tanh(pre.clone());
+        // log N(pre; mean, std) = -noise^2/2 - log_std - log(2 pi)/2, then the tanh Jacobian:
+        // log(1 - tanh(u)^2) = 2 (log 2 - u - softplus(-2u)), stable for large |u|.
+        let gauss = noise.powi_scalar(2) * (-0.5) - log_std - 0.5 * (2.0 * std::f64::consts::PI).ln();
+        let jacobian = (pre.clone().neg() - softplus(pre * (-2.0), 1.0) + std::f64::consts::LN_2) * 2.0;
+        let log_prob = (gauss - jacobian).sum_dim(1);
+        ActorSample { action, log_prob, mean_action: tanh(mean) }
+    }
+}
+
+/// Two independent Q networks on (observation, action); the minimum of the two fights overestimation.
+#[derive(Module, Debug)]
+pub struct TwinCritic {
+    pub q1: Mlp,
+    pub q2: Mlp,
+}
+
+impl TwinCritic {
+    pub fn new(obs_dim: usize, action_dim: usize, hidden: &[usize], device: &Device) -> TwinCritic {
+        TwinCritic {
+            q1: Mlp::new(obs_dim + action_dim, hidden, 1, device),
+            q2: Mlp::new(obs_dim + action_dim, hidden, 1, device),
+        }
+    }
+
+    pub fn forward(&self, obs: Tensor<2>, action: Tensor<2>) -> (Tensor<2>, Tensor<2>) {
+        let x = Tensor::cat(vec![obs, action], 1);
+        (self.q1.forward(x.clone()), self.q2.forward(x))
+    }
+
+    pub fn soft_update(self, online: &TwinCritic, tau: f64) -> TwinCritic {
+        TwinCritic { q1: self.q1.soft_update(&online.q1, tau), q2: self.q2.soft_update(&online.q2, tau) }
+    }
+}

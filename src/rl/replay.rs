@@ -1,0 +1,311 @@
+//! Replay with a permanent demonstration part: the scripted demonstration's transitions are written
+//! once, before training, and never evicted; the agent's own transitions go into a ring buffer beside
+//! them. Both live as tensors on the learner's device (on a GPU backend: on the GPU), so a batch is
+//! two `select`s, not an upload.
+//!
+//! A transition carries its own discount (gamma^m for an m-step return), so one-step and n-step
+//! targets share the same update: y = return + discount * V(next_obs).
+
+use crate::backend::random::{Draws, Stream};
+use burn::tensor::{Device, Int, Tensor, TensorData};
+use std::collections::VecDeque;
+
+/// A host-side transition (already n-step folded).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Transition {
+    pub obs: Vec<f32>,
+    pub action: Vec<f32>,
+    /// Sum of gamma^k r_{t+k} over the m steps folded in.
+    pub ret: f32,
+    pub next_obs: Vec<f32>,
+    /// gamma^m.
+    pub discount: f32,
+}
+
+/// A batch on the device; `demo` marks rows drawn from the demonstration part.
+pub struct Batch {
+    pub obs: Tensor<2>,
+    pub action: Tensor<2>,
+    pub ret: Tensor<2>,
+    pub next_obs: Tensor<2>,
+    pub discount: Tensor<2>,
+    pub demo: Tensor<2>,
+}
+
+/// One part of the replay: rows `[capacity, width]` of obs | action | ret | next_obs | discount.
+struct Part {
+    rows: Option<Tensor<2>>,
+    capacity: usize,
+    len: usize,
+    head: usize,
+}
+
+impl Part {
+    fn new(capacity: usize) -> Part {
+        Part { rows: None, capacity, len: 0, head: 0 }
+    }
+}
+
+pub struct Replay {
+    device: Device,
+    obs_dim: usize,
+    action_dim: usize,
+    demo: Part,
+    agent: Part,
+    /// Share of each batch from the demonstration part; `None`: uniform over all stored transitions.
+    demo_fraction: Option<f64>,
+    seed: u64,
+}
+
+impl Replay {
+    pub fn new(
+        device: &Device,
+        obs_dim: usize,
+        action_dim: usize,
+        capacity: usize,
+        demo_fraction: Option<f64>,
+        seed: u64,
+    ) -> Replay {
+        Replay {
+            device: device.clone(),
+            obs_dim,
+            action_dim,
+            demo: Part::new(0),
+            agent: Part::new(capacity),
+            demo_fraction,
+            seed,
+        }
+    }
+
+    fn width(&self) -> usize {
+        2 * self.obs_dim + self.action_dim + 2
+    }
+
+    fn pack(&self, ts: &[Transition]) -> Vec<f32> {
+        let mut v = Vec::with_capacity(ts.len() * self.width());
+        for t in ts {
+            assert!(t.obs.len() == self.obs_dim && t.next_obs.len() == self.obs_dim && t.action.len() == self.action_dim);
+            v.extend_from_slice(&t.obs);
+            v.extend_from_slice(&t.action);
+            v.push(t.ret);
+            v.extend_from_slice(&t.next_obs);
+            v.push(t.discount);
+        }
+        v
+    }
+
+    fn unpack(&self, v: &[f32]) -> Vec<Transition> {
+        let (o, a, w) = (self.obs_dim, self.action_dim, self.width());
+        v.chunks(w)
+            .map(|r| Transition {
+                obs: r[..o].to_vec(),
+                action: r[o..o + a].to_vec(),
+                ret: r[o + a],
+                next_obs: r[o + a + 1..2 * o + a + 1].to_vec(),
+                discount: r[w - 1],
+            })
+            .collect()
+    }
+
+    /// The demonstration part, written once; replaces any earlier one.
+    pub fn set_demonstrations(&mut self, ts: &[Transition]) {
+        let w = self.width();
+        self.demo = Part::new(ts.len());
+        if !ts.is_empty() {
+            self.demo.rows = Some(Tensor::from_data(TensorData::new(self.pack(ts), [ts.len(), w]), &self.device));
+            self.demo.len = ts.len();
+        }
+    }
+
+    /// Appends agent transitions, overwriting the oldest agent transitions once full. The
+    /// demonstration part is never touched.
+    pub fn push(&mut self, ts: &[Transition]) {
+        let w = self.width();
+        let cap = self.agent.capacity;
+        // Only the newest `cap` rows can survive a push larger than the ring.
+        let ts = &ts[ts.len().saturating_sub(cap)..];
+        if ts.is_empty() {
+            return;
+        }
+        let rows = self.agent.rows.take().unwrap_or_else(|| Tensor::zeros([cap, w], &self.device));
+        let data = self.pack(ts);
+        let first = (cap - self.agent.head).min(ts.len());
+        let mut rows = rows.slice_assign(
+            [self.agent.head..self.agent.head + first, 0..w],
+            Tensor::from_data(TensorData::new(data[..first * w].to_vec(), [first, w]), &self.device),
+        );
+        if first < ts.len() {
+            let rest = ts.len() - first;
+            rows = rows.slice_assign(
+                [0..rest, 0..w],
+                Tensor::from_data(TensorData::new(data[first * w..].to_vec(), [rest, w]), &self.device),
+            );
+        }
+        self.agent.rows = Some(rows);
+        self.agent.head = (self.agent.head + ts.len()) % cap;
+        self.agent.len = (self.agent.len + ts.len()).min(cap);
+    }
+
+    pub fn demo_len(&self) -> usize {
+        self.demo.len
+    }
+
+    pub fn agent_len(&self) -> usize {
+        self.agent.len
+    }
+
+    pub fn len(&self) -> usize {
+        self.demo.len + self.agent.len
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The row indices of batch `draw` (counter-based: the same draw number gives the same batch, so a
+    /// resumed run samples what the uninterrupted one would): `(demo rows, agent rows)`.
+    pub fn indices(&self, batch: usize, draw: u64) -> (Vec<i64>, Vec<i64>) {
+        let mut rng = Draws::new(self.seed, (draw >> 32) as u32, draw as u32, Stream::Replay);
+        let pick = |rng: &mut Draws, n: usize| ((rng.uniform() as f64 * n as f64) as usize).min(n - 1) as i64;
+        let (d, a) = (self.demo.len, self.agent.len);
+        let (mut demo, mut agent) = (Vec::new(), Vec::new());
+        match self.demo_fraction {
+            Some(f) if d > 0 && a > 0 => {
+                let from_demo = (f * batch as f64).round() as usize;
+                demo.extend((0..from_demo).map(|_| pick(&mut rng, d)));
+                agent.extend((from_demo..batch).map(|_| pick(&mut rng, a)));
+            }
+            _ => {
+                for _ in 0..batch {
+                    let i = pick(&mut rng, d + a);
+                    if (i as usize) < d {
+                        demo.push(i);
+                    } else {
+                        agent.push(i - d as i64);
+                    }
+                }
+            }
+        }
+        (demo, agent)
+    }
+
+    /// Batch number `draw` of `batch` transitions, demonstration rows first.
+    pub fn sample(&self, batch: usize, draw: u64) -> Batch {
+        assert!(!self.is_empty(), "sampling from an empty replay");
+        let (demo_idx, agent_idx) = self.indices(batch, draw);
+        let select = |part: &Part, idx: &[i64]| -> Option<Tensor<2>> {
+            if idx.is_empty() {
+                return None;
+            }
+            let idx = Tensor::<1, Int>::from_data(TensorData::new(idx.to_vec(), [idx.len()]), &self.device);
+            Some(part.rows.clone().expect("a part with rows").select(0, idx))
+        };
+        let parts: Vec<Tensor<2>> =
+            [select(&self.demo, &demo_idx), select(&self.agent, &agent_idx)].into_iter().flatten().collect();
+        let rows = if parts.len() == 1 { parts.into_iter().next().unwrap() } else { Tensor::cat(parts, 0) };
+        let (o, a, w) = (self.obs_dim, self.action_dim, self.width());
+        let col = |from: usize, to: usize| rows.clone().slice([0..batch, from..to]);
+        let mut mask = vec![0.0f32; batch];
+        mask[..demo_idx.len()].fill(1.0);
+        Batch {
+            obs: col(0, o),
+            action: col(o, o + a),
+            ret: col(o + a, o + a + 1),
+            next_obs: col(o + a + 1, 2 * o + a + 1),
+            discount: col(w - 1, w),
+            demo: Tensor::from_data(TensorData::new(mask, [batch, 1]), &self.device),
+        }
+    }
+
+    /// Everything stored, for a checkpoint: (demonstration part, agent part in ring order, ring head).
+    pub fn snapshot(&self) -> anyhow::Result<(Vec<Transition>, Vec<Transition>, usize)> {
+        let read = |part: &Part| -> anyhow::Result<Vec<Transition>> {
+            match &part.rows {
+                None => Ok(Vec::new()),
+                Some(rows) => {
+                    let v: Vec<f32> = rows
+                        .clone()
+                        .slice([0..part.len, 0..self.width()])
+                        .into_data()
+                        .try_into_vec()
+                        .map_err(|e| anyhow::anyhow!("reading the replay from the device: {e:?}"))?;
+                    Ok(self.unpack(&v))
+                }
+            }
+        };
+        Ok((read(&self.demo)?, read(&self.agent)?, self.agent.head))
+    }
+
+    /// Restores a snapshot taken with [`Replay::snapshot`] (same capacity).
+    pub fn restore(&mut self, demo: &[Transition], agent: &[Transition], head: usize) -> anyhow::Result<()> {
+        anyhow::ensure!(
+            agent.len() <= self.agent.capacity && head < self.agent.capacity.max(1),
+            "the checkpoint's replay ({} transitions, head {head}) does not fit a capacity of {}",
+            agent.len(),
+            self.agent.capacity
+        );
+        self.set_demonstrations(demo);
+        self.agent = Part::new(self.agent.capacity);
+        self.push(agent);
+        self.agent.head = head;
+        Ok(())
+    }
+}
+
+/// Folds one-step transitions into n-step ones per environment. An episode boundary (an automatic
+/// reset) has no next observation for its last step, so that step is dropped and the steps still
+/// waiting bootstrap from the last observation of the episode with a shorter horizon.
+pub struct NStep {
+    n: usize,
+    gamma: f32,
+    windows: Vec<VecDeque<(Vec<f32>, Vec<f32>, f32)>>,
+}
+
+impl NStep {
+    pub fn new(envs: usize, n: usize, gamma: f64) -> NStep {
+        NStep { n, gamma: gamma as f32, windows: vec![VecDeque::new(); envs] }
+    }
+
+    fn fold(&self, window: &VecDeque<(Vec<f32>, Vec<f32>, f32)>, from: usize, next_obs: &[f32]) -> Transition {
+        let (mut ret, mut discount) = (0.0f32, 1.0f32);
+        for (_, _, r) in window.iter().skip(from) {
+            ret += discount * r;
+            discount *= self.gamma;
+        }
+        let (obs, action, _) = &window[from];
+        Transition { obs: obs.clone(), action: action.clone(), ret, next_obs: next_obs.to_vec(), discount }
+    }
+
+    /// One step of environment `env`: `obs` acted on with `action`, `reward` received, then `next_obs`
+    /// (the next episode's first observation when `episode_ended`). Returns the transitions completed.
+    pub fn step(
+        &mut self,
+        env: usize,
+        obs: &[f32],
+        action: &[f32],
+        reward: f32,
+        next_obs: &[f32],
+        episode_ended: bool,
+    ) -> Vec<Transition> {
+        let mut out = Vec::new();
+        if episode_ended {
+            // The last step's successor is not observed; flush the rest from `obs`, the episode's last.
+            let window = std::mem::take(&mut self.windows[env]);
+            for from in 0..window.len() {
+                out.push(self.fold(&window, from, obs));
+            }
+            return out;
+        }
+        self.windows[env].push_back((obs.to_vec(), action.to_vec(), reward));
+        if self.windows[env].len() == self.n {
+            out.push(self.fold(&self.windows[env], 0, next_obs));
+            self.windows[env].pop_front();
+        }
+        out
+    }
+
+    /// Forgets partial windows (a run resumed from a checkpoint restarts its episodes).
+    pub fn clear(&mut self) {
+        self.windows.iter_mut().for_each(|w| w.clear());
+    }
+}

@@ -1,0 +1,303 @@
+//! The training loop: collect the demonstration into the permanent part of the replay, then step all
+//! environments with the policy and learn at the configured update-to-data ratio; metrics per episode,
+//! checkpoints every K updates (at the next episode boundary, so a resumed run is the same run), the
+//! reward curve as PNG.
+
+use super::checkpoint::{self, EpisodeRow, Progress};
+use super::replay::{NStep, Replay, Transition};
+use super::sac::{Losses, Sac};
+use crate::backend::random::{Draws, Stream};
+use crate::backend::{AdapterKind, BackendKind};
+use crate::config::Config;
+use crate::task::{CabinetEnv, OBS_DIM};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+pub const CHECKPOINT: &str = "checkpoint.bin";
+pub const CONFIG: &str = "config.toml";
+
+/// What to train and where.
+#[derive(Clone, Debug)]
+pub struct TrainSetup {
+    pub cfg: Config,
+    /// `paper` or `large`.
+    pub regime: String,
+    pub seed: u64,
+    /// The ablation of the paper's Fig. 7: no demonstration transitions (and no cloning term).
+    pub no_demo: bool,
+    pub backend: BackendKind,
+    pub adapter: AdapterKind,
+    pub out: PathBuf,
+    pub progress_bar: bool,
+}
+
+pub struct TrainOutcome {
+    pub sac: Sac,
+    pub progress: Progress,
+    pub device: String,
+    pub learner: String,
+    pub envs: usize,
+    /// False when a stop request ended the run early.
+    pub finished: bool,
+}
+
+/// Runs (or, with a checkpoint in `setup.out`, continues) a training run until `total_env_steps` or
+/// until `stop` is set; the run folder then holds the checkpoint, metrics.csv and reward.png.
+pub fn train(setup: &TrainSetup, resume: bool, stop: &AtomicBool) -> anyhow::Result<TrainOutcome> {
+    let cfg = &setup.cfg;
+    let regime = cfg.sac.regime(&setup.regime)?.clone();
+    let mut env = CabinetEnv::new(cfg, setup.backend, setup.adapter, regime.envs, setup.seed)?;
+    let (device, learner) = super::device::learner_device(&env)?;
+    let (n, k) = (env.envs(), env.action_dim());
+    let mut sac = Sac::new(&cfg.sac, OBS_DIM, k, &device, setup.seed);
+    if setup.no_demo {
+        sac.cfg.demo.bc_weight = 0.0;
+    }
+    let demo_fraction = if setup.no_demo { None } else { cfg.sac.demo.batch_fraction };
+    let mut replay = Replay::new(&device, OBS_DIM, k, regime.replay_capacity, demo_fraction, setup.seed);
+    let mut nstep = NStep::new(n, regime.n_step, cfg.sac.gamma);
+    let ckpt_path = setup.out.join(CHECKPOINT);
+
+    let mut progress;
+    let mut obs: Vec<[f32; OBS_DIM]>;
+    if resume {
+        progress = checkpoint::load(&ckpt_path, &mut sac, &mut replay)?;
+        anyhow::ensure!(
+            progress.next_episodes.len() == n,
+            "{}: the checkpoint has {} environments, the configuration {n}",
+            ckpt_path.display(),
+            progress.next_episodes.len()
+        );
+        obs = env.restart(&progress.next_episodes)?;
+    } else {
+        std::fs::create_dir_all(&setup.out)?;
+        crate::io::write_atomic(&setup.out.join(CONFIG), toml::to_string(cfg)?.as_bytes())?;
+        progress = Progress {
+            env_steps: 0,
+            vector_steps: 0,
+            updates: 0,
+            next_episodes: vec![0; n],
+            wall_time_s: 0.0,
+            sim_time_s: 0.0,
+            learn_time_s: 0.0,
+            replay_head: 0,
+            rows: Vec::new(),
+        };
+        obs = env.reset_all()?;
+        if !setup.no_demo && cfg.sac.demo.episodes > 0 {
+            let (demo, next_obs) = collect_demonstrations(&mut env, &mut nstep, obs, cfg.sac.demo.episodes, setup.progress_bar)?;
+            replay.set_demonstrations(&demo);
+            obs = next_obs;
+        }
+    }
+
+    let bar = if setup.progress_bar { ProgressBar::new(regime.total_env_steps as u64) } else { ProgressBar::hidden() };
+    bar.set_style(ProgressStyle::with_template("train {bar:30} {pos}/{len} env-steps {msg}").unwrap());
+    bar.set_position(progress.env_steps);
+    let started = Instant::now();
+    let wall_before = progress.wall_time_s;
+    let mut next_checkpoint = (progress.updates / regime.checkpoint_updates as u64 + 1) * regime.checkpoint_updates as u64;
+    let mut due_since: Option<u64> = None;
+    let mut last: Option<Losses> = None;
+    let mut last_host = [0.0f64; 7];
+    let (mut rate_steps, mut rate_updates, mut rate_t) = (progress.env_steps, progress.updates, Instant::now());
+    let mut finished = true;
+
+    while progress.env_steps < regime.total_env_steps as u64 {
+        if stop.load(Ordering::SeqCst) {
+            finished = false;
+            break;
+        }
+        let flat: Vec<f32> = obs.iter().flatten().copied().collect();
+        let t_sim = Instant::now();
+        let actions = if (progress.env_steps as usize) < regime.random_steps {
+            let mut rng = Draws::new(setup.seed, u32::MAX, progress.vector_steps as u32, Stream::Explore);
+            (0..n * k).map(|_| 2.0 * rng.uniform() - 1.0).collect()
+        } else {
+            sac.act(&flat, false, progress.vector_steps)?
+        };
+        let out = env.step(&actions)?;
+        progress.sim_time_s += t_sim.elapsed().as_secs_f64();
+        progress.vector_steps += 1;
+        progress.env_steps += n as u64;
+
+        let mut fresh: Vec<Transition> = Vec::new();
+        for e in 0..n {
+            let ended = out.done[e];
+            fresh.extend(nstep.step(e, &obs[e], &actions[e * k..(e + 1) * k], out.reward[e], &out.obs[e], ended));
+        }
+        replay.push(&fresh);
+        obs = out.obs;
+
+        let t_learn = Instant::now();
+        let owed = ((progress.env_steps as f64 - regime.random_steps as f64).max(0.0) * regime.updates_per_env_step) as u64;
+        while progress.updates < owed && replay.len() >= regime.batch_size {
+            let batch = replay.sample(regime.batch_size, progress.updates);
+            last = Some(sac.update(&batch, progress.updates));
+            progress.updates += 1;
+        }
+        progress.learn_time_s += t_learn.elapsed().as_secs_f64();
+
+        let ended: Vec<_> = out.info.iter().filter_map(|i| i.episode_end).collect();
+        if !ended.is_empty() {
+            if let Some(l) = &last {
+                last_host = l.to_host()?;
+            }
+            let wall = wall_before + started.elapsed().as_secs_f64();
+            for s in &ended {
+                let r = s.episode_return as f64;
+                let smoothed = progress.rows.last().map_or(r, |p| 0.375 * p.smoothed_return + 0.625 * r);
+                progress.rows.push(EpisodeRow {
+                    episode: progress.rows.len() as u64,
+                    env_steps: progress.env_steps,
+                    updates: progress.updates,
+                    wall_time_s: wall,
+                    episode_return: r,
+                    smoothed_return: smoothed,
+                    opening: s.opening as f64,
+                    success: s.success,
+                    critic_loss: last_host[0],
+                    actor_loss: last_host[1],
+                    alpha: last_host[3],
+                    entropy: last_host[4],
+                    q: last_host[5],
+                    bc: last_host[6],
+                });
+            }
+            let recent = &progress.rows[progress.rows.len().saturating_sub(n.max(20))..];
+            let dt = rate_t.elapsed().as_secs_f64().max(1e-9);
+            bar.set_message(format!(
+                "| {} episodes, return {:.1}, success {:.0}%, {:.0} env-steps/s, {:.0} updates/s",
+                progress.rows.len(),
+                recent.iter().map(|r| r.episode_return).sum::<f64>() / recent.len() as f64,
+                100.0 * recent.iter().filter(|r| r.success).count() as f64 / recent.len() as f64,
+                (progress.env_steps - rate_steps) as f64 / dt,
+                (progress.updates - rate_updates) as f64 / dt,
+            ));
+            (rate_steps, rate_updates, rate_t) = (progress.env_steps, progress.updates, Instant::now());
+        }
+        bar.set_position(progress.env_steps);
+
+        if progress.updates >= next_checkpoint {
+            due_since.get_or_insert(progress.vector_steps);
+            // At an episode boundary every environment restarts exactly as on resume; if failures have
+            // desynchronised the environments, checkpoint anyway after one episode's wait.
+            let boundary = out.done.iter().all(|d| *d);
+            if boundary || progress.vector_steps - due_since.unwrap() >= env.task.episode_steps as u64 {
+                progress.wall_time_s = wall_before + started.elapsed().as_secs_f64();
+                progress.next_episodes = next_episodes(&env, boundary);
+                checkpoint::save(&ckpt_path, &sac, &replay, &progress)?;
+                write_metrics(&setup.out, &progress.rows)?;
+                next_checkpoint += regime.checkpoint_updates as u64;
+                due_since = None;
+            }
+        }
+    }
+    bar.finish_and_clear();
+    progress.wall_time_s = wall_before + started.elapsed().as_secs_f64();
+    progress.next_episodes = next_episodes(&env, env.step_in_episode.iter().all(|s| *s == 0));
+    checkpoint::save(&ckpt_path, &sac, &replay, &progress)?;
+    write_metrics(&setup.out, &progress.rows)?;
+    Ok(TrainOutcome { sac, progress, device: env.describe(), learner, envs: n, finished })
+}
+
+/// The episode each environment starts on resume: the current one at a boundary (it has just begun),
+/// else the next (the interrupted episode is abandoned; its transitions are already in the replay).
+fn next_episodes(env: &CabinetEnv, boundary: bool) -> Vec<u32> {
+    env.episode.iter().zip(&env.step_in_episode).map(|(ep, step)| if boundary || *step == 0 { *ep } else { ep + 1 }).collect()
+}
+
+/// Steps every environment with the scripted demonstration until `episodes` episodes have ended and
+/// returns their transitions (and the observations to continue from).
+pub fn collect_demonstrations(
+    env: &mut CabinetEnv,
+    nstep: &mut NStep,
+    mut obs: Vec<[f32; OBS_DIM]>,
+    episodes: usize,
+    progress_bar: bool,
+) -> anyhow::Result<(Vec<Transition>, Vec<[f32; OBS_DIM]>)> {
+    let (n, k) = (env.envs(), env.action_dim());
+    let rounds = episodes.div_ceil(n);
+    let steps = rounds * env.task.episode_steps;
+    let bar = if progress_bar { ProgressBar::new(steps as u64) } else { ProgressBar::hidden() };
+    bar.set_style(ProgressStyle::with_template("demonstration {bar:30} {pos}/{len} steps").unwrap());
+    let mut out = Vec::new();
+    for _ in 0..steps {
+        let actions = env.demo_actions()?;
+        let step = env.step(&actions)?;
+        for e in 0..n {
+            out.extend(nstep.step(e, &obs[e], &actions[e * k..(e + 1) * k], step.reward[e], &step.obs[e], step.done[e]));
+        }
+        obs = step.obs;
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    nstep.clear();
+    Ok((out, obs))
+}
+
+/// metrics.csv (one row per episode) and reward.png (raw and smoothed episodic return).
+pub fn write_metrics(out: &Path, rows: &[EpisodeRow]) -> anyhow::Result<()> {
+    let mut csv = String::from(
+        "episode,env_steps,updates,wall_time_s,return,smoothed_return,opening,success,critic_loss,actor_loss,alpha,entropy,q,bc\n",
+    );
+    for r in rows {
+        csv += &format!(
+            "{},{},{},{:.3},{},{},{},{},{},{},{},{},{},{}\n",
+            r.episode,
+            r.env_steps,
+            r.updates,
+            r.wall_time_s,
+            r.episode_return,
+            r.smoothed_return,
+            r.opening,
+            r.success,
+            r.critic_loss,
+            r.actor_loss,
+            r.alpha,
+            r.entropy,
+            r.q,
+            r.bc
+        );
+    }
+    crate::io::write_atomic(&out.join("metrics.csv"), csv.as_bytes())?;
+    if rows.len() >= 2 {
+        reward_plot("episodic reward", &[("", rows)]).save_png(&out.join("reward.png"))?;
+    }
+    Ok(())
+}
+
+/// The episodic-reward curve of one or more runs: raw returns light, the paper's smoothing bold.
+pub fn reward_plot(title: &str, runs: &[(&str, &[EpisodeRow])]) -> crate::io::plot::LinePlot {
+    use crate::io::plot::{palette, LinePlot, Series};
+    let mut plot = LinePlot::new(title, "episode", "episodic reward");
+    for (i, (label, rows)) in runs.iter().enumerate() {
+        let c = palette(i);
+        let light =
+            [((c[0] as u32 + 2 * 255) / 3) as u8, ((c[1] as u32 + 2 * 255) / 3) as u8, ((c[2] as u32 + 2 * 255) / 3) as u8];
+        let name = |s: &str| if label.is_empty() { s.to_string() } else { format!("{label}: {s}") };
+        plot.series.push(Series::new(name("return"), rows.iter().map(|r| (r.episode as f64, r.episode_return)).collect(), light));
+        plot.series.push(Series::new(
+            name("smoothed (0.375 / 0.625)"),
+            rows.iter().map(|r| (r.episode as f64, r.smoothed_return)).collect(),
+            c,
+        ));
+    }
+    plot
+}
+
+/// A training run's own configuration (the resolved one it wrote at the start).
+pub fn run_config(run: &Path) -> anyhow::Result<Config> {
+    Config::load(Some(&run.join(CONFIG)))
+        .map_err(|e| anyhow::anyhow!("{e}\n(is {} a training run folder? it holds {CONFIG} and {CHECKPOINT})", run.display()))
+}
+
+/// The run's trained policy, on the learner device beside `env` (built from [`run_config`]).
+pub fn load_policy(run: &Path, cfg: &Config, env: &CabinetEnv) -> anyhow::Result<Sac> {
+    let (device, _) = super::device::learner_device(env)?;
+    let mut sac = Sac::new(&cfg.sac, OBS_DIM, env.action_dim(), &device, 0);
+    checkpoint::load_actor(&run.join(CHECKPOINT), &mut sac)?;
+    Ok(sac)
+}

@@ -1,0 +1,128 @@
+//! The training loop end to end on small settings: a run stopped at a checkpoint and resumed ends with
+//! exactly the parameters and replay of the uninterrupted run, and a short run on an easy target
+//! (reach the handle) improves the deterministic policy's return on fresh episodes, on average over seeds.
+
+use simtwin::backend::{AdapterKind, BackendKind};
+use simtwin::config::Config;
+use simtwin::rl::train::{train, TrainSetup};
+use std::sync::atomic::AtomicBool;
+
+fn small_config(episode_steps: usize, envs: usize, total: usize) -> Config {
+    let mut cfg = Config::default_embedded();
+    cfg.task.episode_steps = episode_steps;
+    cfg.sac.hidden = vec![16, 16];
+    cfg.sac.demo.episodes = envs;
+    let r = &mut cfg.sac.paper;
+    r.envs = envs;
+    r.batch_size = 16;
+    r.updates_per_env_step = 1.0;
+    r.replay_capacity = 10_000;
+    r.total_env_steps = total;
+    r.checkpoint_updates = 1_000_000;
+    cfg
+}
+
+fn setup(cfg: Config, out: std::path::PathBuf, seed: u64) -> TrainSetup {
+    TrainSetup {
+        cfg,
+        regime: "paper".into(),
+        seed,
+        no_demo: false,
+        backend: BackendKind::Cpu,
+        adapter: AdapterKind::Hardware,
+        out,
+        progress_bar: false,
+    }
+}
+
+fn params(sac: &simtwin::rl::Sac) -> Vec<Vec<f32>> {
+    let mut v = Vec::new();
+    for m in [&sac.actor.body, &sac.critic.q1, &sac.critic.q2, &sac.target.q1] {
+        for l in &m.layers {
+            v.push(l.weight.val().into_data().try_into_vec::<f32>().unwrap());
+            v.push(l.bias.as_ref().unwrap().val().into_data().try_into_vec::<f32>().unwrap());
+        }
+    }
+    v.push(sac.temperature.log_alpha.val().into_data().try_into_vec::<f32>().unwrap());
+    v
+}
+
+#[test]
+fn a_resumed_run_is_the_uninterrupted_run() {
+    let dir = std::env::temp_dir().join(format!("simtwin-resume-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let never = AtomicBool::new(false);
+    // 2 environments x 20-step episodes: 80 environment steps end exactly at an episode boundary.
+    let whole = train(&setup(small_config(20, 2, 160), dir.join("whole"), 5), false, &never).unwrap();
+    let first = train(&setup(small_config(20, 2, 80), dir.join("split"), 5), false, &never).unwrap();
+    assert!(first.progress.updates > 0 && first.progress.updates < whole.progress.updates);
+    let resumed = train(&setup(small_config(20, 2, 160), dir.join("split"), 5), true, &never).unwrap();
+    assert_eq!(resumed.progress.env_steps, whole.progress.env_steps);
+    assert_eq!(resumed.progress.updates, whole.progress.updates);
+    assert_eq!(resumed.progress.rows.len(), whole.progress.rows.len());
+    for (a, b) in resumed.progress.rows.iter().zip(&whole.progress.rows) {
+        assert_eq!((a.episode_return, a.opening, a.updates), (b.episode_return, b.opening, b.updates));
+    }
+    assert_eq!(params(&resumed.sac), params(&whole.sac), "parameters differ after resume");
+    // A checkpoint reloads to the same parameters.
+    let mut again = simtwin::rl::Sac::new(&small_config(20, 2, 160).sac, simtwin::task::OBS_DIM, 8, &whole.sac.device, 99);
+    let mut replay = simtwin::rl::replay::Replay::new(&whole.sac.device, simtwin::task::OBS_DIM, 8, 10_000, None, 5);
+    simtwin::rl::checkpoint::load(&dir.join("whole").join("checkpoint.bin"), &mut again, &mut replay).unwrap();
+    assert_eq!(params(&again), params(&whole.sac));
+    assert!(dir.join("whole/metrics.csv").is_file() && dir.join("whole/reward.png").is_file());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_damaged_checkpoint_is_refused_with_its_name() {
+    let dir = std::env::temp_dir().join(format!("simtwin-damaged-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let never = AtomicBool::new(false);
+    let run = train(&setup(small_config(10, 1, 20), dir.clone(), 1), false, &never).unwrap();
+    let path = dir.join("checkpoint.bin");
+    let bytes = std::fs::read(&path).unwrap();
+    std::fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
+    let mut replay = simtwin::rl::replay::Replay::new(&run.sac.device, simtwin::task::OBS_DIM, 8, 10_000, None, 1);
+    let mut sac = run.sac;
+    let err = simtwin::rl::checkpoint::load(&path, &mut sac, &mut replay).unwrap_err().to_string();
+    assert!(err.contains("checkpoint.bin") && err.contains("truncated"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Mean return of the deterministic policy over `episodes` fresh episodes.
+fn deterministic_return(cfg: &Config, sac: &simtwin::rl::Sac, seed: u64, episodes: usize) -> f64 {
+    let mut env = simtwin::task::CabinetEnv::new(cfg, BackendKind::Cpu, AdapterKind::Hardware, episodes, seed).unwrap();
+    let stats = simtwin::cli::eval::evaluate_sac(&mut env, sac, episodes).unwrap();
+    stats.iter().map(|s| s.episode_return as f64).sum::<f64>() / stats.len() as f64
+}
+
+#[test]
+fn a_short_run_learns_to_reach_the_handle() {
+    let mut gains = Vec::new();
+    for seed in [1u64, 2, 3] {
+        let mut cfg = small_config(80, 8, 8 * 80 * 16);
+        // Only the distance term: reach the handle, with fast joints so that it is reachable in 80 steps.
+        let r = &mut cfg.task.reward;
+        (r.rot, r.around, r.open, r.finger, r.action_penalty) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        r.bonus.clear();
+        cfg.task.action_speed = 1.5;
+        cfg.sac.hidden = vec![32, 32];
+        cfg.sac.paper.batch_size = 64;
+        cfg.sac.paper.updates_per_env_step = 1.0;
+        let dir = std::env::temp_dir().join(format!("simtwin-reach-{}-{seed}", std::process::id()));
+        let mut s = setup(cfg.clone(), dir.clone(), seed);
+        s.no_demo = true;
+        let untrained = simtwin::rl::Sac::new(&cfg.sac, simtwin::task::OBS_DIM, 8, &simtwin::rl::device::cpu_device(), seed);
+        let before = deterministic_return(&cfg, &untrained, 1000 + seed, 16);
+        let run = train(&s, false, &AtomicBool::new(false)).unwrap();
+        let after = deterministic_return(&cfg, &run.sac, 1000 + seed, 16);
+        println!("seed {seed}: return of the deterministic policy {before:.2} -> {after:.2}");
+        gains.push((seed, before, after));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+    // Judged on the mean over the seeds, each printed above: a short run does not improve every seed
+    // (one of three often stays level), but on average it must clearly move toward the handle.
+    let before: f64 = gains.iter().map(|g| g.1).sum::<f64>() / gains.len() as f64;
+    let after: f64 = gains.iter().map(|g| g.2).sum::<f64>() / gains.len() as f64;
+    assert!(after > 1.25 * before, "mean over seeds {before:.2} -> {after:.2}: {gains:?}");
+}
