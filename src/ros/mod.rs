@@ -1,0 +1,3 @@
+//! The ROS 1 bridge (rosrust): Baxter's messages.
+
+pub mod msgs;
