@@ -21,3 +21,4 @@ pub mod model;
 pub mod physics;
 pub mod ros;
 pub mod task;
+pub mod twin;

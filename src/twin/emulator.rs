@@ -1,0 +1,414 @@
+//! An emulated Baxter: a second simulator instance with its own hidden parameters that behaves like
+//! Baxter's position mode on its interface (joint commands by name, the command timeout, the speed
+//! ratio, the electric gripper's percentage, joint states and the end-effector wrench estimated from
+//! joint torques, with sensor noise). The in-process [`EmulatedRobot`] and the `simtwin emulate` ROS node
+//! both drive this one core, so the fast tests and the ROS tests exercise the same robot.
+
+use super::robot::{Feedback, GripperFeedback, JointFeedback, Robot, RobotSettings, WrenchFeedback};
+use crate::backend::random::{Draws, Stream};
+use crate::config::Config;
+use crate::physics::kinematics::{forward_kinematics, Kinematics};
+use crate::physics::step::base_transform;
+use crate::physics::{control_step, Params, Scene, State};
+use std::sync::Arc;
+
+/// Noise on what the emulated robot measures (standard deviations).
+#[derive(Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SensorNoise {
+    /// Joint positions (rad) and velocities (rad/s).
+    pub joint_position: f64,
+    pub joint_velocity: f64,
+    /// End-effector force (N) and torque (N m).
+    pub force: f64,
+    pub torque: f64,
+}
+
+#[derive(Clone, Debug)]
+pub struct EmulatorConfig {
+    /// Control and publishing period (s): Baxter's SDK default of 100 Hz.
+    pub period: f64,
+    /// Baxter's defaults until a client sets them.
+    pub command_timeout: f64,
+    pub speed_ratio: f64,
+    /// Added to the task's reset pose to give the arm's pose at power-on (rad, arm joint order), so the
+    /// slow move to the start pose is exercised.
+    pub start_offset: Vec<f64>,
+    pub seed: u64,
+}
+
+impl Default for EmulatorConfig {
+    fn default() -> EmulatorConfig {
+        EmulatorConfig {
+            period: 0.01,
+            command_timeout: 0.2,
+            speed_ratio: 0.3,
+            start_offset: vec![0.1, 0.0, 0.0, -0.1, 0.0, 0.0, 0.0],
+            seed: 1,
+        }
+    }
+}
+
+/// Why a command was refused.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum CommandError {
+    #[error("joint command names unknown joint '{0}'; this arm's joints are {1}")]
+    UnknownJoint(String, String),
+    #[error("joint command has {names} names but {values} values")]
+    Length { names: usize, values: usize },
+    #[error("joint command mode {0}: only position mode (1) is emulated")]
+    Mode(i32),
+    #[error("joint command for {0} is {1}, not a finite angle")]
+    NonFinite(String, f64),
+}
+
+pub struct BaxterEmulator {
+    scene: Arc<Scene<f32>>,
+    params: Params<f32>,
+    state: State<f32>,
+    physics_dt: f32,
+    substeps: usize,
+    cfg: EmulatorConfig,
+    noise: SensorNoise,
+    draws: Draws,
+    pub arm_names: Vec<String>,
+    /// The command being followed (rad, arm order); `None` while out of position mode, holding.
+    command: Option<Vec<f64>>,
+    last_command: f64,
+    pub command_timeout: f64,
+    pub speed_ratio: f64,
+    gripper_percent: f64,
+    pub time: f64,
+    joint_seq: u32,
+    endpoint_seq: u32,
+    pub accepted: u64,
+    pub refused: u64,
+    pub timeouts: u64,
+    pub max_opening: f64,
+}
+
+impl BaxterEmulator {
+    /// `params`: the hidden reality (the nominal model with its effects applied).
+    pub fn new(cfg: &Config, params: Params<f32>, noise: SensorNoise, ecfg: EmulatorConfig) -> anyhow::Result<Self> {
+        let (scene, _) = cfg.build()?;
+        let scene = Arc::new(scene);
+        let mut q = scene.reset_configuration();
+        anyhow::ensure!(ecfg.start_offset.len() == scene.arm_dofs.len(), "emulator start offset: one value per arm joint");
+        for (i, &d) in scene.arm_dofs.iter().enumerate() {
+            let dof = &scene.tree.dofs[d];
+            q[d] = (q[d] + ecfg.start_offset[i] as f32).clamp(dof.lower, dof.upper);
+        }
+        let substeps = ((ecfg.period / cfg.physics.physics_dt()).round() as usize).max(1);
+        let physics_dt = (ecfg.period / substeps as f64) as f32;
+        let arm_names = scene.arm_dofs.iter().map(|&d| scene.tree.dofs[d].name.clone()).collect();
+        Ok(BaxterEmulator {
+            state: State::at_rest(&q),
+            scene,
+            params,
+            physics_dt,
+            substeps,
+            noise,
+            draws: Draws::new(ecfg.seed, 0, 0, Stream::Observation),
+            arm_names,
+            command: None,
+            last_command: f64::NEG_INFINITY,
+            command_timeout: ecfg.command_timeout,
+            speed_ratio: ecfg.speed_ratio,
+            gripper_percent: 100.0,
+            time: 0.0,
+            joint_seq: 0,
+            endpoint_seq: 0,
+            accepted: 0,
+            refused: 0,
+            timeouts: 0,
+            max_opening: 0.0,
+            cfg: ecfg,
+        })
+    }
+
+    pub fn period(&self) -> f64 {
+        self.cfg.period
+    }
+
+    /// A position-mode command: joint names and angles, as in `baxter_core_msgs/JointCommand`. Joints
+    /// not named keep their previous command.
+    pub fn command(&mut self, mode: i32, names: &[String], positions: &[f64]) -> Result<(), CommandError> {
+        let result = self.check_command(mode, names, positions);
+        let idx = match result {
+            Ok(idx) => idx,
+            Err(e) => {
+                self.refused += 1;
+                return Err(e);
+            }
+        };
+        let mut c = self.command.clone().unwrap_or_else(|| self.arm_q());
+        for (k, &i) in idx.iter().enumerate() {
+            c[i] = positions[k];
+        }
+        self.command = Some(c);
+        self.last_command = self.time;
+        self.accepted += 1;
+        Ok(())
+    }
+
+    fn check_command(&self, mode: i32, names: &[String], positions: &[f64]) -> Result<Vec<usize>, CommandError> {
+        if mode != 1 {
+            return Err(CommandError::Mode(mode));
+        }
+        if names.len() != positions.len() {
+            return Err(CommandError::Length { names: names.len(), values: positions.len() });
+        }
+        names
+            .iter()
+            .zip(positions)
+            .map(|(n, &p)| {
+                let i = self.arm_names.iter().position(|a| a == n);
+                let i = i.ok_or_else(|| CommandError::UnknownJoint(n.clone(), self.arm_names.join(", ")))?;
+                if !p.is_finite() {
+                    return Err(CommandError::NonFinite(n.clone(), p));
+                }
+                Ok(i)
+            })
+            .collect()
+    }
+
+    pub fn set_gripper(&mut self, percent: f64) {
+        if percent.is_finite() {
+            self.gripper_percent = percent.clamp(0.0, 100.0);
+        }
+    }
+
+    pub fn set_speed_ratio(&mut self, r: f64) {
+        if r.is_finite() {
+            self.speed_ratio = r.clamp(0.0, 1.0);
+        }
+    }
+
+    pub fn set_command_timeout(&mut self, t: f64) {
+        if t.is_finite() && t > 0.0 {
+            self.command_timeout = t;
+        }
+    }
+
+    fn arm_q(&self) -> Vec<f64> {
+        self.scene.arm_dofs.iter().map(|&d| self.state.q[d] as f64).collect()
+    }
+
+    /// One period: position mode moves each joint's target toward its command at the speed ratio of the
+    /// joint's maximum speed; after the command timeout the arm holds where it is.
+    pub fn step(&mut self) -> anyhow::Result<()> {
+        if self.command.is_some() && self.time - self.last_command > self.command_timeout {
+            self.command = None;
+            self.timeouts += 1;
+            for &d in &self.scene.arm_dofs {
+                self.state.q_target[d] = self.state.q[d];
+            }
+        }
+        if let Some(c) = &self.command {
+            for (i, &d) in self.scene.arm_dofs.iter().enumerate() {
+                let dof = &self.scene.tree.dofs[d];
+                let max_step = (self.speed_ratio * dof.velocity as f64 * self.cfg.period) as f32;
+                let t = &mut self.state.q_target[d];
+                let wanted = (c[i] as f32).clamp(dof.lower, dof.upper);
+                *t += (wanted - *t).clamp(-max_step, max_step);
+            }
+        }
+        let g = &self.scene.tree.dofs[self.scene.gripper_dof];
+        self.state.q_target[self.scene.gripper_dof] = g.lower + (self.gripper_percent / 100.0) as f32 * (g.upper - g.lower);
+        control_step(&self.scene, &self.params, &mut self.state, self.physics_dt, self.substeps)
+            .map_err(|e| anyhow::anyhow!("emulated robot: the simulator failed at t = {:.2} s: {e}", self.time))?;
+        self.time += self.cfg.period;
+        self.max_opening = self.max_opening.max(self.opening());
+        Ok(())
+    }
+
+    fn gauss(&mut self, std: f64) -> f64 {
+        if std == 0.0 {
+            return 0.0;
+        }
+        let (u1, u2) = (self.draws.uniform().max(1e-7) as f64, self.draws.uniform() as f64);
+        std * (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    }
+
+    /// The true drawer opening (m): what the experiment is judged by, never sent to the loop.
+    pub fn opening(&self) -> f64 {
+        self.state.q[self.scene.drawer_dof] as f64
+    }
+
+    /// Joint states as Baxter publishes them: every joint by name (the other arm and the head at rest),
+    /// the right arm in Baxter's alphabetical order, with measurement noise. `stamp` is the robot's clock.
+    pub fn joint_state(&mut self, stamp: f64) -> JointFeedback {
+        let mut order: Vec<usize> = (0..self.arm_names.len()).collect();
+        order.sort_by(|&a, &b| self.arm_names[a].cmp(&self.arm_names[b]));
+        let mut names = vec!["head_nod".to_string(), "head_pan".to_string()];
+        let mut position = vec![0.0, 0.0];
+        let mut velocity = vec![0.0, 0.0];
+        let mut effort = vec![0.0, 0.0];
+        for j in ["e0", "e1", "s0", "s1", "w0", "w1", "w2"] {
+            names.push(format!("left_{j}"));
+            position.push(0.0);
+            velocity.push(0.0);
+            effort.push(0.0);
+        }
+        let (pn, vn) = (self.noise.joint_position, self.noise.joint_velocity);
+        for i in order {
+            let d = self.scene.arm_dofs[i];
+            names.push(self.arm_names[i].clone());
+            let (q, qd, tau) = (self.state.q[d] as f64, self.state.qd[d] as f64, self.state.tau_actuator[d] as f64);
+            position.push(q + self.gauss(pn));
+            velocity.push(qd + self.gauss(vn));
+            effort.push(tau);
+        }
+        let gd = self.scene.gripper_dof;
+        names.push(self.scene.tree.dofs[gd].name.clone());
+        position.push(self.state.q[gd] as f64);
+        velocity.push(self.state.qd[gd] as f64);
+        effort.push(self.state.tau_actuator[gd] as f64);
+        self.joint_seq += 1;
+        JointFeedback { seq: self.joint_seq, stamp, received: stamp, names, position, velocity, effort }
+    }
+
+    /// The wrench Baxter estimates from its joint torques (robot base frame), with noise.
+    pub fn wrench(&mut self, stamp: f64) -> WrenchFeedback {
+        let w = self.state.estimated_wrench;
+        let (fnoise, tnoise) = (self.noise.force, self.noise.torque);
+        let force = [0, 1, 2].map(|k| w[k] as f64 + self.gauss(fnoise));
+        let torque = [3, 4, 5].map(|k| w[k] as f64 + self.gauss(tnoise));
+        self.endpoint_seq += 1;
+        WrenchFeedback { seq: self.endpoint_seq, stamp, received: stamp, force, torque }
+    }
+
+    /// The end effector's pose in the robot base frame: position (m) and quaternion (w, x, y, z).
+    pub fn endpoint_pose(&self) -> ([f64; 3], [f64; 4]) {
+        let roots = [base_transform(&self.params.robot_base), base_transform(&self.params.cabinet_base)];
+        let mut kin = Kinematics::default();
+        forward_kinematics(&self.scene.tree, &roots, &self.state.q, &mut kin);
+        let ee = kin.x[self.scene.endpoint_body];
+        let ee = crate::physics::math::Transform { rot: ee.rot, pos: ee.point(self.scene.endpoint_local) };
+        let local = roots[0].inverse().compose(&ee);
+        (local.pos.to_array().map(|v| v as f64), local.quat_wxyz())
+    }
+
+    pub fn gripper_state(&self, stamp: f64) -> GripperFeedback {
+        let g = &self.scene.tree.dofs[self.scene.gripper_dof];
+        let q = self.state.q[self.scene.gripper_dof];
+        let percent = (100.0 * (q - g.lower) / (g.upper - g.lower)).clamp(0.0, 100.0) as f64;
+        GripperFeedback {
+            stamp,
+            received: stamp,
+            position_percent: percent,
+            gripping: self.gripper_percent < 50.0 && percent > 1.0,
+        }
+    }
+}
+
+/// Faults an in-process emulated robot can inject, to provoke each safety stop in tests.
+#[derive(Clone, Debug, Default)]
+pub struct Faults {
+    /// From this time on (s), no feedback is delivered.
+    pub silent_after: Option<f64>,
+    /// From this time on, the measured force has this much added along x (N).
+    pub force_spike: Option<(f64, f64)>,
+    /// At this time, one joint position reads NaN.
+    pub nan_at: Option<f64>,
+    /// From this time on, joint states name `right_e1` as `right_elbow`.
+    pub rename_at: Option<f64>,
+}
+
+/// The emulated Baxter inside the process, on simulated time: [`Robot::wait_until`] steps it, so a test
+/// runs the loop as fast as the CPU allows. Feedback arrives the instant it is measured.
+pub struct EmulatedRobot {
+    pub emulator: BaxterEmulator,
+    pub faults: Faults,
+    inbox: Vec<Feedback>,
+    settings: Option<RobotSettings>,
+    /// Commands refused (unknown names and the like), with why.
+    pub refusals: Vec<String>,
+}
+
+impl EmulatedRobot {
+    pub fn new(emulator: BaxterEmulator) -> EmulatedRobot {
+        EmulatedRobot::with_faults(emulator, Faults::default())
+    }
+
+    pub fn with_faults(emulator: BaxterEmulator, faults: Faults) -> EmulatedRobot {
+        let mut r = EmulatedRobot { emulator, faults, inbox: Vec::new(), settings: None, refusals: Vec::new() };
+        r.publish();
+        r
+    }
+
+    fn publish(&mut self) {
+        let t = self.emulator.time;
+        if self.faults.silent_after.is_some_and(|s| t >= s) {
+            return;
+        }
+        let mut js = self.emulator.joint_state(t);
+        if self.faults.nan_at.is_some_and(|s| (t - s).abs() < 0.5 * self.emulator.period()) {
+            let last = js.position.len() - 2;
+            js.position[last] = f64::NAN;
+        }
+        if self.faults.rename_at.is_some_and(|s| t >= s) {
+            for n in js.names.iter_mut().filter(|n| *n == "right_e1") {
+                *n = "right_elbow".into();
+            }
+        }
+        let mut w = self.emulator.wrench(t);
+        if let Some((s, f)) = self.faults.force_spike {
+            if t >= s {
+                w.force[0] += f;
+            }
+        }
+        self.inbox.push(Feedback::Joints(js));
+        self.inbox.push(Feedback::Wrench(w));
+        self.inbox.push(Feedback::Gripper(self.emulator.gripper_state(t)));
+    }
+}
+
+impl Robot for EmulatedRobot {
+    fn describe(&self) -> String {
+        "in-process emulated Baxter".into()
+    }
+
+    fn start(&mut self, settings: &RobotSettings) -> anyhow::Result<()> {
+        self.settings = Some(*settings);
+        self.emulator.set_command_timeout(settings.command_timeout);
+        self.emulator.set_speed_ratio(settings.speed_ratio);
+        Ok(())
+    }
+
+    fn send_joint_positions(&mut self, names: &[String], positions: &[f64]) -> anyhow::Result<()> {
+        if let Err(e) = self.emulator.command(1, names, positions) {
+            self.refusals.push(e.to_string());
+        }
+        Ok(())
+    }
+
+    fn send_gripper(&mut self, position_percent: f64) -> anyhow::Result<()> {
+        self.emulator.set_gripper(position_percent);
+        Ok(())
+    }
+
+    fn receive(&mut self) -> anyhow::Result<Vec<Feedback>> {
+        Ok(std::mem::take(&mut self.inbox))
+    }
+
+    fn now(&self) -> f64 {
+        self.emulator.time
+    }
+
+    fn wait_until(&mut self, t: f64) -> anyhow::Result<()> {
+        let period = self.emulator.period();
+        while self.emulator.time + period <= t + 1e-9 {
+            self.emulator.step()?;
+            self.publish();
+        }
+        Ok(())
+    }
+
+    fn finish(&mut self) -> anyhow::Result<()> {
+        // Baxter's defaults back, as the ROS robot does.
+        self.emulator.set_command_timeout(0.2);
+        self.emulator.set_speed_ratio(0.3);
+        Ok(())
+    }
+}

@@ -1,0 +1,316 @@
+//! The twin loop: the policy runs in the twin simulator in real time, the robot follows the simulated
+//! arm's joint positions at 100 Hz, and every measured sample goes, beside the simulated one, to the
+//! observers. Before the policy starts, the arm is moved slowly to the simulator's start pose: the
+//! policy was trained from that pose, and resetting the simulator to wherever the arm happens to be
+//! would start it outside what it learned. Every command passes the safety clamps and every sample the
+//! safety checks; a failed check ends the loop at once, with nothing more sent.
+
+use super::metrics::{Timing, TimingReport};
+use super::observer::{Observer, Phase, Sample};
+use super::policy::Policy;
+use super::robot::{Feedback, JointFeedback, Robot, RobotSettings, WrenchFeedback};
+use super::safety::{arm_state, check_wrench, CommandLimiter, SafetyConfig, SequenceTracker, Stop};
+use super::sim::TwinSim;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+#[derive(Clone, Debug)]
+pub struct LoopConfig {
+    /// Command rate (Hz): Baxter's SDK default.
+    pub rate_hz: f64,
+    pub settings: RobotSettings,
+    pub safety: SafetyConfig,
+    /// How long the policy phase lasts (s); `None`: one episode of the task. After the episode the
+    /// simulator holds its last state and the arm keeps following it.
+    pub duration: Option<f64>,
+    /// How long to wait for the first joint state and wrench (s).
+    pub first_feedback_timeout: f64,
+}
+
+impl Default for LoopConfig {
+    fn default() -> LoopConfig {
+        LoopConfig {
+            rate_hz: 100.0,
+            settings: RobotSettings { command_timeout: 0.2, speed_ratio: 0.5 },
+            safety: SafetyConfig::default(),
+            duration: None,
+            first_feedback_timeout: 2.0,
+        }
+    }
+}
+
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct LoopReport {
+    pub robot: String,
+    pub policy: String,
+    /// Why the loop stopped early; `None` if it ran to its end.
+    pub stop: Option<Stop>,
+    pub approach_seconds: f64,
+    pub policy_seconds: f64,
+    pub commands: u64,
+    pub sim_steps: usize,
+    pub sim_opening: f64,
+    pub clamped_to_limits: u64,
+    pub clamped_to_speed: u64,
+    pub joint_states: SequenceTracker,
+    pub endpoint_states: SequenceTracker,
+    /// Largest measured end-effector force (N).
+    pub max_measured_force: f64,
+    pub timing: TimingReport,
+}
+
+struct Latest {
+    joints: Option<JointFeedback>,
+    wrench: Option<WrenchFeedback>,
+    q: Vec<f64>,
+    qd: Vec<f64>,
+    joint_tracker: SequenceTracker,
+    wrench_tracker: SequenceTracker,
+    max_force: f64,
+}
+
+impl Latest {
+    fn take(&mut self, fb: &[Feedback], names: &[String], safety: &SafetyConfig) -> Result<(), Stop> {
+        for f in fb {
+            match f {
+                Feedback::Joints(j) => {
+                    self.joint_tracker.see(j.seq, j.stamp);
+                    let (q, qd) = arm_state(names, j)?;
+                    (self.q, self.qd) = (q, qd);
+                    self.joints = Some(j.clone());
+                }
+                Feedback::Wrench(w) => {
+                    self.wrench_tracker.see(w.seq, w.stamp);
+                    check_wrench(safety, w)?;
+                    let f = w.force.iter().map(|x| x * x).sum::<f64>().sqrt();
+                    self.max_force = self.max_force.max(f);
+                    self.wrench = Some(w.clone());
+                }
+                Feedback::Gripper(_) => {}
+            }
+        }
+        Ok(())
+    }
+
+    fn stale(&self, now: f64, limit: f64) -> Result<(), Stop> {
+        let check = |topic: &str, received: Option<f64>| match received {
+            Some(r) if now - r > limit => Err(Stop::Stale { topic: topic.into(), age: now - r, limit }),
+            _ => Ok(()),
+        };
+        check("joint states", self.joints.as_ref().map(|j| j.received))?;
+        check("endpoint state", self.wrench.as_ref().map(|w| w.received))
+    }
+}
+
+/// Runs the loop to its end or to a safety stop; `robot.finish()` is called either way. An `Err` is a
+/// failure of the machinery (the simulator, the transport), not a safety stop.
+pub fn run_loop(
+    robot: &mut dyn Robot,
+    twin: &mut TwinSim,
+    policy: &mut dyn Policy,
+    observers: &mut [&mut dyn Observer],
+    cfg: &LoopConfig,
+    interrupt: &AtomicBool,
+) -> anyhow::Result<LoopReport> {
+    robot.start(&cfg.settings)?;
+    let result = run_inner(robot, twin, policy, observers, cfg, interrupt);
+    let finished = robot.finish();
+    let report = result?;
+    finished?;
+    Ok(report)
+}
+
+fn run_inner(
+    robot: &mut dyn Robot,
+    twin: &mut TwinSim,
+    policy: &mut dyn Policy,
+    observers: &mut [&mut dyn Observer],
+    cfg: &LoopConfig,
+    interrupt: &AtomicBool,
+) -> anyhow::Result<LoopReport> {
+    let period = 1.0 / cfg.rate_hz;
+    let names = twin.arm_names.clone();
+    let scene = twin.env.scene.clone();
+    let (lower, upper) =
+        scene.arm_dofs.iter().map(|&d| (scene.tree.dofs[d].lower as f64, scene.tree.dofs[d].upper as f64)).unzip();
+    let mut limiter = CommandLimiter::new(names.clone(), lower, upper, cfg.safety.limit_margin);
+    let mut latest = Latest {
+        joints: None,
+        wrench: None,
+        q: Vec::new(),
+        qd: Vec::new(),
+        joint_tracker: SequenceTracker::default(),
+        wrench_tracker: SequenceTracker::default(),
+        max_force: 0.0,
+    };
+    let mut timing = Timing::default();
+    let mut report = LoopReport {
+        robot: robot.describe(),
+        policy: policy.name(),
+        stop: None,
+        approach_seconds: 0.0,
+        policy_seconds: 0.0,
+        commands: 0,
+        sim_steps: 0,
+        sim_opening: 0.0,
+        clamped_to_limits: 0,
+        clamped_to_speed: 0,
+        joint_states: SequenceTracker::default(),
+        endpoint_states: SequenceTracker::default(),
+        max_measured_force: 0.0,
+        timing: timing.report(period),
+    };
+
+    // Wait for the arm to speak before commanding it.
+    let t_begin = robot.now();
+    loop {
+        let fb = robot.receive()?;
+        if let Err(stop) = latest.take(&fb, &names, &cfg.safety) {
+            report.stop = Some(stop);
+            return Ok(finish(report, &latest, &limiter, &timing, twin, period));
+        }
+        if latest.joints.is_some() && latest.wrench.is_some() {
+            break;
+        }
+        if robot.now() - t_begin > cfg.first_feedback_timeout || interrupt.load(Ordering::Relaxed) {
+            let got = |b: bool| if b { "received" } else { "nothing" };
+            report.stop = Some(Stop::Start {
+                detail: format!(
+                    "no feedback within {:.1} s (joint states: {}, endpoint state: {}); is the robot (or `simtwin emulate`) running on this master?",
+                    cfg.first_feedback_timeout,
+                    got(latest.joints.is_some()),
+                    got(latest.wrench.is_some())
+                ),
+            });
+            return Ok(finish(report, &latest, &limiter, &timing, twin, period));
+        }
+        let t = robot.now() + period;
+        robot.wait_until(t)?;
+    }
+
+    let start_pose = twin.start_pose();
+    let mut previous = latest.q.clone();
+    let mut phase = Phase::Approach;
+    let t0 = robot.now();
+    let mut policy_start = f64::NAN;
+    let duration = cfg.duration.unwrap_or(twin.max_policy_seconds());
+    let mut tick: u64 = 0;
+    let mut arrived: Vec<Feedback> = Vec::new();
+    loop {
+        let now = robot.now();
+        let fb = robot.receive()?;
+        let checked = latest
+            .take(&fb, &names, &cfg.safety)
+            .and_then(|_| latest.stale(now, cfg.safety.stale_after))
+            .and_then(|_| if interrupt.load(Ordering::Relaxed) { Err(Stop::Interrupted) } else { Ok(()) });
+        arrived.extend(fb);
+        if let Err(stop) = checked {
+            report.stop = Some(stop);
+            break;
+        }
+        let wanted = match phase {
+            Phase::Approach => {
+                let at_start = latest.q.iter().zip(&start_pose).all(|(q, s)| (q - s).abs() < cfg.safety.approach_tolerance)
+                    && previous.iter().zip(&start_pose).all(|(c, s)| (c - s).abs() < 1e-9);
+                if at_start {
+                    phase = Phase::Policy;
+                    policy_start = now;
+                    report.approach_seconds = now - t0;
+                    twin.arm_positions_at(0.0)
+                } else if now - t0 > cfg.safety.approach_timeout {
+                    report.stop = Some(Stop::Start {
+                        detail: format!(
+                            "the arm did not reach the start pose within {:.0} s (largest error {:.3} rad)",
+                            cfg.safety.approach_timeout,
+                            latest.q.iter().zip(&start_pose).map(|(q, s)| (q - s).abs()).fold(0.0, f64::max)
+                        ),
+                    });
+                    break;
+                } else {
+                    let step = cfg.safety.approach_speed * period;
+                    previous.iter().zip(&start_pose).map(|(c, s)| c + (s - c).clamp(-step, step)).collect()
+                }
+            }
+            Phase::Policy => {
+                let tp = now - policy_start;
+                if tp >= duration {
+                    report.policy_seconds = tp;
+                    break;
+                }
+                twin.advance_to(tp, policy)?;
+                twin.arm_positions_at(tp)
+            }
+        };
+        let command = match limiter.limit(&wanted, &previous, cfg.safety.max_joint_speed * period) {
+            Ok(c) => c,
+            Err(stop) => {
+                report.stop = Some(stop);
+                break;
+            }
+        };
+        let gripper = twin.gripper_percent();
+        robot.send_joint_positions(&names, &command)?;
+        robot.send_gripper(gripper)?;
+        let sent = robot.now();
+        timing.sends.push(sent);
+        if let Some(j) = &latest.joints {
+            timing.latency.push(sent - j.received);
+        }
+        report.commands += 1;
+        let simulated = twin.simulated();
+        let sample = Sample {
+            tick,
+            t: sent,
+            phase,
+            names: &names,
+            command: &command,
+            gripper_percent: gripper,
+            arrived: &arrived,
+            joints: latest.joints.as_ref(),
+            measured_q: &latest.q,
+            measured_qd: &latest.qd,
+            wrench: latest.wrench.as_ref(),
+            simulated: &simulated,
+        };
+        for o in observers.iter_mut() {
+            o.observe(&sample, twin)?;
+        }
+        arrived.clear();
+        previous = command;
+        tick += 1;
+        // Absolute deadlines, so that the rate does not drift; a loop more than a period late skips the
+        // ticks it missed rather than bursting to catch up.
+        let mut next = t0 + tick as f64 * period;
+        let late = robot.now() - next;
+        if late > period {
+            let skip = (late / period).floor() as u64;
+            timing.overruns += skip;
+            tick += skip;
+            next = t0 + tick as f64 * period;
+        }
+        robot.wait_until(next)?;
+    }
+    if report.policy_seconds == 0.0 && policy_start.is_finite() {
+        report.policy_seconds = robot.now() - policy_start;
+    }
+    Ok(finish(report, &latest, &limiter, &timing, twin, period))
+}
+
+fn finish(
+    mut r: LoopReport,
+    latest: &Latest,
+    limiter: &CommandLimiter,
+    timing: &Timing,
+    twin: &TwinSim,
+    period: f64,
+) -> LoopReport {
+    let sim = twin.simulated();
+    r.sim_steps = sim.step;
+    r.sim_opening = sim.opening;
+    r.clamped_to_limits = limiter.clamped_to_limits;
+    r.clamped_to_speed = limiter.clamped_to_speed;
+    r.joint_states = latest.joint_tracker.clone();
+    r.endpoint_states = latest.wrench_tracker.clone();
+    r.max_measured_force = latest.max_force;
+    r.timing = timing.report(period);
+    r
+}

@@ -1,0 +1,25 @@
+//! The twin loop, independent of ROS: the policy runs in a twin simulator, a [`robot::Robot`] (the
+//! real arm over ROS, or an emulated one) follows the simulated arm at 100 Hz, and observers see every
+//! measured sample beside the simulated one.
+//!
+//! - [`robot`]: the `Robot` trait and the feedback it returns;
+//! - [`sim`]: the twin simulator (the task at 60 Hz, interpolated to the loop's ticks);
+//! - [`policy`]: the policy trait and the scripted demonstration;
+//! - [`looper`]: the loop, its configuration and report;
+//! - [`safety`]: command clamps, feedback checks and the stops they make;
+//! - [`observer`]: the observer trait and the session log;
+//! - [`emulator`]: the emulated Baxter (hidden parameters, Baxter's position-mode behaviour);
+//! - [`metrics`]: loop rate, jitter and latency.
+
+pub mod emulator;
+pub mod looper;
+pub mod metrics;
+pub mod observer;
+pub mod policy;
+pub mod reality;
+pub mod robot;
+pub mod safety;
+pub mod sim;
+
+pub use looper::{run_loop, LoopConfig, LoopReport};
+pub use robot::Robot;

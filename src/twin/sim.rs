@@ -1,0 +1,146 @@
+//! The twin simulator: one environment of the task on the CPU, nominal (no randomisation), stepped by
+//! the policy at the task's control rate (60 Hz). The loop commands the robot at its own rate (100 Hz):
+//! the simulator is kept at or just ahead of the loop's clock and the command at a tick is the simulated
+//! arm's joint positions interpolated linearly between the two control steps around that tick, so the
+//! real arm sees a smooth 100 Hz trajectory with no added lag, not a 60 Hz staircase.
+
+use super::policy::Policy;
+use crate::backend::{AdapterKind, BackendKind};
+use crate::config::Config;
+use crate::physics::{Params, State};
+use crate::task::abstract_state::AbstractState;
+use crate::task::observation::OBS_DIM;
+use crate::task::CabinetEnv;
+
+/// The simulated side of one sample.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Simulated {
+    /// Simulated time of the latest control step (s since the policy started) and its index.
+    pub time: f64,
+    pub step: usize,
+    /// Arm joint positions and velocities of the latest control step (rad, rad/s).
+    pub q: Vec<f64>,
+    pub qd: Vec<f64>,
+    pub gripper_percent: f64,
+    pub opening: f64,
+    pub abstract_state: AbstractState,
+    /// Contact wrench on the gripper and Baxter's estimate of it from joint torques, robot base frame.
+    pub contact_wrench: [f64; 6],
+    pub estimated_wrench: [f64; 6],
+}
+
+pub struct TwinSim {
+    pub env: CabinetEnv,
+    pub arm_names: Vec<String>,
+    dt: f64,
+    steps: usize,
+    max_steps: usize,
+    obs: [f32; OBS_DIM],
+    prev: State<f32>,
+    state: State<f32>,
+    abstract_state: AbstractState,
+}
+
+impl TwinSim {
+    /// The twin of `cfg`'s scene with its nominal parameters.
+    pub fn new(cfg: &Config) -> anyhow::Result<TwinSim> {
+        let mut cfg = cfg.clone();
+        cfg.task.randomization.enabled = false;
+        let mut env = CabinetEnv::new(&cfg, BackendKind::Cpu, AdapterKind::Hardware, 1, 0)?;
+        let obs = env.reset_all()?[0];
+        let state = env.engine.read_state()?.get(0);
+        let arm_names = env.scene.arm_dofs.iter().map(|&d| env.scene.tree.dofs[d].name.clone()).collect();
+        Ok(TwinSim {
+            arm_names,
+            dt: cfg.physics.control_dt,
+            steps: 0,
+            // Stop one step short of the episode's end so the environment does not reset itself.
+            max_steps: cfg.task.episode_steps.saturating_sub(1),
+            obs,
+            prev: state,
+            state,
+            abstract_state: AbstractState::NotGrasping,
+            env,
+        })
+    }
+
+    pub fn control_dt(&self) -> f64 {
+        self.dt
+    }
+
+    /// The arm's joint positions the episode starts from (rad).
+    pub fn start_pose(&self) -> Vec<f64> {
+        self.arm(&self.state.q)
+    }
+
+    /// The policy has used up the episode; the simulator holds its last state.
+    pub fn finished(&self) -> bool {
+        self.steps >= self.max_steps
+    }
+
+    fn arm(&self, v: &[f32]) -> Vec<f64> {
+        self.env.scene.arm_dofs.iter().map(|&d| v[d] as f64).collect()
+    }
+
+    /// Steps the policy until the simulator's time reaches `t` (s since the policy started).
+    pub fn advance_to(&mut self, t: f64, policy: &mut dyn Policy) -> anyhow::Result<()> {
+        while (self.steps as f64) * self.dt < t && !self.finished() {
+            let action = policy.act(&self.obs, &mut self.env)?;
+            let out = self.env.step(&action)?;
+            self.obs = out.obs[0];
+            self.abstract_state = out.info[0].abstract_state;
+            self.prev = self.state;
+            self.state = self.env.engine.read_state()?.get(0);
+            self.steps += 1;
+        }
+        Ok(())
+    }
+
+    /// The simulated arm's joint positions at `t`, interpolated between the control steps around it.
+    pub fn arm_positions_at(&self, t: f64) -> Vec<f64> {
+        let t1 = self.steps as f64 * self.dt;
+        let w = if self.steps == 0 { 1.0 } else { (1.0 - (t1 - t) / self.dt).clamp(0.0, 1.0) };
+        let (a, b) = (self.arm(&self.prev.q), self.arm(&self.state.q));
+        a.iter().zip(&b).map(|(a, b)| a + (b - a) * w).collect()
+    }
+
+    /// The gripper target of the latest step as Baxter's percentage (0 closed, 100 open).
+    pub fn gripper_percent(&self) -> f64 {
+        let g = &self.env.scene.tree.dofs[self.env.scene.gripper_dof];
+        let t = self.state.q_target[self.env.scene.gripper_dof];
+        (100.0 * (t - g.lower) / (g.upper - g.lower)).clamp(0.0, 100.0) as f64
+    }
+
+    pub fn simulated(&self) -> Simulated {
+        let s = &self.state;
+        let w = |v: &[f32; 6]| v.map(|x| x as f64);
+        Simulated {
+            time: self.steps as f64 * self.dt,
+            step: self.steps,
+            q: self.arm(&s.q),
+            qd: self.arm(&s.qd),
+            gripper_percent: self.gripper_percent(),
+            opening: s.q[self.env.scene.drawer_dof] as f64,
+            abstract_state: self.abstract_state,
+            contact_wrench: w(&s.contact_wrench),
+            estimated_wrench: w(&s.estimated_wrench),
+        }
+    }
+
+    /// The twin's parameters, for an observer that corrects them (the Twin module).
+    pub fn params(&self) -> Params<f32> {
+        self.env.params.get(0)
+    }
+
+    pub fn set_params(&mut self, p: &Params<f32>) -> anyhow::Result<()> {
+        self.env.params.set(0, p);
+        self.env.engine.set_params(&self.env.params)
+    }
+}
+
+impl TwinSim {
+    /// The length of the policy's episode (s).
+    pub fn max_policy_seconds(&self) -> f64 {
+        self.max_steps as f64 * self.dt
+    }
+}

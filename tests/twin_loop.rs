@@ -1,0 +1,126 @@
+//! The twin loop against the in-process emulated Baxter (no ROS): the demonstration opens the drawer
+//! through the loop, and each safety stop is provoked and named.
+
+use simtwin::config::Config;
+use simtwin::twin::emulator::{BaxterEmulator, EmulatedRobot, EmulatorConfig, Faults, SensorNoise};
+use simtwin::twin::observer::{Phase, SessionLog};
+use simtwin::twin::policy::DemoPolicy;
+use simtwin::twin::safety::Stop;
+use simtwin::twin::sim::TwinSim;
+use simtwin::twin::{run_loop, LoopConfig, LoopReport};
+use std::sync::atomic::AtomicBool;
+
+fn emulated(cfg: &Config, faults: Faults) -> EmulatedRobot {
+    let (_, params) = cfg.build().unwrap();
+    let noise = SensorNoise { joint_position: 0.0005, joint_velocity: 0.005, force: 0.3, torque: 0.03 };
+    EmulatedRobot::with_faults(BaxterEmulator::new(cfg, params, noise, EmulatorConfig::default()).unwrap(), faults)
+}
+
+fn run(robot: &mut EmulatedRobot, duration: Option<f64>, interrupt: bool) -> (LoopReport, SessionLog) {
+    let cfg = Config::default_embedded();
+    let mut twin = TwinSim::new(&cfg).unwrap();
+    let mut log = SessionLog::default();
+    let loop_cfg = LoopConfig { duration, ..LoopConfig::default() };
+    let report = run_loop(robot, &mut twin, &mut DemoPolicy, &mut [&mut log], &loop_cfg, &AtomicBool::new(interrupt)).unwrap();
+    (report, log)
+}
+
+#[test]
+fn demonstration_opens_the_emulated_drawer_through_the_loop() {
+    let cfg = Config::default_embedded();
+    let mut robot = emulated(&cfg, Faults::default());
+    let (report, log) = run(&mut robot, None, false);
+    assert_eq!(report.stop, None, "{report:#?}");
+    let opening = robot.emulator.opening();
+    eprintln!(
+        "twin {:.3} m, emulated {:.3} m (largest {:.3}), approach {:.2} s, max force {:.1} N, {} commands",
+        report.sim_opening,
+        opening,
+        robot.emulator.max_opening,
+        report.approach_seconds,
+        report.max_measured_force,
+        report.commands
+    );
+    assert!(opening >= 0.3, "the emulated drawer opened {opening:.3} m through the loop, the task needs 0.3 m");
+    // The arm went to the start pose first, then followed the twin at 100 Hz for the whole episode.
+    assert!(
+        report.approach_seconds > 0.2,
+        "the arm started away from the start pose; the approach took {:.2} s",
+        report.approach_seconds
+    );
+    let policy_ticks = log.ticks.iter().filter(|t| t.phase == Phase::Policy).count();
+    let expected = (report.policy_seconds * 100.0).round() as usize;
+    assert!(policy_ticks.abs_diff(expected) <= 2, "{policy_ticks} policy ticks in {:.2} s", report.policy_seconds);
+    assert_eq!(report.sim_steps, cfg.task.episode_steps - 1);
+    assert_eq!((report.joint_states.dropped, report.joint_states.reordered), (0, 0));
+    assert!(robot.refusals.is_empty(), "{:?}", robot.refusals);
+    // Baxter's defaults are back after the run.
+    assert_eq!((robot.emulator.command_timeout, robot.emulator.speed_ratio), (0.2, 0.3));
+}
+
+fn stop_of(faults: Faults) -> (Stop, EmulatedRobot, LoopReport) {
+    let cfg = Config::default_embedded();
+    let mut robot = emulated(&cfg, faults);
+    let (report, _) = run(&mut robot, Some(3.0), false);
+    (report.stop.clone().expect("the fault must stop the loop"), robot, report)
+}
+
+#[test]
+fn stale_feedback_stops_commanding_and_the_arm_holds() {
+    let (stop, mut robot, report) = stop_of(Faults { silent_after: Some(1.5), ..Faults::default() });
+    match &stop {
+        Stop::Stale { age, limit, .. } => assert!(*age > *limit && *age < *limit + 0.02, "{stop}"),
+        other => panic!("expected a stale-feedback stop, got {other}"),
+    }
+    let t_stop = robot.emulator.time;
+    assert!((1.58..1.62).contains(&t_stop), "stopped at {t_stop:.3} s, feedback ended at 1.5 s");
+    // No more commands: after Baxter's timeout the arm leaves position mode and holds.
+    let sent = report.commands;
+    for _ in 0..40 {
+        robot.emulator.step().unwrap();
+    }
+    assert_eq!(robot.emulator.timeouts, 1, "the emulated arm must time out once");
+    assert_eq!(report.commands, sent);
+}
+
+#[test]
+fn excessive_wrench_stops() {
+    let (stop, _, _) = stop_of(Faults { force_spike: Some((1.0, 150.0)), ..Faults::default() });
+    assert!(matches!(stop, Stop::Wrench { force, .. } if force > 100.0), "{stop}");
+    assert!(stop.to_string().contains("limit 100"), "{stop}");
+}
+
+#[test]
+fn non_finite_feedback_stops() {
+    let (stop, _, _) = stop_of(Faults { nan_at: Some(1.2), ..Faults::default() });
+    assert!(matches!(&stop, Stop::NonFinite { what } if what.contains("right_w")), "{stop}");
+}
+
+#[test]
+fn wrong_joint_names_stop_and_say_which() {
+    let (stop, _, _) = stop_of(Faults { rename_at: Some(0.8), ..Faults::default() });
+    match &stop {
+        Stop::JointNames { missing, detail } => {
+            assert_eq!(missing, &vec!["right_e1".to_string()]);
+            assert!(detail.contains("right_elbow"), "{detail}");
+        }
+        other => panic!("expected a joint-name stop, got {other}"),
+    }
+}
+
+#[test]
+fn interrupt_stops_before_any_command() {
+    let cfg = Config::default_embedded();
+    let mut robot = emulated(&cfg, Faults::default());
+    let (report, _) = run(&mut robot, Some(3.0), true);
+    assert_eq!(report.stop, Some(Stop::Interrupted));
+    assert_eq!(report.commands, 0);
+    assert_eq!(robot.emulator.accepted, 0);
+}
+
+#[test]
+fn no_feedback_at_all_is_a_start_stop() {
+    let (stop, robot, report) = stop_of(Faults { silent_after: Some(0.0), ..Faults::default() });
+    assert!(matches!(&stop, Stop::Start { detail } if detail.contains("no feedback")), "{stop}");
+    assert_eq!((report.commands, robot.emulator.accepted), (0, 0));
+}
