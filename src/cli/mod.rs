@@ -2,7 +2,9 @@
 
 pub mod bench;
 pub mod common;
+pub mod deploy;
 pub mod dynamics;
+pub mod emulate;
 pub mod eval;
 pub mod rollout;
 
@@ -30,6 +32,10 @@ pub enum Command {
     Eval(eval::Args),
     /// Environment steps per second of the batched solver, gripper on the handle, random actions.
     Bench(bench::Args),
+    /// The twin loop against Baxter over ROS 1: the policy runs in the simulator, the arm follows at 100 Hz.
+    Deploy(deploy::Args),
+    /// A ROS node that stands in for Baxter (its topics and position mode), with a hidden reality.
+    Emulate(emulate::Args),
 }
 
 pub fn main() -> ExitCode {
@@ -39,6 +45,8 @@ pub fn main() -> ExitCode {
         Some(Command::Bench(a)) => bench::run(a),
         Some(Command::Eval(a)) => eval::run(a),
         Some(Command::Rollout(a)) => rollout::run(a),
+        Some(Command::Deploy(a)) => deploy::run(a),
+        Some(Command::Emulate(a)) => emulate::run(a),
         // The main job on its embedded default configuration (until training lands: the scripted
         // demonstration evaluated under full randomisation).
         None => eval::run(eval::Args::default()),

@@ -1,0 +1,193 @@
+//! `simtwin deploy`: the twin loop against Baxter over ROS (or against the in-process emulated Baxter),
+//! writing the session, the loop's report and its timing to a run folder.
+
+use crate::config::Config;
+use crate::twin::emulator::{BaxterEmulator, EmulatedRobot, EmulatorConfig};
+use crate::twin::observer::SessionLog;
+use crate::twin::policy::{DemoPolicy, Policy};
+use crate::twin::robot::{Robot, RobotSettings};
+use crate::twin::safety::SafetyConfig;
+use crate::twin::sim::TwinSim;
+use crate::twin::{run_loop, LoopConfig, LoopReport};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum RobotKind {
+    /// Baxter (or `simtwin emulate`) over ROS 1, at ROS_MASTER_URI.
+    Ros,
+    /// The emulated Baxter inside this process, on simulated time (no ROS).
+    Emulated,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// `demo`: the scripted demonstration runs in the twin simulator.
+    #[arg(long, conflicts_with = "run")]
+    pub policy: Option<String>,
+    /// A training run folder whose SAC policy runs in the twin simulator.
+    #[arg(long)]
+    pub run: Option<PathBuf>,
+    #[arg(long, value_enum, default_value = "ros")]
+    pub robot: RobotKind,
+    /// With `--robot emulated`: the emulated robot's hidden reality.
+    #[arg(long)]
+    pub reality: Option<PathBuf>,
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Run folder (default `runs/deploy-<time>`).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Length of the policy phase (s); default one episode of the task. Past the episode the arm holds
+    /// the simulator's last pose (a long run measures the loop's timing).
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Baxter's speed ratio while deployed (0..1); Baxter's default (0.3) is given back at the end.
+    #[arg(long, default_value_t = 0.5)]
+    pub speed_ratio: f64,
+    /// Baxter's joint-command timeout while deployed (s).
+    #[arg(long, default_value_t = 0.2)]
+    pub command_timeout: f64,
+    /// Stop when the measured end-effector force exceeds this (N).
+    #[arg(long, default_value_t = SafetyConfig::default().max_force)]
+    pub max_force: f64,
+    /// Largest joint speed a command may ask for (rad/s).
+    #[arg(long, default_value_t = SafetyConfig::default().max_joint_speed)]
+    pub max_joint_speed: f64,
+    #[arg(long, default_value = "right")]
+    pub side: String,
+    #[arg(long, default_value = "simtwin_deploy")]
+    pub node_name: String,
+    /// Print the report as JSON on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn policy(args: &Args) -> anyhow::Result<Box<dyn Policy>> {
+    match (args.policy.as_deref(), &args.run) {
+        (Some("demo"), None) => Ok(Box::new(DemoPolicy)),
+        (Some(other), _) => anyhow::bail!("--policy {other}: the only scripted policy is `demo` (a trained one: --run RUN)"),
+        (None, Some(run)) => anyhow::bail!(
+            "--run {}: deploying a trained SAC policy is not yet available (training has not landed); use --policy demo",
+            run.display()
+        ),
+        (None, None) => anyhow::bail!("say which policy: --policy demo or --run RUN"),
+    }
+}
+
+/// What a deploy run writes and prints.
+#[derive(serde::Serialize)]
+pub struct DeployReport {
+    #[serde(flatten)]
+    pub report: LoopReport,
+    /// With `--robot emulated`: the emulated drawer's true opening at the end and its largest (m).
+    pub emulated_opening: Option<f64>,
+    pub emulated_max_opening: Option<f64>,
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let mut policy = policy(&args)?;
+    let cfg = Config::load(args.config.as_deref())?;
+    anyhow::ensure!((0.0..=1.0).contains(&args.speed_ratio), "--speed-ratio {}: must be in 0..1", args.speed_ratio);
+    anyhow::ensure!(args.command_timeout > 0.0, "--command-timeout must be positive");
+    anyhow::ensure!(args.duration.is_none_or(|d| d > 0.0), "--duration must be positive");
+    let mut twin = TwinSim::new(&cfg)?;
+    let out = crate::io::files::run_folder("deploy", args.out.clone())?;
+    let loop_cfg = LoopConfig {
+        settings: RobotSettings { command_timeout: args.command_timeout, speed_ratio: args.speed_ratio },
+        safety: SafetyConfig { max_force: args.max_force, max_joint_speed: args.max_joint_speed, ..SafetyConfig::default() },
+        duration: args.duration,
+        ..LoopConfig::default()
+    };
+    let interrupt = Arc::new(AtomicBool::new(false));
+    let mut log = SessionLog::default();
+    let (report, emulated) = match args.robot {
+        RobotKind::Ros => {
+            crate::ros::topics::init(&args.node_name)?;
+            let i = interrupt.clone();
+            ctrlc::set_handler(move || i.store(true, Ordering::Relaxed))
+                .map_err(|e| anyhow::anyhow!("cannot install the Ctrl-C handler: {e}"))?;
+            let mut robot = crate::ros::robot::RosRobot::new(&args.side)?;
+            eprintln!("deploy: {} with policy {}", robot.describe(), policy.name());
+            (run_loop(&mut robot, &mut twin, policy.as_mut(), &mut [&mut log], &loop_cfg, &interrupt)?, None)
+        }
+        RobotKind::Emulated => {
+            let (params, noise, seed) = crate::cli::emulate::hidden_reality(&cfg, args.reality.as_deref())?;
+            let emulator = BaxterEmulator::new(&cfg, params, noise, EmulatorConfig { seed, ..EmulatorConfig::default() })?;
+            let mut robot = EmulatedRobot::new(emulator);
+            let r = run_loop(&mut robot, &mut twin, policy.as_mut(), &mut [&mut log], &loop_cfg, &interrupt)?;
+            (r, Some((robot.emulator.opening(), robot.emulator.max_opening)))
+        }
+    };
+    let report = DeployReport { report, emulated_opening: emulated.map(|e| e.0), emulated_max_opening: emulated.map(|e| e.1) };
+    write_run(&out, &report, &log)?;
+    print_report(&report, &out);
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    }
+    match &report.report.stop {
+        None => Ok(()),
+        Some(stop) => anyhow::bail!("deploy stopped: {stop}"),
+    }
+}
+
+fn write_run(out: &Path, report: &DeployReport, log: &SessionLog) -> anyhow::Result<()> {
+    use crate::io::files::write_atomic;
+    write_atomic(&out.join("report.json"), serde_json::to_string_pretty(report)?.as_bytes())?;
+    write_atomic(&out.join("timing.json"), serde_json::to_string_pretty(&report.report.timing)?.as_bytes())?;
+    write_atomic(&out.join("session.csv"), log.ticks_csv().as_bytes())?;
+    plot_session(out, log)?;
+    Ok(())
+}
+
+/// The command period over the run, and the simulated and measured arm (joint s0 and e1) over time.
+fn plot_session(out: &Path, log: &SessionLog) -> anyhow::Result<()> {
+    use crate::io::plot::{palette, LinePlot, Series};
+    let mut periods = LinePlot::new("Command period", "time (s)", "period (ms)");
+    let points = log.ticks.windows(2).map(|w| (w[1].t, (w[1].t - w[0].t) * 1e3)).collect();
+    periods.series.push(Series { label: "period".into(), points, color: palette(0), markers: false });
+    periods.save_png(&out.join("periods.png"))?;
+    let mut follow = LinePlot::new("Arm following the twin", "time (s)", "angle (rad)");
+    for (k, j) in [(0usize, "s0"), (3, "e1")] {
+        if log.names.len() <= k {
+            continue;
+        }
+        let sim = log.ticks.iter().map(|r| (r.t, r.sim_q[k])).collect();
+        let meas = log.ticks.iter().filter(|r| r.measured_q.len() > k).map(|r| (r.t, r.measured_q[k])).collect();
+        follow.series.push(Series { label: format!("{j} sim"), points: sim, color: palette(2 * k), markers: false });
+        follow.series.push(Series { label: format!("{j} measured"), points: meas, color: palette(2 * k + 1), markers: false });
+    }
+    follow.save_png(&out.join("following.png"))?;
+    Ok(())
+}
+
+fn print_report(r: &DeployReport, out: &Path) {
+    let l = &r.report;
+    let t = &l.timing;
+    eprintln!("robot              {}", l.robot);
+    eprintln!("policy             {}", l.policy);
+    eprintln!("stop               {}", l.stop.as_ref().map(|s| s.to_string()).unwrap_or_else(|| "none (ran to the end)".into()));
+    eprintln!("approach / policy  {:.2} s / {:.2} s", l.approach_seconds, l.policy_seconds);
+    eprintln!("commands           {} at {:.2} Hz", l.commands, t.rate_hz);
+    eprintln!("period ms          p50 {:.3}  p99 {:.3}  max {:.3}", t.period_ms.p50, t.period_ms.p99, t.period_ms.max);
+    eprintln!("jitter ms          p50 {:.3}  p99 {:.3}  max {:.3}", t.jitter_ms.p50, t.jitter_ms.p99, t.jitter_ms.max);
+    eprintln!(
+        "feedback->command  p50 {:.3}  p99 {:.3}  max {:.3} ms",
+        t.feedback_to_command_ms.p50, t.feedback_to_command_ms.p99, t.feedback_to_command_ms.max
+    );
+    eprintln!(
+        "joint states       {} received, {} dropped, {} reordered",
+        l.joint_states.received, l.joint_states.dropped, l.joint_states.reordered
+    );
+    eprintln!(
+        "endpoint states    {} received, {} dropped, {} reordered",
+        l.endpoint_states.received, l.endpoint_states.dropped, l.endpoint_states.reordered
+    );
+    eprintln!("clamped            {} to limits, {} to speed", l.clamped_to_limits, l.clamped_to_speed);
+    eprintln!("twin drawer        {:.3} m after {} steps", l.sim_opening, l.sim_steps);
+    if let Some(o) = r.emulated_opening {
+        eprintln!("emulated drawer    {o:.3} m (largest {:.3} m)", r.emulated_max_opening.unwrap_or(0.0));
+    }
+    eprintln!("wrote              {}", out.display());
+}

@@ -1,0 +1,81 @@
+//! `simtwin emulate`: a ROS node that stands in for Baxter (see `ros::emulate`), with a hidden reality.
+
+use crate::config::Config;
+use crate::twin::emulator::{BaxterEmulator, EmulatorConfig, SensorNoise};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// The hidden reality (effects and sensor noise), the format of `simtwin rollout --reality`.
+    #[arg(long)]
+    pub reality: Option<PathBuf>,
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Run folder for `emulate.json` (default `runs/emulate-<time>`).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Stop after this many seconds.
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Stop once no command has come for this many seconds, after the first one.
+    #[arg(long)]
+    pub exit_after_idle: Option<f64>,
+    #[arg(long, default_value = "right")]
+    pub side: String,
+    #[arg(long, default_value = "baxter_emulator")]
+    pub node_name: String,
+    /// The arm's pose at power-on, added to the task's reset pose (rad, seven values s0..w2).
+    #[arg(long, value_delimiter = ',', default_value = "0.1,0,0,-0.1,0,0,0")]
+    pub start_offset: Vec<f64>,
+}
+
+/// The emulated robot's parameters and sensor noise: the nominal model with `reality`'s effects.
+pub fn hidden_reality(cfg: &Config, reality: Option<&Path>) -> anyhow::Result<(crate::physics::Params<f32>, SensorNoise, u64)> {
+    let (scene, mut params) = cfg.build()?;
+    let Some(path) = reality else {
+        return Ok((params, SensorNoise::default(), 1));
+    };
+    let r = crate::twin::reality::Reality::from_file(path)?;
+    r.apply_to_params(&scene, cfg.physics.physics_dt(), &mut params)?;
+    let noise = SensorNoise {
+        joint_position: r.noise.position,
+        joint_velocity: r.noise.velocity,
+        force: r.noise.wrench,
+        torque: r.noise.wrench / 10.0,
+    };
+    Ok((params, noise, r.seed))
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let cfg = Config::load(args.config.as_deref())?;
+    let (params, noise, seed) = hidden_reality(&cfg, args.reality.as_deref())?;
+    let ecfg = EmulatorConfig { start_offset: args.start_offset.clone(), seed, ..EmulatorConfig::default() };
+    let mut emulator = BaxterEmulator::new(&cfg, params, noise, ecfg)?;
+    let out = crate::io::files::run_folder("emulate", args.out.clone())?;
+    crate::ros::topics::init(&args.node_name)?;
+    let stop = Arc::new(AtomicBool::new(false));
+    let s = stop.clone();
+    ctrlc::set_handler(move || s.store(true, std::sync::atomic::Ordering::Relaxed))
+        .map_err(|e| anyhow::anyhow!("cannot install the Ctrl-C handler: {e}"))?;
+    let ecfg = crate::ros::emulate::EmulateConfig {
+        side: args.side.clone(),
+        duration: args.duration,
+        exit_after_idle: args.exit_after_idle,
+    };
+    let summary = crate::ros::emulate::run(&mut emulator, &ecfg, &stop)?;
+    let path = out.join("emulate.json");
+    crate::io::files::write_atomic(&path, serde_json::to_string_pretty(&summary)?.as_bytes())?;
+    eprintln!(
+        "emulate: {:.1} s, {} commands accepted, {} refused, {} timeouts; drawer opening {:.3} m (largest {:.3} m); wrote {}",
+        summary.seconds,
+        summary.commands_accepted,
+        summary.commands_refused,
+        summary.command_timeouts,
+        summary.final_opening,
+        summary.max_opening,
+        path.display()
+    );
+    Ok(())
+}

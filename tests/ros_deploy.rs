@@ -1,0 +1,74 @@
+//! End to end over a real ROS master: `simtwin emulate` stands in for Baxter, `simtwin deploy --policy
+//! demo` runs the twin loop against it, each in its own process.
+
+mod ros_support;
+
+use ros_support::{master, read_json, temp_dir, wait};
+use std::process::Stdio;
+use std::time::Duration;
+
+/// Runs emulate and deploy against one master; returns (deploy report, emulate summary, deploy stderr,
+/// whether deploy exited successfully: it fails when a safety stop ended the session).
+fn session(name: &str, reality: Option<&str>) -> Option<(serde_json::Value, serde_json::Value, String, bool)> {
+    let m = master(name)?;
+    let dir = temp_dir(name);
+    let mut emulate = m.simtwin();
+    emulate.args(["emulate", "--exit-after-idle", "1.0", "--duration", "60", "--out"]).arg(dir.join("emulate"));
+    if let Some(text) = reality {
+        let path = dir.join("reality.toml");
+        std::fs::write(&path, text).unwrap();
+        emulate.arg("--reality").arg(&path);
+    }
+    let emulate = emulate.stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
+    let deploy = m
+        .simtwin()
+        .args(["deploy", "--policy", "demo", "--out"])
+        .arg(dir.join("deploy"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let d = wait(deploy, Duration::from_secs(90), "simtwin deploy");
+    let e = wait(emulate, Duration::from_secs(30), "simtwin emulate");
+    let (dlog, elog) = (String::from_utf8_lossy(&d.stderr).to_string(), String::from_utf8_lossy(&e.stderr).to_string());
+    assert!(e.status.success(), "emulate failed:\n{elog}");
+    let report_path = dir.join("deploy/report.json");
+    assert!(report_path.is_file(), "deploy wrote no report:\n{dlog}\nemulate:\n{elog}");
+    Some((read_json(&report_path), read_json(&dir.join("emulate/emulate.json")), format!("{dlog}\n{elog}"), d.status.success()))
+}
+
+#[test]
+fn demo_opens_the_emulated_drawer_over_ros() {
+    let Some((report, emu, log, ok)) = session("ros_deploy_nominal", None) else { return };
+    eprintln!("{log}");
+    assert!(ok && report["stop"].is_null(), "{log}");
+    let opening = emu["final_opening"].as_f64().unwrap();
+    assert!(opening >= 0.3, "the emulated drawer opened {opening:.3} m over ROS; the task needs 0.3 m\n{emu:#}");
+    assert_eq!(emu["commands_refused"].as_u64(), Some(0), "{emu:#}");
+    // Baxter's defaults restored by deploy on exit, the session's values seen while it ran.
+    assert_eq!((emu["speed_ratio"].as_f64(), emu["command_timeout"].as_f64()), (Some(0.3), Some(0.2)), "{emu:#}");
+    assert!(report["timing"]["commands"].as_u64().unwrap() > 800, "{report:#}");
+}
+
+#[test]
+fn hidden_cabinet_offset_is_reported() {
+    let reality = "[[effect]]\nname = \"cabinet_offset\"\ndx = 0.03\n";
+    let Some((report, emu, log, ok)) = session("ros_deploy_offset", Some(reality)) else { return };
+    eprintln!("{log}");
+    // No Twin module yet: whether the drawer opens with the cabinet 3 cm closer than the twin believes is
+    // reported, not required. What is required: the session ends either at its end or at a safety stop
+    // (the fingers running into the drawer front push the wrench over its limit), and says which.
+    let opening = emu["final_opening"].as_f64().unwrap();
+    let stop = &report["stop"];
+    eprintln!(
+        "hidden 3 cm cabinet offset: twin opening {:.3} m, emulated drawer {opening:.3} m ({}); stop: {}",
+        report["sim_opening"].as_f64().unwrap(),
+        if opening >= 0.3 { "success" } else { "failure" },
+        if stop.is_null() { "none".to_string() } else { stop.to_string() }
+    );
+    assert_eq!(ok, stop.is_null(), "deploy's exit status must say whether it stopped early\n{log}");
+    assert!(stop.is_null() || stop["kind"] == "wrench", "{log}");
+    if stop.is_null() {
+        assert!(report["sim_opening"].as_f64().unwrap() >= 0.3, "the twin opens its own drawer when nothing stops it");
+    }
+}
