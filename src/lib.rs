@@ -19,4 +19,5 @@ pub mod config;
 pub mod io;
 pub mod model;
 pub mod physics;
+pub mod sysid;
 pub mod task;

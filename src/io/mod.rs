@@ -1,8 +1,13 @@
 //! Files a run writes to its folder: data files, written atomically ([`files`]), and figures as PNG
-//! ([`plot`]), drawn with a built-in bitmap font ([`font`]) so that no plotting or font stack is needed.
+//! ([`plot`]), drawn with a built-in bitmap font ([`font`]) so that no plotting or font stack is needed;
+//! measured data in and out: ROS 1 bags ([`bag`]), the messages in them ([`rosmsg`]) and recordings as
+//! time series from a bag or CSV ([`recording`]).
 
+pub mod bag;
 pub mod files;
 pub mod font;
 pub mod plot;
+pub mod recording;
+pub mod rosmsg;
 
 pub use files::{run_folder, write_atomic};

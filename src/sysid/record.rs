@@ -1,0 +1,158 @@
+//! Measured-like data: the scripted demonstration (approach, grasp, pull) on a robot that has a hidden
+//! reality, recorded as the robot would give it. The demonstration plans at the control rate (60 Hz);
+//! its targets go out as position commands at the recording rate (100 Hz) and the drives follow the last
+//! command received, physics step by physics step, so a replay that holds the recorded commands sees
+//! exactly what the robot saw.
+
+use super::effect::Sample;
+use super::reality::Reality;
+use crate::config::Config;
+use crate::io::recording::{Recording, Series};
+use crate::physics::kinematics::{forward_kinematics, Kinematics};
+use crate::physics::step::base_transform;
+use crate::physics::{control_step, State};
+use crate::task::config::Preset;
+use crate::task::demo::demo_action;
+use crate::task::observation::{features, TaskFrames};
+
+/// `rollout --bag` settings.
+#[derive(Clone, Debug)]
+pub struct RecordConfig {
+    /// Length of the recording (s).
+    pub duration: f64,
+    /// Sample and command rate (Hz); Baxter's SDK default is 100.
+    pub rate: f64,
+    /// Time of the first sample (s): a robot's clock does not start at zero.
+    pub start: f64,
+}
+
+impl Default for RecordConfig {
+    fn default() -> RecordConfig {
+        RecordConfig { duration: 10.0, rate: 100.0, start: 1000.0 }
+    }
+}
+
+/// Records the demonstration on the robot `reality` describes (one environment, the config's nominal
+/// cabinet moved only by the reality's effects). `tick` is called once per recorded sample.
+pub fn record_demo(cfg: &Config, reality: &Reality, rc: &RecordConfig, tick: &dyn Fn()) -> anyhow::Result<Recording> {
+    anyhow::ensure!(
+        cfg.task.preset == Preset::Released,
+        "the recorded demonstration uses the `released` preset's actions; set task.preset = \"released\""
+    );
+    anyhow::ensure!(rc.rate > 0.0 && rc.duration > 0.0, "the recording needs a positive duration and rate");
+    let (scene, nominal) = cfg.build()?;
+    let h = cfg.physics.physics_dt();
+    let mut p = nominal;
+    reality.apply_to_params(&scene, h, &mut p)?;
+    let frames = TaskFrames::new(&scene)?;
+    let mut s = State::at_rest(&scene.reset_configuration());
+    let roots = [base_transform(&p.robot_base), base_transform(&p.cabinet_base)];
+    let handle_start = features(&scene, &frames, &p, &s).handle_point;
+    let dt = cfg.physics.control_dt as f32;
+    let scale = dt * cfg.task.action_speed as f32;
+    let mut plan = s.q_target;
+
+    let arm: Vec<&str> = scene.arm_dofs.iter().map(|&d| scene.tree.dofs[d].name.as_str()).collect();
+    let gripper = scene.tree.dofs[scene.gripper_dof].name.clone();
+    let mut joints = arm.clone();
+    joints.push(&gripper);
+    let mut rec = Recording {
+        file: "(recorded demonstration)".into(),
+        command: Series::new(&arm),
+        gripper_command: Series::new(&["percent"]),
+        position: Series::new(&joints),
+        velocity: Series::new(&joints),
+        effort: Series::new(&joints),
+        wrench: Series::new(&["fx", "fy", "fz", "tx", "ty", "tz"]),
+        drawer: Series::new(&["opening"]),
+        pose: Series::new(&["px", "py", "pz", "qx", "qy", "qz", "qw"]),
+        warnings: Vec::new(),
+    };
+    let dofs: Vec<usize> = scene.arm_dofs.iter().copied().chain([scene.gripper_dof]).collect();
+    let g = &scene.tree.dofs[scene.gripper_dof];
+    let (g_lo, g_hi) = (g.lower, g.upper);
+    let steps = (rc.duration / h).round() as usize;
+    let mut next_sample = 0usize;
+    let mut last_grip = f64::NAN;
+    let mut kin = Kinematics::default();
+    let mut a = [0.0f32; 8];
+    for j in 0..=steps {
+        let t = j as f64 * h;
+        if j % cfg.physics.substeps == 0 {
+            let f = features(&scene, &frames, &p, &s);
+            let k = j / cfg.physics.substeps;
+            demo_action(&scene, &cfg.task, &roots, &plan, &f, handle_start, k, dt, &mut a);
+            for (i, &d) in scene.arm_dofs.iter().enumerate() {
+                let dof = &scene.tree.dofs[d];
+                plan[d] = (plan[d] + scale * a[i].clamp(-1.0, 1.0)).clamp(dof.lower, dof.upper);
+            }
+            plan[scene.gripper_dof] = g_lo + 0.5 * (a[7].clamp(-1.0, 1.0) + 1.0) * (g_hi - g_lo);
+        }
+        if t + 1e-9 >= next_sample as f64 / rc.rate {
+            let stamp = rc.start + next_sample as f64 / rc.rate;
+            let mut m = Sample {
+                position: dofs.iter().map(|&d| s.q[d] as f64).collect(),
+                velocity: dofs.iter().map(|&d| s.qd[d] as f64).collect(),
+                effort: dofs.iter().map(|&d| s.tau_actuator[d] as f64).collect(),
+                wrench: s.estimated_wrench.map(|x| x as f64),
+                drawer: Some(s.q[scene.drawer_dof] as f64),
+            };
+            reality.apply_to_sample(next_sample as u64, &mut m);
+            rec.position.push(stamp, m.position);
+            rec.velocity.push(stamp, m.velocity);
+            rec.effort.push(stamp, m.effort);
+            rec.wrench.push(stamp, m.wrench.to_vec());
+            rec.drawer.push(stamp, vec![m.drawer.unwrap_or(0.0)]);
+            forward_kinematics(&scene.tree, &roots, &s.q, &mut kin);
+            rec.pose.push(stamp, endpoint_pose(&scene, &kin, &roots[0]));
+            // The command goes out with this sample and the drives act on it from now on.
+            rec.command.push(stamp, scene.arm_dofs.iter().map(|&d| plan[d] as f64).collect());
+            for &d in &scene.arm_dofs {
+                s.q_target[d] = plan[d];
+            }
+            let grip = (100.0 * (plan[scene.gripper_dof] - g_lo) / (g_hi - g_lo)) as f64;
+            if grip != last_grip {
+                rec.gripper_command.push(stamp, vec![grip]);
+                last_grip = grip;
+                s.q_target[scene.gripper_dof] = plan[scene.gripper_dof];
+            }
+            next_sample += 1;
+            tick();
+        }
+        if j == steps {
+            break;
+        }
+        control_step(&scene, &p, &mut s, h as f32, 1).map_err(|e| {
+            anyhow::anyhow!("the recorded robot's solver failed at t = {t:.3} s: {e}; check the reality's effects")
+        })?;
+    }
+    Ok(rec)
+}
+
+/// The end-effector position and orientation (x y z w) in the robot base frame.
+fn endpoint_pose(
+    scene: &crate::physics::Scene<f32>,
+    kin: &Kinematics<f32>,
+    base: &crate::physics::math::Transform<f32>,
+) -> Vec<f64> {
+    let x = &kin.x[scene.endpoint_body];
+    let p = base.inv_point(x.point(scene.endpoint_local));
+    let r = base.rot.transpose().mul_mat(&x.rot);
+    let m = |i: usize, j: usize| r.rows[i].get(j) as f64;
+    // Shepperd's method, robust for every rotation.
+    let tr = m(0, 0) + m(1, 1) + m(2, 2);
+    let q = if tr > 0.0 {
+        let s = (tr + 1.0).sqrt() * 2.0;
+        [(m(2, 1) - m(1, 2)) / s, (m(0, 2) - m(2, 0)) / s, (m(1, 0) - m(0, 1)) / s, 0.25 * s]
+    } else if m(0, 0) > m(1, 1) && m(0, 0) > m(2, 2) {
+        let s = (1.0 + m(0, 0) - m(1, 1) - m(2, 2)).sqrt() * 2.0;
+        [0.25 * s, (m(0, 1) + m(1, 0)) / s, (m(0, 2) + m(2, 0)) / s, (m(2, 1) - m(1, 2)) / s]
+    } else if m(1, 1) > m(2, 2) {
+        let s = (1.0 + m(1, 1) - m(0, 0) - m(2, 2)).sqrt() * 2.0;
+        [(m(0, 1) + m(1, 0)) / s, 0.25 * s, (m(1, 2) + m(2, 1)) / s, (m(0, 2) - m(2, 0)) / s]
+    } else {
+        let s = (1.0 + m(2, 2) - m(0, 0) - m(1, 1)).sqrt() * 2.0;
+        [(m(0, 2) + m(2, 0)) / s, (m(1, 2) + m(2, 1)) / s, 0.25 * s, (m(1, 0) - m(0, 1)) / s]
+    };
+    vec![p.x as f64, p.y as f64, p.z as f64, q[0], q[1], q[2], q[3]]
+}
