@@ -2,6 +2,7 @@
 
 pub mod bench;
 pub mod common;
+pub mod diagnose;
 pub mod dynamics;
 pub mod eval;
 pub mod rollout;
@@ -30,6 +31,8 @@ pub enum Command {
     Eval(eval::Args),
     /// Environment steps per second of the batched solver, gripper on the handle, random actions.
     Bench(bench::Args),
+    /// Where measured robot data and the simulation disagree, which effect the model misses, and the fix.
+    Diagnose(diagnose::Args),
 }
 
 pub fn main() -> ExitCode {
@@ -39,6 +42,7 @@ pub fn main() -> ExitCode {
         Some(Command::Bench(a)) => bench::run(a),
         Some(Command::Eval(a)) => eval::run(a),
         Some(Command::Rollout(a)) => rollout::run(a),
+        Some(Command::Diagnose(a)) => diagnose::run(a),
         // The main job on its embedded default configuration (until training lands: the scripted
         // demonstration evaluated under full randomisation).
         None => eval::run(eval::Args::default()),

@@ -36,8 +36,65 @@ pub struct Args {
     pub start: Start,
     #[arg(long)]
     pub config: Option<PathBuf>,
+    #[arg(long, required_unless_present = "bag")]
+    pub out: Option<PathBuf>,
+    /// Record the scripted demonstration on one robot as a ROS 1 bag with Baxter's topics at 100 Hz
+    /// (joint states, position commands, endpoint state, gripper commands, the drawer on
+    /// /cabinet/joint_states) instead of the CSV (replaces --envs, --steps, --actions and --policy).
     #[arg(long)]
-    pub out: PathBuf,
+    pub bag: Option<PathBuf>,
+    /// With --bag: a TOML of effects the recorded robot has and the model does not, sensor noise and a
+    /// seed (format: `simtwin diagnose --help`).
+    #[arg(long, requires = "bag")]
+    pub reality: Option<PathBuf>,
+    /// With --bag: seconds recorded.
+    #[arg(long, default_value_t = 10.0, requires = "bag")]
+    pub duration: f64,
+    /// With --bag: chunk compression.
+    #[arg(long, value_enum, default_value = "lz4", requires = "bag")]
+    pub compression: BagCompression,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum BagCompression {
+    None,
+    Bz2,
+    Lz4,
+}
+
+/// `--bag`: the demonstration on a robot with a hidden reality, as the robot would record it.
+fn record_bag(args: &Args, bag: &Path) -> anyhow::Result<()> {
+    use crate::io::bag::Compression;
+    let cfg = Config::load(args.config.as_deref())?;
+    let reality = match &args.reality {
+        Some(p) => crate::sysid::Reality::from_file(p)?,
+        None => crate::sysid::Reality::default(),
+    };
+    anyhow::ensure!(
+        args.duration > 0.0 && args.duration.is_finite(),
+        "--duration {} must be a positive number of seconds",
+        args.duration
+    );
+    let rc = crate::sysid::record::RecordConfig { duration: args.duration, ..Default::default() };
+    let bar = ProgressBar::new((rc.duration * rc.rate) as u64 + 1);
+    bar.set_style(ProgressStyle::with_template("{bar:40} {pos}/{len} samples {elapsed}").unwrap());
+    let rec = crate::sysid::record::record_demo(&cfg, &reality, &rc, &|| bar.inc(1))?;
+    bar.finish_and_clear();
+    let compression = match args.compression {
+        BagCompression::None => Compression::None,
+        BagCompression::Bz2 => Compression::Bz2,
+        BagCompression::Lz4 => Compression::Lz4,
+    };
+    rec.write_bag(bag, compression, &cfg.scene.drawer_joint)?;
+    let opening = rec.drawer.values.last().map(|v| v[0]).unwrap_or(0.0);
+    eprintln!(
+        "wrote {} ({:.1} s at {} Hz, {} effects hidden, final opening {opening:.3} m)",
+        bag.display(),
+        rec.duration(),
+        rc.rate,
+        reality.effects.len()
+    );
+    Ok(())
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -94,6 +151,10 @@ struct Trace {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
+    if let Some(bag) = &args.bag {
+        return record_bag(&args, bag);
+    }
+    let out_path = args.out.clone().ok_or_else(|| anyhow::anyhow!("--out FILE.csv is required without --bag"))?;
     anyhow::ensure!(args.envs > 0 && args.steps > 0, "--envs and --steps must be at least 1");
     let cfg = Config::load(args.config.as_deref())?;
     let (scene, params) = cfg.build()?;
@@ -101,7 +162,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let envs = args.envs;
     let robot: Vec<usize> = scene.robot_dofs.clone();
     let names: Vec<&str> = robot.iter().map(|&d| scene.tree.dofs[d].name.as_str()).collect();
-    let tmp = args.out.with_extension("csv.tmp");
+    let tmp = out_path.with_extension("csv.tmp");
     let header: Vec<String> = ["step".to_string(), "env".to_string()]
         .into_iter()
         .chain(names.iter().map(|n| format!("q.{n}")))
@@ -213,15 +274,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     bar.finish_and_clear();
     out.flush()?;
     drop(out);
-    std::fs::rename(&tmp, &args.out).map_err(|e| anyhow::anyhow!("--out {}: {e}", args.out.display()))?;
+    std::fs::rename(&tmp, &out_path).map_err(|e| anyhow::anyhow!("--out {}: {e}", out_path.display()))?;
     let resets: u32 = match &mut source {
         Source::Demo(env) => env.engine.guard_resets()?.iter().sum(),
         Source::Open(engine, _, _) => engine.guard_resets()?.iter().sum(),
     };
-    let pngs = plot_trace(&trace, dt, &args.out)?;
+    let pngs = plot_trace(&trace, dt, &out_path)?;
     eprintln!(
         "wrote {} ({} steps x {} envs) and {}; guard resets: {resets}",
-        args.out.display(),
+        out_path.display(),
         args.steps,
         envs,
         pngs.join(", ")

@@ -54,6 +54,10 @@ pub trait Effect: Send + Sync {
     /// Writes the effect into a configuration, so that every command loading it simulates the corrected
     /// model. `joint` is the joint's name for [`Scope::ArmJoint`].
     fn correct(&self, joint: Option<&str>, values: &[f64], cfg: &mut Config) -> anyhow::Result<()>;
+    /// The parameter values at which the effect changes nothing.
+    fn null(&self) -> Vec<f64> {
+        vec![0.0; self.params().len()]
+    }
     /// Whether `diagnose` searches for it (some effects only exist to describe a hidden reality).
     fn searched(&self) -> bool {
         true

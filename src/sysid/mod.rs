@@ -6,8 +6,51 @@
 
 pub mod effect;
 pub mod effects;
+pub mod fit;
 pub mod reality;
 pub mod record;
+pub mod replay;
+pub mod report;
 
 pub use effect::{library, Effect, ParamSpec, Sample, Scope};
 pub use reality::{EffectInstance, Reality, SensorNoise};
+
+use crate::config::Config;
+use crate::io::recording::{Channels, Recording};
+use std::path::Path;
+use std::sync::Arc;
+
+/// The whole workflow on one recording: read it, replay it on the model, search for effects, write the
+/// report into `out`. `progress` hears what is being done.
+pub fn diagnose(
+    measured: &Path,
+    cfg: &Config,
+    fit: fit::FitConfig,
+    out: &Path,
+    progress: &dyn Fn(&str),
+) -> anyhow::Result<report::Written> {
+    let started = std::time::Instant::now();
+    let (scene, nominal) = cfg.build()?;
+    let channels = Channels {
+        arm_joints: cfg.scene.arm_joints.clone(),
+        gripper_joint: cfg.scene.gripper_joint.clone(),
+        drawer_joint: cfg.scene.drawer_joint.clone(),
+    };
+    let rec = Recording::read(measured, &channels)?;
+    for w in &rec.warnings {
+        eprintln!("warning: {w}");
+    }
+    let replay = replay::Replay::new(Arc::new(scene), cfg.physics.physics_dt(), &rec)?;
+    // A sensor bias already in the model is a sensor effect of the starting model.
+    let mut start = Vec::new();
+    if cfg.corrections.wrench_bias != [0.0; 3] {
+        start.push(EffectInstance {
+            name: "force_sensor_bias".into(),
+            joint: None,
+            values: cfg.corrections.wrench_bias.to_vec(),
+        });
+    }
+    let mut searcher = fit::Searcher::new(&replay, nominal, fit, progress);
+    let search = searcher.run(&start)?;
+    report::write(out, &rec, &replay, &search, cfg, started.elapsed().as_secs_f64())
+}

@@ -23,6 +23,9 @@ impl Effect for PositionGainError {
     fn params(&self) -> &'static [ParamSpec] {
         PARAMS
     }
+    fn null(&self) -> Vec<f64> {
+        vec![1.0]
+    }
     fn apply(&self, _ctx: &Ctx, dof: Option<usize>, v: &[f64], p: &mut Params<f32>) {
         let d = dof.expect("a joint effect has a joint");
         p.kp[d] *= v[0] as f32;

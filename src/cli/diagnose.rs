@@ -1,0 +1,67 @@
+//! `simtwin diagnose`: where the simulation and measured data disagree, which effect the model misses,
+//! fitted, and the gap before and after.
+
+use crate::config::Config;
+use crate::sysid::fit::FitConfig;
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::PathBuf;
+
+#[derive(clap::Args, Debug)]
+#[command(after_long_help = AFTER_HELP)]
+pub struct Args {
+    /// Measured data: a ROS 1 bag (format 2.0; uncompressed, bz2 or lz4 chunks) with Baxter's topics,
+    /// or a CSV file with the columns below.
+    #[arg(long)]
+    pub measured: PathBuf,
+    /// The model to check (default: the embedded configuration); a `model.toml` written by an earlier
+    /// diagnose works too.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Run folder for report.json, signals.png and model.toml (default: runs/diagnose-<time>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// At most this many effects are added to the model.
+    #[arg(long, default_value_t = 2)]
+    pub max_effects: usize,
+    /// How much the information criterion must improve for an effect to be supported.
+    #[arg(long, default_value_t = 10.0)]
+    pub margin: f64,
+    /// Print report.json to stdout as well.
+    #[arg(long)]
+    pub json: bool,
+}
+
+const AFTER_HELP: &str = "\
+Bag topics: /robot/limb/right/joint_command (baxter_core_msgs/JointCommand, position mode),
+/robot/joint_states (sensor_msgs/JointState, matched by joint name), /robot/limb/right/endpoint_state
+(baxter_core_msgs/EndpointState: the wrench), optionally /robot/end_effector/right_gripper/command
+(baxter_core_msgs/EndEffectorCommand `go`) and /cabinet/joint_states (the drawer joint).
+
+CSV columns: t, cmd.<joint> (every arm joint), q.<joint>, qd.<joint> (every arm joint), tau.<joint>,
+fx fy fz tx ty tz, gripper_cmd (percent, 0 closed), drawer (m); empty cells where not measured.
+
+Effects searched: actuator_delay, joint_viscous_damping, joint_coulomb_friction, payload,
+gravity_compensation_error, joint_position_offset, position_gain_error, cabinet_offset, drawer_damping,
+drawer_friction, force_sensor_bias. The same names, with handle_size, make a hidden reality for
+`simtwin rollout --bag FILE --reality FILE` (see the sysid::reality module for the format).";
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let cfg = Config::load(args.config.as_deref())?;
+    let out = crate::io::run_folder("diagnose", args.out.clone())?;
+    let fit = FitConfig { max_effects: args.max_effects, margin: args.margin, ..FitConfig::default() };
+    let bar = ProgressBar::new_spinner();
+    bar.set_style(ProgressStyle::with_template("{spinner} {msg} {elapsed}").unwrap());
+    bar.enable_steady_tick(std::time::Duration::from_millis(200));
+    let written = crate::sysid::diagnose(&args.measured, &cfg, fit, &out, &|m| bar.set_message(m.to_string()))?;
+    bar.finish_and_clear();
+    print!("{}", written.table);
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&written.json)?);
+    }
+    eprintln!(
+        "wrote {} (report.json, signals.png, model.toml) in {:.1} s",
+        out.display(),
+        written.json["seconds"].as_f64().unwrap_or(0.0)
+    );
+    Ok(())
+}

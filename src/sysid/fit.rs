@@ -1,0 +1,503 @@
+//! Fitting candidate effects on the batched simulator and choosing among them. Every value of every
+//! candidate's parameters is one environment of one batch: a coarse grid over the bounds, then finer
+//! grids around the best, then a parabola through the last grid for the optimum and its uncertainty.
+//! Candidates are compared on held-out time segments (never used in the fit) by an information
+//! criterion, `chi2_held + k ln(n_held)`: a candidate is supported only if it beats the current model by
+//! `margin`. A second effect is looked for by adding the winner to the model and searching again.
+
+use super::effect::{library, Ctx, Effect, Sample, Scope};
+use super::reality::{joint_dof, EffectInstance};
+use super::replay::{Replay, Signals};
+use crate::physics::Params;
+
+/// The search's settings.
+#[derive(Clone, Debug)]
+pub struct FitConfig {
+    /// Per-joint effects are tried on this many joints, those with the largest residuals.
+    pub joints_per_effect: usize,
+    /// Points of the first grid per parameter (2-parameter effects: `grid_2d` per axis).
+    pub grid: usize,
+    pub grid_2d: usize,
+    /// Finer grids around the best point, and their points per parameter.
+    pub refine_rounds: usize,
+    pub refine_points: usize,
+    /// At most this many effects are added.
+    pub max_effects: usize,
+    /// How much lower (better) the criterion must be for an effect to be supported.
+    pub margin: f64,
+    /// ... and the share of the current model's excess over the noise (held-out chi-square above its
+    /// expected value) that it must remove. The residuals of a replay with contact are correlated in
+    /// time (a small change of the grasp moves the whole pull), so chi-square differences are far larger
+    /// than white noise would give; this keeps a flexible effect from winning on such structure.
+    pub min_share: f64,
+    /// Effects whose fitted values lie within this fraction of their search range of "no effect" are
+    /// below what the search resolves (a replay through contact reacts to tiny changes), and are not
+    /// supported.
+    pub resolution: f64,
+    /// Held-out segments: the recording is cut into segments of this length (s) and every third is held out.
+    pub segment: f64,
+}
+
+impl Default for FitConfig {
+    fn default() -> FitConfig {
+        FitConfig {
+            joints_per_effect: 2,
+            grid: 9,
+            grid_2d: 7,
+            refine_rounds: 2,
+            refine_points: 7,
+            max_effects: 2,
+            margin: 10.0,
+            min_share: 0.25,
+            resolution: 0.02,
+            segment: 1.0,
+        }
+    }
+}
+
+/// A fitted candidate.
+#[derive(Clone, Debug)]
+pub struct Candidate {
+    pub effect: EffectInstance,
+    pub uncertainty: Vec<f64>,
+    /// chi-square on the training and held-out samples, and the criterion.
+    pub chi2_train: f64,
+    pub chi2_held: f64,
+    pub criterion: f64,
+    /// Predicted measurements of the model with this candidate.
+    pub predicted: Signals,
+}
+
+/// One model: the effects added so far, its prediction and its criterion.
+#[derive(Clone, Debug)]
+pub struct Model {
+    pub effects: Vec<EffectInstance>,
+    pub predicted: Signals,
+    pub chi2_held: f64,
+    pub criterion: f64,
+}
+
+#[derive(Clone, Debug)]
+pub struct Search {
+    /// Noise level per channel, estimated from the measurements.
+    pub sigma: Vec<f64>,
+    pub held: Vec<bool>,
+    pub baseline: Model,
+    /// Each round's candidates, best first.
+    pub rounds: Vec<Vec<Candidate>>,
+    /// The final model (the baseline where no effect is supported).
+    pub model: Model,
+    pub rollouts: usize,
+}
+
+/// Per-channel noise from the measurements: the median absolute second difference (white noise of
+/// standard deviation s has second differences of standard deviation s sqrt 6), with a floor per group.
+pub fn noise_levels(replay: &Replay) -> Vec<f64> {
+    const FLOOR: [f64; 5] = [2e-5, 2e-4, 5e-3, 2e-2, 2e-5];
+    (0..replay.layout.len())
+        .map(|c| {
+            let x: Vec<f64> = replay.measured.iter().map(|s| s[c]).filter(|v| v.is_finite()).collect();
+            let mut d: Vec<f64> = x.windows(3).map(|w| (w[2] - 2.0 * w[1] + w[0]).abs()).collect();
+            if d.is_empty() {
+                return FLOOR[replay.layout.group[c]];
+            }
+            d.sort_by(f64::total_cmp);
+            (1.4826 * d[d.len() / 2] / 6f64.sqrt()).max(FLOOR[replay.layout.group[c]])
+        })
+        .collect()
+}
+
+pub fn held_out(t: &[f64], segment: f64) -> Vec<bool> {
+    t.iter().map(|&x| ((x / segment).floor() as i64) % 3 == 2).collect()
+}
+
+/// chi-square of a prediction over the samples where `mask == want`.
+pub fn chi2(measured: &Signals, predicted: &Signals, sigma: &[f64], mask: &[bool], want: bool) -> f64 {
+    let mut s = 0.0;
+    for (i, (m, p)) in measured.iter().zip(predicted).enumerate() {
+        if mask[i] != want {
+            continue;
+        }
+        for c in 0..sigma.len() {
+            let r = (m[c] - p[c]) / sigma[c];
+            if r.is_finite() {
+                s += r * r;
+            }
+        }
+    }
+    s
+}
+
+/// The model's prediction of what the sensors report: simulated signals through the sensor effects.
+fn through_sensors(replay: &Replay, sim: &Signals, effects: &[EffectInstance]) -> Signals {
+    let sensors: Vec<(&EffectInstance, Box<dyn Effect>)> = effects.iter().map(|e| (e, e.effect())).collect();
+    if sensors.is_empty() {
+        return sim.clone();
+    }
+    sim.iter()
+        .map(|v| {
+            let mut s: Sample = replay.layout.unflatten(v);
+            for (inst, e) in &sensors {
+                e.apply_sensor(&inst.values, &mut s);
+            }
+            replay.layout.flatten(&s)
+        })
+        .collect()
+}
+
+/// Parameters of a model: the nominal ones with `effects` applied.
+fn params_of(replay: &Replay, nominal: &Params<f32>, effects: &[EffectInstance]) -> anyhow::Result<Params<f32>> {
+    let mut p = *nominal;
+    for e in effects {
+        e.apply(&replay.scene, replay.h, &mut p)?;
+    }
+    Ok(p)
+}
+
+/// Whether an effect only changes what the sensors report (then no simulation is needed to try it).
+fn sensor_only(replay: &Replay, nominal: &Params<f32>, e: &dyn Effect) -> bool {
+    let mut p = *nominal;
+    let v: Vec<f64> = e.params().iter().map(|s| s.lower + 0.37 * (s.upper - s.lower)).collect();
+    let dof = (e.scope() == Scope::ArmJoint).then_some(replay.scene.arm_dofs[0]);
+    e.apply(&Ctx { scene: &replay.scene, physics_dt: replay.h }, dof, &v, &mut p);
+    bytemuck::bytes_of(&p) == bytemuck::bytes_of(nominal)
+}
+
+struct Work {
+    effect: Box<dyn Effect>,
+    joint: Option<String>,
+    sensor: bool,
+    /// Points tried in the current grid and their training chi-square.
+    grid: Vec<Vec<f64>>,
+    scores: Vec<f64>,
+    best: Vec<f64>,
+    step: Vec<f64>,
+}
+
+fn linspace(lo: f64, hi: f64, n: usize) -> Vec<f64> {
+    if n <= 1 {
+        return vec![0.5 * (lo + hi)];
+    }
+    (0..n).map(|i| lo + (hi - lo) * i as f64 / (n - 1) as f64).collect()
+}
+
+fn cartesian(axes: &[Vec<f64>]) -> Vec<Vec<f64>> {
+    let mut out = vec![Vec::new()];
+    for a in axes {
+        out = out.iter().flat_map(|p| a.iter().map(move |x| [p.clone(), vec![*x]].concat())).collect();
+    }
+    out
+}
+
+pub struct Searcher<'a> {
+    pub replay: &'a Replay,
+    pub nominal: Params<f32>,
+    pub cfg: FitConfig,
+    pub sigma: Vec<f64>,
+    pub held: Vec<bool>,
+    pub rollouts: usize,
+    n_held: usize,
+    progress: &'a dyn Fn(&str),
+}
+
+impl<'a> Searcher<'a> {
+    pub fn new(replay: &'a Replay, nominal: Params<f32>, cfg: FitConfig, progress: &'a dyn Fn(&str)) -> Searcher<'a> {
+        let sigma = noise_levels(replay);
+        let held = held_out(&replay.t, cfg.segment);
+        let n_held = held.iter().filter(|h| **h).count().max(1);
+        Searcher { replay, nominal, cfg, sigma, held, rollouts: 0, n_held, progress }
+    }
+
+    fn simulate(&mut self, params: &[Params<f32>]) -> Vec<Option<Signals>> {
+        self.rollouts += params.len();
+        self.replay.run(params)
+    }
+
+    fn criterion(&self, chi2_held: f64, k: usize) -> f64 {
+        chi2_held + k as f64 * (self.n_held as f64).ln()
+    }
+
+    pub fn model(&mut self, effects: &[EffectInstance]) -> anyhow::Result<Model> {
+        let p = params_of(self.replay, &self.nominal, effects)?;
+        let sim = self.simulate(&[p]).pop().flatten().ok_or_else(|| anyhow::anyhow!("the solver failed replaying the model"))?;
+        let predicted = through_sensors(self.replay, &sim, effects);
+        let chi2_held = chi2(&self.replay.measured, &predicted, &self.sigma, &self.held, true);
+        let k: usize = effects.iter().map(|e| e.values.len()).sum();
+        Ok(Model { effects: effects.to_vec(), predicted, chi2_held, criterion: self.criterion(chi2_held, k) })
+    }
+
+    /// Joints ranked by how much of the current model's training chi-square sits in them.
+    fn worst_joints(&self, model: &Model) -> Vec<String> {
+        let n = self.replay.layout.joints;
+        let mut score = vec![0.0; n];
+        for (i, (m, p)) in self.replay.measured.iter().zip(&model.predicted).enumerate() {
+            if self.held[i] {
+                continue;
+            }
+            for (c, g) in self.replay.layout.group.iter().enumerate() {
+                if *g < 3 {
+                    let r = (m[c] - p[c]) / self.sigma[c];
+                    if r.is_finite() {
+                        score[c % n] += r * r;
+                    }
+                }
+            }
+        }
+        let mut order: Vec<usize> = (0..n).collect();
+        order.sort_by(|a, b| score[*b].total_cmp(&score[*a]));
+        let names: Vec<String> = self.replay.layout.names[..n].iter().map(|s| s.trim_start_matches("q.").to_string()).collect();
+        order.into_iter().map(|k| names[k].clone()).collect()
+    }
+
+    /// One round: every candidate fitted on top of `base`, ranked by the criterion.
+    pub fn round(&mut self, base: &Model) -> anyhow::Result<Vec<Candidate>> {
+        let joints = self.worst_joints(base);
+        let mut work = Vec::new();
+        for e in library().into_iter().filter(|e| e.searched()) {
+            let targets: Vec<Option<String>> = match e.scope() {
+                Scope::Global => vec![None],
+                Scope::ArmJoint => joints.iter().take(self.cfg.joints_per_effect).map(|j| Some(j.clone())).collect(),
+            };
+            for joint in targets {
+                if base.effects.iter().any(|b| b.name == e.name() && b.joint == joint) {
+                    continue;
+                }
+                let specs = e.params();
+                let n = if specs.len() == 1 { self.cfg.grid } else { self.cfg.grid_2d };
+                let axes: Vec<Vec<f64>> = specs.iter().map(|s| linspace(s.lower, s.upper, n)).collect();
+                let step = specs.iter().map(|s| (s.upper - s.lower) / (n - 1).max(1) as f64).collect();
+                let sensor = sensor_only(self.replay, &self.nominal, e.as_ref());
+                let effect = super::effect::find(e.name()).expect("from the library");
+                work.push(Work { effect, joint, sensor, grid: cartesian(&axes), scores: Vec::new(), best: Vec::new(), step });
+            }
+        }
+        let base_params = params_of(self.replay, &self.nominal, &base.effects)?;
+        let base_sim = {
+            // The base model's simulation without its sensor effects, for the sensor-only candidates.
+            let sim = self
+                .simulate(&[base_params])
+                .pop()
+                .flatten()
+                .ok_or_else(|| anyhow::anyhow!("the solver failed replaying the model"))?;
+            sim
+        };
+        for pass in 0..=self.cfg.refine_rounds {
+            (self.progress)(&format!(
+                "round {}: grid {} of {}",
+                self.rounds_done(base) + 1,
+                pass + 1,
+                self.cfg.refine_rounds + 1
+            ));
+            self.evaluate(&mut work, &base.effects, &base_params, &base_sim)?;
+            if pass == self.cfg.refine_rounds {
+                break;
+            }
+            for w in work.iter_mut() {
+                let specs = w.effect.params();
+                let r = self.cfg.refine_points;
+                let axes: Vec<Vec<f64>> = specs
+                    .iter()
+                    .enumerate()
+                    .map(|(k, s)| {
+                        let (lo, hi) = ((w.best[k] - w.step[k]).max(s.lower), (w.best[k] + w.step[k]).min(s.upper));
+                        linspace(lo, hi, if specs.len() == 1 { r } else { r.min(5) })
+                    })
+                    .collect();
+                w.step = axes.iter().map(|a| if a.len() > 1 { a[1] - a[0] } else { 0.0 }).collect();
+                w.grid = cartesian(&axes);
+            }
+        }
+        // The optimum of a parabola through the best point and its neighbours, per parameter.
+        let mut finals = Vec::new();
+        for w in work.iter_mut() {
+            let specs = w.effect.params();
+            let mut opt = w.best.clone();
+            let mut curv = vec![0.0; specs.len()];
+            for k in 0..specs.len() {
+                let line: Vec<(f64, f64)> = w
+                    .grid
+                    .iter()
+                    .zip(&w.scores)
+                    .filter(|(p, _)| (0..specs.len()).all(|m| m == k || (p[m] - w.best[m]).abs() < 1e-12))
+                    .map(|(p, s)| (p[k], *s))
+                    .collect();
+                if let Some((x, a)) = parabola(&line, w.best[k]) {
+                    opt[k] = x.clamp(specs[k].lower, specs[k].upper);
+                    curv[k] = a;
+                }
+            }
+            finals.push((opt, curv));
+        }
+        let mut out = Vec::new();
+        let mut batch = Vec::new();
+        for (w, (opt, _)) in work.iter().zip(&finals) {
+            if !w.sensor {
+                let inst = EffectInstance { name: w.effect.name().into(), joint: w.joint.clone(), values: opt.clone() };
+                let mut all = base.effects.clone();
+                all.push(inst);
+                batch.push(params_of(self.replay, &self.nominal, &all)?);
+            }
+        }
+        let mut sims = self.simulate(&batch).into_iter();
+        let n_train = self.held.iter().filter(|h| !**h).count().max(1) as f64;
+        for (w, (opt, curv)) in work.iter().zip(finals) {
+            let sim = if w.sensor { Some(base_sim.clone()) } else { sims.next().unwrap() };
+            let Some(sim) = sim else { continue };
+            let inst = EffectInstance { name: w.effect.name().into(), joint: w.joint.clone(), values: opt };
+            let mut all = base.effects.clone();
+            all.push(inst.clone());
+            let predicted = through_sensors(self.replay, &sim, &all);
+            let chi2_train = chi2(&self.replay.measured, &predicted, &self.sigma, &self.held, false);
+            let chi2_held = chi2(&self.replay.measured, &predicted, &self.sigma, &self.held, true);
+            // chi2 rises by 1 at one standard deviation when the residuals are white with the assumed
+            // noise; scaled up by the reduced chi-square where the model still misses something.
+            let reduced = (chi2_train / (n_train * self.sigma.len() as f64)).max(1.0);
+            let uncertainty = curv.iter().map(|a| if *a > 0.0 { (reduced / a).sqrt() } else { f64::INFINITY }).collect();
+            let k: usize = all.iter().map(|e| e.values.len()).sum();
+            out.push(Candidate {
+                effect: inst,
+                uncertainty,
+                chi2_train,
+                chi2_held,
+                criterion: self.criterion(chi2_held, k),
+                predicted,
+            });
+        }
+        out.sort_by(|a, b| a.criterion.total_cmp(&b.criterion));
+        Ok(out)
+    }
+
+    fn rounds_done(&self, base: &Model) -> usize {
+        base.effects.len()
+    }
+
+    /// Scores every grid point of every candidate (one batch for all that need the simulator).
+    fn evaluate(
+        &mut self,
+        work: &mut [Work],
+        base: &[EffectInstance],
+        base_params: &Params<f32>,
+        base_sim: &Signals,
+    ) -> anyhow::Result<()> {
+        let mut batch = Vec::new();
+        for w in work.iter() {
+            if w.sensor {
+                continue;
+            }
+            for point in &w.grid {
+                let inst = EffectInstance { name: w.effect.name().into(), joint: w.joint.clone(), values: point.clone() };
+                let mut p = *base_params;
+                let dof = match &inst.joint {
+                    Some(j) => Some(joint_dof(&self.replay.scene, j).map_err(|m| anyhow::anyhow!(m))?),
+                    None => None,
+                };
+                w.effect.apply(&Ctx { scene: &self.replay.scene, physics_dt: self.replay.h }, dof, &inst.values, &mut p);
+                batch.push(p);
+            }
+        }
+        let mut sims = self.simulate(&batch).into_iter();
+        for w in work.iter_mut() {
+            w.scores.clear();
+            for point in &w.grid {
+                let sim = if w.sensor { Some(base_sim.clone()) } else { sims.next().unwrap() };
+                let score = match sim {
+                    None => f64::INFINITY,
+                    Some(sim) => {
+                        let mut all = base.to_vec();
+                        all.push(EffectInstance { name: w.effect.name().into(), joint: w.joint.clone(), values: point.clone() });
+                        let pred = through_sensors(self.replay, &sim, &all);
+                        chi2(&self.replay.measured, &pred, &self.sigma, &self.held, false)
+                    }
+                };
+                w.scores.push(score);
+            }
+            let i = (0..w.scores.len()).min_by(|a, b| w.scores[*a].total_cmp(&w.scores[*b])).unwrap_or(0);
+            w.best = w.grid[i].clone();
+        }
+        Ok(())
+    }
+
+    /// Whether `c` is supported over `model`: the criterion falls by the margin and by `min_share` of the
+    /// model's excess over the noise.
+    pub fn supported(&self, model: &Model, c: &Candidate) -> bool {
+        let expected = (self.n_held * self.sigma.len()) as f64;
+        let excess = (model.chi2_held - expected).max(0.0);
+        let gain = model.criterion - c.criterion;
+        let e = c.effect.effect();
+        let size = e
+            .params()
+            .iter()
+            .zip(&c.effect.values)
+            .zip(e.null())
+            .map(|((p, v), n)| (v - n).abs() / (p.upper - p.lower))
+            .fold(0.0, f64::max);
+        gain > self.cfg.margin && gain > self.cfg.min_share * excess && size > self.cfg.resolution
+    }
+
+    /// The whole search: rounds until no candidate is supported or `max_effects` are in.
+    pub fn run(&mut self, start: &[EffectInstance]) -> anyhow::Result<Search> {
+        let baseline = self.model(start)?;
+        let mut model = baseline.clone();
+        let mut rounds = Vec::new();
+        while model.effects.len() - start.len() < self.cfg.max_effects {
+            let ranked = self.round(&model)?;
+            let best = ranked.iter().find(|c| self.supported(&model, c)).cloned();
+            rounds.push(ranked);
+            match best {
+                Some(b) if self.supported(&model, &b) => {
+                    let mut effects = model.effects.clone();
+                    effects.push(b.effect.clone());
+                    model = Model { effects, predicted: b.predicted, chi2_held: b.chi2_held, criterion: b.criterion };
+                }
+                _ => break,
+            }
+        }
+        Ok(Search { sigma: self.sigma.clone(), held: self.held.clone(), baseline, rounds, model, rollouts: self.rollouts })
+    }
+}
+
+/// Least-squares parabola `a (x - x0)^2 + c` through the points nearest `best`; `(x0, a)` if it opens
+/// upwards.
+fn parabola(points: &[(f64, f64)], best: f64) -> Option<(f64, f64)> {
+    let mut p: Vec<(f64, f64)> = points.iter().copied().filter(|(_, s)| s.is_finite()).collect();
+    p.sort_by(|a, b| (a.0 - best).abs().total_cmp(&(b.0 - best).abs()));
+    p.truncate(5);
+    if p.len() < 3 {
+        return None;
+    }
+    // Fit s = A x^2 + B x + C in coordinates centred on `best`.
+    let mut m = [[0.0f64; 4]; 3];
+    for (x, s) in &p {
+        let u = x - best;
+        let row = [u * u, u, 1.0];
+        for i in 0..3 {
+            for j in 0..3 {
+                m[i][j] += row[i] * row[j];
+            }
+            m[i][3] += row[i] * s;
+        }
+    }
+    // Gaussian elimination.
+    for i in 0..3 {
+        let piv = (i..3).max_by(|a, b| m[*a][i].abs().total_cmp(&m[*b][i].abs()))?;
+        m.swap(i, piv);
+        if m[i][i].abs() < 1e-300 {
+            return None;
+        }
+        for r in 0..3 {
+            if r != i {
+                let f = m[r][i] / m[i][i];
+                for c in i..4 {
+                    m[r][c] -= f * m[i][c];
+                }
+            }
+        }
+    }
+    let (a, b) = (m[0][3] / m[0][0], m[1][3] / m[1][1]);
+    if !(a > 0.0) {
+        return None;
+    }
+    let span = p.iter().map(|(x, _)| (x - best).abs()).fold(0.0, f64::max);
+    let x0 = (-b / (2.0 * a)).clamp(-span, span);
+    Some((best + x0, a))
+}

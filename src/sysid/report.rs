@@ -1,0 +1,321 @@
+//! The diagnosis as files: `report.json` (for scripts), `signals.png` (measured, simulated and corrected
+//! signals of the channels that disagreed most), the corrected model as a config (`model.toml`), and a
+//! short table for the terminal. Residuals are also located: by channel, by phase of the task
+//! (approach, grasp, pull) and by signature (what a residual looks like).
+
+use super::fit::{Candidate, Search};
+use super::reality::named_values;
+use super::replay::{Replay, Signals, GROUPS};
+use crate::config::Config;
+use crate::io::plot::{LinePlot, Series};
+use crate::io::recording::Recording;
+use serde_json::{json, Map, Value};
+use std::path::Path;
+
+/// Held-out RMS residual per channel.
+pub fn gap(replay: &Replay, predicted: &Signals, held: &[bool]) -> Vec<f64> {
+    (0..replay.layout.len())
+        .map(|c| {
+            let (mut s, mut n) = (0.0, 0);
+            for (i, (m, p)) in replay.measured.iter().zip(predicted).enumerate() {
+                let r = m[c] - p[c];
+                if held[i] && r.is_finite() {
+                    s += r * r;
+                    n += 1;
+                }
+            }
+            (s / n.max(1) as f64).sqrt()
+        })
+        .collect()
+}
+
+/// The part of the gap above the noise, summed over channels in units of each channel's noise:
+/// `sum_c max(0, rms_c^2 - sigma_c^2) / sigma_c^2`. It is what a model can remove; noise it cannot.
+pub fn excess(gap: &[f64], sigma: &[f64]) -> f64 {
+    gap.iter().zip(sigma).map(|(g, s)| ((g * g - s * s) / (s * s)).max(0.0)).sum()
+}
+
+/// Fraction of the gap above the noise that the corrected model removes (RMS sense).
+pub fn gap_reduction(before: &[f64], after: &[f64], sigma: &[f64]) -> f64 {
+    let (b, a) = (excess(before, sigma), excess(after, sigma));
+    if b <= 0.0 {
+        return 0.0;
+    }
+    1.0 - (a / b).sqrt()
+}
+
+/// Phase boundaries from the recording: the grasp starts when the gripper is told to close, the pull
+/// when the drawer has opened 5 mm.
+pub fn phases(rec: &Recording, replay: &Replay) -> Vec<&'static str> {
+    let t0 = rec.start();
+    let close = rec.gripper_command.t.iter().zip(&rec.gripper_command.values).find(|(_, v)| v[0] < 50.0).map(|(t, _)| t - t0);
+    let pull = close.and_then(|c| {
+        rec.drawer.t.iter().zip(&rec.drawer.values).find(|(t, v)| **t - t0 > c && v[0] > 0.005).map(|(t, _)| t - t0)
+    });
+    replay
+        .t
+        .iter()
+        .map(|&t| match (close, pull) {
+            (Some(c), _) if t < c => "approach",
+            (None, _) => "approach",
+            (Some(_), Some(p)) if t >= p => "pull",
+            _ => "grasp",
+        })
+        .collect()
+}
+
+/// What a channel's residual looks like: the share of its variance explained by a constant (an
+/// offset), by the joint's velocity (a lag in positions, a velocity-proportional torque in efforts), by
+/// the sign of the velocity (a constant torque against the motion) and by the joint's position (a
+/// configuration-dependent term).
+fn signature(replay: &Replay, c: usize, r: &[f64]) -> Value {
+    let n = replay.layout.joints;
+    let group = replay.layout.group[c];
+    let j = if group < 3 { c % n } else { 0 };
+    let qd: Vec<f64> = replay.measured.iter().map(|m| m[n + j]).collect();
+    let q: Vec<f64> = replay.measured.iter().map(|m| m[j]).collect();
+    let total: f64 = r.iter().map(|x| x * x).sum::<f64>().max(1e-300);
+    let explained = |x: &[f64]| -> f64 {
+        // Least squares of r on x alone (no intercept): share of sum r^2 removed.
+        let (xx, xr): (f64, f64) = x.iter().zip(r).fold((0.0, 0.0), |(a, b), (x, r)| (a + x * x, b + x * r));
+        if xx <= 0.0 {
+            return 0.0;
+        }
+        (xr * xr / xx) / total
+    };
+    let ones = vec![1.0; r.len()];
+    let sign: Vec<f64> = qd.iter().map(|v| if v.abs() < 0.02 { 0.0 } else { v.signum() }).collect();
+    let mean_q = q.iter().sum::<f64>() / q.len().max(1) as f64;
+    let dq: Vec<f64> = q.iter().map(|x| x - mean_q).collect();
+    let shares = [
+        ("offset", explained(&ones)),
+        (if group == 0 { "lag (velocity-proportional)" } else { "velocity-proportional" }, explained(&qd)),
+        ("constant against the motion", explained(&sign)),
+        ("configuration-dependent", explained(&dq)),
+    ];
+    let best = shares.iter().max_by(|a, b| a.1.total_cmp(&b.1)).unwrap();
+    json!({
+        "channel": replay.layout.names[c],
+        "looks_like": best.0,
+        "shares": shares.iter().map(|(k, v)| (k.to_string(), json!((v * 1000.0).round() / 1000.0))).collect::<Map<_, _>>(),
+    })
+}
+
+fn rounded(x: f64) -> Value {
+    if x.is_finite() {
+        json!(float_sig(x))
+    } else {
+        Value::Null
+    }
+}
+
+fn float_sig(x: f64) -> f64 {
+    if x == 0.0 {
+        return 0.0;
+    }
+    let d = 5 - x.abs().log10().ceil() as i32;
+    let f = 10f64.powi(d);
+    (x * f).round() / f
+}
+
+fn effect_json(c: &Candidate, base_criterion: f64, next: Option<f64>) -> Value {
+    let e = &c.effect;
+    let specs = e.effect().params();
+    json!({
+        "name": e.name,
+        "joint": e.joint,
+        "params": named_values(e).into_iter().map(|(k, v)| (k, rounded(v))).collect::<Map<_, _>>(),
+        "uncertainty": specs.iter().zip(&c.uncertainty).map(|(p, u)| (p.name.to_string(), rounded(*u))).collect::<Map<_, _>>(),
+        "units": specs.iter().map(|p| (p.name.to_string(), json!(p.unit))).collect::<Map<_, _>>(),
+        "criterion": {
+            "value": rounded(c.criterion),
+            "previous_model": rounded(base_criterion),
+            "margin_over_previous_model": rounded(base_criterion - c.criterion),
+            "margin_over_runner_up": next.map(|n| rounded(n - c.criterion)),
+        },
+    })
+}
+
+pub struct Written {
+    pub json: Value,
+    pub table: String,
+}
+
+/// Writes report.json, signals.png and model.toml into `dir`.
+pub fn write(
+    dir: &Path,
+    rec: &Recording,
+    replay: &Replay,
+    search: &Search,
+    cfg: &Config,
+    seconds: f64,
+) -> anyhow::Result<Written> {
+    let names = &replay.layout.names;
+    let before = gap(replay, &search.baseline.predicted, &search.held);
+    let after = gap(replay, &search.model.predicted, &search.held);
+    let reduction = gap_reduction(&before, &after, &search.sigma);
+
+    // The chosen effects with their round's criterion and margins.
+    let mut effects = Vec::new();
+    let mut prev = search.baseline.criterion;
+    for (k, e) in search.model.effects.iter().enumerate().skip(search.baseline.effects.len()) {
+        let round = &search.rounds[k - search.baseline.effects.len()];
+        let c = round.iter().find(|c| c.effect == *e).expect("a chosen effect comes from its round");
+        let next = round.iter().find(|o| o.effect.label() != e.label()).map(|o| o.criterion);
+        effects.push(effect_json(c, prev, next));
+        prev = c.criterion;
+    }
+    let no_effect = search.model.effects.len() == search.baseline.effects.len();
+
+    // The corrected model.
+    let mut corrected = cfg.clone();
+    for e in &search.model.effects[search.baseline.effects.len()..] {
+        e.effect().correct(e.joint.as_deref(), &e.values, &mut corrected)?;
+    }
+    let model_name = "model.toml";
+    let text = format!(
+        "# Corrected model written by `simtwin diagnose` from {}; load it with --config.\n{}",
+        rec.file.display(),
+        toml::to_string(&corrected)?
+    );
+    Config::parse(&text, model_name)?;
+    crate::io::write_atomic(&dir.join(model_name), text.as_bytes())?;
+
+    // Where the baseline disagrees: by channel group and phase, and the signatures of the worst channels.
+    let ph = phases(rec, replay);
+    let mut by_phase = Map::new();
+    for phase in ["approach", "grasp", "pull"] {
+        let mut m = Map::new();
+        for (g, gname) in GROUPS.iter().enumerate() {
+            let (mut s, mut n) = (0.0, 0usize);
+            for (i, (meas, pred)) in replay.measured.iter().zip(&search.baseline.predicted).enumerate() {
+                if ph[i] != phase {
+                    continue;
+                }
+                for c in (0..names.len()).filter(|c| replay.layout.group[*c] == g) {
+                    let r = (meas[c] - pred[c]) / search.sigma[c];
+                    if r.is_finite() {
+                        s += r * r;
+                        n += 1;
+                    }
+                }
+            }
+            if n > 0 {
+                m.insert(gname.to_string(), rounded((s / n as f64).sqrt()));
+            }
+        }
+        if !m.is_empty() {
+            by_phase.insert(phase.into(), Value::Object(m));
+        }
+    }
+    let excess_c: Vec<f64> = before.iter().zip(&search.sigma).map(|(g, s)| g / s).collect();
+    let mut worst: Vec<usize> = (0..names.len()).collect();
+    worst.sort_by(|a, b| excess_c[*b].total_cmp(&excess_c[*a]));
+    let signatures: Vec<Value> = worst
+        .iter()
+        .take(4)
+        .map(|&c| {
+            let r: Vec<f64> = replay
+                .measured
+                .iter()
+                .zip(&search.baseline.predicted)
+                .map(|(m, p)| m[c] - p[c])
+                .map(|x| if x.is_finite() { x } else { 0.0 })
+                .collect();
+            signature(replay, c, &r)
+        })
+        .collect();
+
+    let candidates: Vec<Value> = search
+        .rounds
+        .iter()
+        .enumerate()
+        .map(|(k, round)| {
+            json!({
+                "round": k + 1,
+                "ranked": round.iter().take(12).map(|c| json!({
+                    "effect": c.effect.label(),
+                    "params": named_values(&c.effect).into_iter().map(|(k, v)| (k, rounded(v))).collect::<Map<_, _>>(),
+                    "criterion": rounded(c.criterion),
+                })).collect::<Vec<_>>(),
+            })
+        })
+        .collect();
+    let by_name = |v: &[f64]| names.iter().zip(v).map(|(n, x)| (n.clone(), rounded(*x))).collect::<Map<_, _>>();
+    let report = json!({
+        "measured": rec.file.display().to_string(),
+        "effects": effects,
+        "no_effect_supported": no_effect,
+        "gap_before": by_name(&before),
+        "gap_after": by_name(&after),
+        "gap_reduction": rounded(reduction),
+        "noise": by_name(&search.sigma),
+        "model": model_name,
+        "criterion": { "baseline": rounded(search.baseline.criterion), "final": rounded(search.model.criterion), "held_out_samples": search.held.iter().filter(|h| **h).count() },
+        "disagreement_by_phase": by_phase,
+        "signatures": signatures,
+        "candidates": candidates,
+        "rollouts": search.rollouts,
+        "seconds": (seconds * 100.0).round() / 100.0,
+        "warnings": rec.warnings,
+    });
+    crate::io::write_atomic(&dir.join("report.json"), serde_json::to_string_pretty(&report)?.as_bytes())?;
+    plot(dir, replay, search, &worst[..worst.len().min(4)])?;
+
+    let mut table = String::new();
+    if no_effect {
+        table += "no effect supported: the model explains the measurements to within their noise\n";
+    }
+    table += &format!("{:<40} {:>28} {:>14}\n", "effect", "parameters (+- 1 sigma)", "criterion gain");
+    let mut prev = search.baseline.criterion;
+    for e in &search.model.effects[search.baseline.effects.len()..] {
+        let round = search.rounds.iter().flatten().find(|c| c.effect == *e).unwrap();
+        let specs = e.effect().params();
+        let params: Vec<String> = specs
+            .iter()
+            .zip(&e.values)
+            .zip(&round.uncertainty)
+            .map(|((p, v), u)| format!("{}={:.4}+-{:.2} {}", p.name, v, u, p.unit))
+            .collect();
+        table += &format!("{:<40} {:>28} {:>14.1}\n", e.label(), params.join(", "), prev - round.criterion);
+        prev = round.criterion;
+    }
+    table += &format!("\n{:<18} {:>12} {:>12} {:>10}\n", "channel (held out)", "RMS before", "RMS after", "noise");
+    for &c in worst.iter().take(8) {
+        table += &format!("{:<18} {:>12.5} {:>12.5} {:>10.5}\n", names[c], before[c], after[c], search.sigma[c]);
+    }
+    table += &format!("gap above noise removed: {:.0}%\n", 100.0 * reduction);
+    Ok(Written { json: report, table })
+}
+
+/// Measured, simulated (nominal) and corrected signals of the given channels, one panel each, in one PNG.
+fn plot(dir: &Path, replay: &Replay, search: &Search, channels: &[usize]) -> anyhow::Result<()> {
+    use crate::io::plot::Image;
+    let (w, h) = (800u32, 400u32);
+    let cols = 2u32;
+    let rows = (channels.len() as u32).div_ceil(cols).max(1);
+    let mut img = Image::new(w * cols, h * rows, [255, 255, 255]);
+    for (k, &c) in channels.iter().enumerate() {
+        let mut p = LinePlot::new(
+            format!("{} (held-out RMS residual: grey = noise)", replay.layout.names[c]),
+            "time (s)",
+            replay.layout.names[c].clone(),
+        );
+        p.width = w;
+        p.height = h;
+        let pts =
+            |s: &Signals| replay.t.iter().zip(s).map(|(t, v)| (*t, v[c])).filter(|(_, v)| v.is_finite()).collect::<Vec<_>>();
+        p.series.push(Series::new("measured", pts(&replay.measured), [150, 150, 150]));
+        p.series.push(Series::new("simulated (nominal)", pts(&search.baseline.predicted), [214, 39, 40]));
+        p.series.push(Series::new("corrected", pts(&search.model.predicted), [31, 119, 180]));
+        let panel = p.render();
+        let (ox, oy) = ((k as u32 % cols) * w, (k as u32 / cols) * h);
+        for y in 0..panel.height.min(h) {
+            for x in 0..panel.width.min(w) {
+                let px = panel.pixel(x, y);
+                img.set_pixel((ox + x) as i64, (oy + y) as i64, px);
+            }
+        }
+    }
+    img.save_png(&dir.join("signals.png"))
+}
