@@ -20,5 +20,6 @@ pub mod io;
 pub mod model;
 pub mod physics;
 pub mod ros;
+pub mod sysid;
 pub mod task;
 pub mod twin;

@@ -78,37 +78,65 @@ fn rostopic_echo_reads_the_bridge_joint_command() {
 }
 
 #[test]
-fn rosbag_record_of_the_emulator_is_read_back() {
+fn rosbag_record_of_a_session_is_read_by_diagnose() {
     let Some(m) = master("ros_interop_rosbag") else { return };
     let dir = temp_dir("ros_interop_rosbag");
-    let emulate = m
-        .simtwin()
-        .args(["emulate", "--duration", "8", "--out"])
-        .arg(dir.join("emulate"))
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let bag = dir.join("emulator.bag");
+    let bag = dir.join("session.bag");
     let record = m
         .command("rosbag")
-        .args(["record", "--duration=3", "-O"])
+        .args(["record", "--duration=7", "-O"])
         .arg(&bag)
-        .args(["/robot/joint_states", "/robot/limb/right/endpoint_state"])
+        .args([
+            "/robot/joint_states",
+            "/robot/limb/right/endpoint_state",
+            "/robot/limb/right/joint_command",
+            "/robot/end_effector/right_gripper/command",
+        ])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
+    let emulate = m
+        .simtwin()
+        .args(["emulate", "--exit-after-idle", "1.0", "--duration", "40", "--out"])
+        .arg(dir.join("emulate"))
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Give rosbag a moment to subscribe before the session starts.
+    std::thread::sleep(Duration::from_millis(1500));
+    let deploy = m
+        .simtwin()
+        .args(["deploy", "--policy", "demo", "--duration", "3", "--out"])
+        .arg(dir.join("deploy"))
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let d = wait(deploy, Duration::from_secs(60), "simtwin deploy");
+    assert!(d.status.success(), "{}", String::from_utf8_lossy(&d.stderr));
     let r = wait(record, Duration::from_secs(30), "rosbag record");
     wait(emulate, Duration::from_secs(20), "simtwin emulate");
     assert!(r.status.success(), "rosbag record failed: {}", String::from_utf8_lossy(&r.stderr));
-    check_recorded_bag(&bag);
-}
-
-/// The bag holds both topics at about 100 Hz, with ROS's MD5 sums on their connections.
-fn check_recorded_bag(bag: &Path) {
-    let bytes = std::fs::read(bag).unwrap_or_else(|e| panic!("{}: {e}", bag.display()));
+    let bytes = std::fs::read(&bag).unwrap_or_else(|e| panic!("{}: {e}", bag.display()));
     assert!(bytes.starts_with(b"#ROSBAG V2.0\n"), "not a ROS 1 bag");
-    let text = String::from_utf8_lossy(&bytes);
-    assert!(text.contains("md5sum=3066dcd76a6cfaef579bd0f34173e9fd"), "JointState connection missing");
-    assert!(text.contains("md5sum=44bea01d596ff699fa1447bec34167ac"), "EndpointState connection missing");
+    // The project's reader (the one diagnose uses), then diagnose itself on the recording.
+    let cfg = simtwin::config::Config::default_embedded();
+    let ch = simtwin::io::recording::Channels {
+        arm_joints: cfg.scene.arm_joints.clone(),
+        gripper_joint: cfg.scene.gripper_joint.clone(),
+        drawer_joint: cfg.scene.drawer_joint.clone(),
+    };
+    let rec = simtwin::io::recording::Recording::read(&bag, &ch).unwrap();
+    eprintln!(
+        "recorded {:.2} s: {} joint states, {} commands, {} wrenches",
+        rec.duration(),
+        rec.position.len(),
+        rec.command.len(),
+        rec.wrench.len()
+    );
+    assert!(rec.command.len() > 250 && rec.position.len() > 250 && rec.wrench.len() > 250);
+    let diag =
+        m.simtwin().args(["diagnose", "--json", "--measured"]).arg(&bag).arg("--out").arg(dir.join("diagnose")).output().unwrap();
+    assert!(diag.status.success(), "diagnose failed on Debian's bag: {}", String::from_utf8_lossy(&diag.stderr));
+    assert!(dir.join("diagnose/report.json").is_file());
 }

@@ -2,7 +2,8 @@
 //! through the loop, and each safety stop is provoked and named.
 
 use simtwin::config::Config;
-use simtwin::twin::emulator::{BaxterEmulator, EmulatedRobot, EmulatorConfig, Faults, SensorNoise};
+use simtwin::sysid::reality::Reality;
+use simtwin::twin::emulator::{BaxterEmulator, EmulatedRobot, EmulatorConfig, Faults};
 use simtwin::twin::observer::{Phase, SessionLog};
 use simtwin::twin::policy::DemoPolicy;
 use simtwin::twin::safety::Stop;
@@ -10,10 +11,12 @@ use simtwin::twin::sim::TwinSim;
 use simtwin::twin::{run_loop, LoopConfig, LoopReport};
 use std::sync::atomic::AtomicBool;
 
+/// The nominal robot with sensor noise as Baxter's.
+const NOISY: &str = "seed = 1\n[noise]\nposition = 0.0005\nvelocity = 0.005\neffort = 0.05\nwrench = 0.3\n";
+
 fn emulated(cfg: &Config, faults: Faults) -> EmulatedRobot {
-    let (_, params) = cfg.build().unwrap();
-    let noise = SensorNoise { joint_position: 0.0005, joint_velocity: 0.005, force: 0.3, torque: 0.03 };
-    EmulatedRobot::with_faults(BaxterEmulator::new(cfg, params, noise, EmulatorConfig::default()).unwrap(), faults)
+    let reality = Reality::from_toml_str(NOISY, "noise").unwrap();
+    EmulatedRobot::with_faults(BaxterEmulator::new(cfg, &reality, EmulatorConfig::default()).unwrap(), faults)
 }
 
 fn run(robot: &mut EmulatedRobot, duration: Option<f64>, interrupt: bool) -> (LoopReport, SessionLog) {

@@ -2,8 +2,8 @@
 //! mode (refusals, speed ratio, command timeout) and the hidden-reality file.
 
 use simtwin::config::Config;
-use simtwin::twin::emulator::{BaxterEmulator, CommandError, EmulatorConfig, SensorNoise};
-use simtwin::twin::reality::Reality;
+use simtwin::sysid::reality::Reality;
+use simtwin::twin::emulator::{BaxterEmulator, CommandError, EmulatorConfig};
 use simtwin::twin::safety::{CommandLimiter, SequenceTracker, Stop};
 
 #[test]
@@ -28,9 +28,8 @@ fn sequence_gaps_and_regressions_are_counted() {
 
 fn emulator() -> BaxterEmulator {
     let cfg = Config::default_embedded();
-    let (_, params) = cfg.build().unwrap();
     let ecfg = EmulatorConfig { start_offset: vec![0.0; 7], ..EmulatorConfig::default() };
-    BaxterEmulator::new(&cfg, params, SensorNoise::default(), ecfg).unwrap()
+    BaxterEmulator::new(&cfg, &Reality::default(), ecfg).unwrap()
 }
 
 #[test]
@@ -49,12 +48,12 @@ fn emulator_honours_the_speed_ratio_and_the_timeout() {
     let mut e = emulator();
     e.set_speed_ratio(0.2);
     let names: Vec<String> = e.arm_names.clone();
-    let start = e.joint_state(0.0).position.clone();
+    let start = e.measure(0.0).0.position.clone();
     let s0 = |js: &simtwin::twin::robot::JointFeedback| js.position[js.names.iter().position(|n| n == "right_s0").unwrap()];
-    let q0 = s0(&e.joint_state(0.0));
+    let q0 = s0(&e.measure(0.0).0);
     let mut target = vec![0.0; 7];
     for (i, n) in names.iter().enumerate() {
-        let js = e.joint_state(0.0);
+        let js = e.measure(0.0).0;
         target[i] = js.position[js.names.iter().position(|m| m == n).unwrap()];
     }
     target[0] -= 0.5;
@@ -63,37 +62,33 @@ fn emulator_honours_the_speed_ratio_and_the_timeout() {
         e.step().unwrap();
     }
     // 0.2 of s0's 1.5 rad/s for 0.5 s: at most 0.15 rad (plus tracking lag, never more).
-    let moved = q0 - s0(&e.joint_state(0.0));
+    let moved = q0 - s0(&e.measure(0.0).0);
     assert!(moved > 0.08 && moved < 0.151, "s0 moved {moved:.3} rad in 0.5 s at speed ratio 0.2");
     assert_eq!(e.timeouts, 0);
     for _ in 0..25 {
         e.step().unwrap();
     }
     assert_eq!(e.timeouts, 1, "no command for 0.25 s > 0.2 s: out of position mode");
-    let held = s0(&e.joint_state(0.0));
+    let held = s0(&e.measure(0.0).0);
     for _ in 0..50 {
         e.step().unwrap();
     }
-    assert!((s0(&e.joint_state(0.0)) - held).abs() < 0.01, "the arm holds after the timeout");
+    assert!((s0(&e.measure(0.0).0) - held).abs() < 0.01, "the arm holds after the timeout");
     let _ = start;
 }
 
 #[test]
-fn reality_file_moves_the_cabinet_and_delays_actuation() {
+fn emulator_hides_the_reality_of_its_file() {
+    // The cabinet 3 cm closer and a force-sensor bias: the drawer sits elsewhere than the nominal model
+    // says, and the measured wrench carries the bias.
     let cfg = Config::default_embedded();
-    let (scene, nominal) = cfg.build().unwrap();
-    let r = Reality::from_toml_str(
-        "seed = 3\n[noise]\nposition = 0.001\n[[effect]]\nname = \"cabinet_offset\"\ndx = 0.03\n[[effect]]\nname = \"actuator_delay\"\ndelay = 0.01\n[[effect]]\nname = \"handle_size\"\nradius = 0.008\n",
-        "test.toml",
-    )
-    .unwrap();
-    let mut p = nominal;
-    r.apply_to_params(&scene, cfg.physics.physics_dt(), &mut p).unwrap();
-    assert!((p.cabinet_base[0] - nominal.cabinet_base[0] - 0.03).abs() < 1e-6);
-    assert_eq!(p.delay, 6.0);
-    assert_eq!(p.handle_radius, 0.008);
-    assert_eq!((r.seed, r.noise.position), (3, 0.001));
-    let bad = Reality::from_toml_str("[[effect]]\nname = \"cabinet_offset\"\ndq = 1.0\n", "bad.toml").unwrap();
-    let err = bad.apply_to_params(&scene, cfg.physics.physics_dt(), &mut p).unwrap_err().to_string();
-    assert!(err.contains("bad.toml") && err.contains("dq"), "{err}");
+    let text = "[[effect]]\nname = \"cabinet_offset\"\ndx = 0.03\n[[effect]]\nname = \"force_sensor_bias\"\nfx = 2.0\n";
+    let reality = Reality::from_toml_str(text, "reality.toml").unwrap();
+    let ecfg = EmulatorConfig { start_offset: vec![0.0; 7], ..EmulatorConfig::default() };
+    let mut hidden = BaxterEmulator::new(&cfg, &reality, ecfg.clone()).unwrap();
+    let mut nominal = BaxterEmulator::new(&cfg, &Reality::default(), ecfg).unwrap();
+    hidden.step().unwrap();
+    nominal.step().unwrap();
+    let (fh, fn_) = (hidden.measure(0.01).1.force[0], nominal.measure(0.01).1.force[0]);
+    assert!((fh - fn_ - 2.0).abs() < 1e-6, "bias: {fh} vs {fn_}");
 }

@@ -102,7 +102,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     let interrupt = Arc::new(AtomicBool::new(false));
     let mut log = SessionLog::default();
-    let (report, emulated) = match args.robot {
+    // The bag is dated in wall-clock time: the loop's clock plus this offset.
+    let unix_now = || std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0);
+    let (report, emulated, clock) = match args.robot {
         RobotKind::Ros => {
             crate::ros::topics::init(&args.node_name)?;
             let i = interrupt.clone();
@@ -110,18 +112,23 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 .map_err(|e| anyhow::anyhow!("cannot install the Ctrl-C handler: {e}"))?;
             let mut robot = crate::ros::robot::RosRobot::new(&args.side)?;
             eprintln!("deploy: {} with policy {}", robot.describe(), policy.name());
-            (run_loop(&mut robot, &mut twin, policy.as_mut(), &mut [&mut log], &loop_cfg, &interrupt)?, None)
+            let clock = BagClock { offset: unix_now() - robot.now(), stamps_offset: 0.0 };
+            (run_loop(&mut robot, &mut twin, policy.as_mut(), &mut [&mut log], &loop_cfg, &interrupt)?, None, clock)
         }
         RobotKind::Emulated => {
-            let (params, noise, seed) = crate::cli::emulate::hidden_reality(&cfg, args.reality.as_deref())?;
-            let emulator = BaxterEmulator::new(&cfg, params, noise, EmulatorConfig { seed, ..EmulatorConfig::default() })?;
+            let reality = crate::cli::emulate::hidden_reality(args.reality.as_deref())?;
+            let emulator = BaxterEmulator::new(&cfg, &reality, EmulatorConfig::default())?;
             let mut robot = EmulatedRobot::new(emulator);
+            // Simulated time from zero, for the loop and for the emulated stamps alike.
+            let offset = unix_now();
+            let clock = BagClock { offset, stamps_offset: offset };
             let r = run_loop(&mut robot, &mut twin, policy.as_mut(), &mut [&mut log], &loop_cfg, &interrupt)?;
-            (r, Some((robot.emulator.opening(), robot.emulator.max_opening)))
+            (r, Some((robot.emulator.opening(), robot.emulator.max_opening)), clock)
         }
     };
     let report = DeployReport { report, emulated_opening: emulated.map(|e| e.0), emulated_max_opening: emulated.map(|e| e.1) };
     write_run(&out, &report, &log)?;
+    write_session_bag(&out.join("session.bag"), &log, &clock)?;
     print_report(&report, &out);
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
@@ -130,6 +137,78 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         None => Ok(()),
         Some(stop) => anyhow::bail!("deploy stopped: {stop}"),
     }
+}
+
+/// Converts the loop's clock (and the robot's stamps) to wall-clock time for the bag.
+pub struct BagClock {
+    pub offset: f64,
+    pub stamps_offset: f64,
+}
+
+/// The session as a ROS 1 bag with Baxter's topics, as `rosbag record` would have written it on the
+/// robot's network: every command sent (bag time: when it was sent) and every joint state and endpoint
+/// state received (bag time: when it arrived; header sequence numbers and stamps as received), so that
+/// `simtwin diagnose --measured session.bag` replays it.
+pub fn write_session_bag(path: &Path, log: &SessionLog, clock: &BagClock) -> anyhow::Result<()> {
+    use crate::io::bag::{BagWriter, Compression, Time};
+    use crate::io::recording::topics;
+    use crate::io::rosmsg::{EndEffectorCommand, EndpointState, Header, JointCommand, JointState, RosMessage};
+    use crate::twin::observer::Event;
+    use crate::twin::robot::Feedback;
+    let mut w = BagWriter::new(path, Compression::None);
+    let js = w.add_connection(topics::JOINT_STATES, JointState::TYPE, &JointState::md5sum(), &JointState::definition());
+    let jc = w.add_connection(topics::JOINT_COMMAND, JointCommand::TYPE, &JointCommand::md5sum(), &JointCommand::definition());
+    let ep =
+        w.add_connection(topics::ENDPOINT_STATE, EndpointState::TYPE, &EndpointState::md5sum(), &EndpointState::definition());
+    let gc = w.add_connection(
+        topics::GRIPPER_COMMAND,
+        EndEffectorCommand::TYPE,
+        &EndEffectorCommand::md5sum(),
+        &EndEffectorCommand::definition(),
+    );
+    let at = |t: f64| Time::from_secs(t + clock.offset);
+    let stamp = |t: f64| Time::from_secs(t + clock.stamps_offset);
+    let mut gripper_sequence = 0;
+    for e in &log.events {
+        match e {
+            Event::Command { t, names, positions } => {
+                let m = JointCommand { mode: JointCommand::POSITION_MODE, command: positions.clone(), names: names.clone() };
+                w.write(jc, at(*t), m.encode());
+            }
+            Event::Gripper { t, percent } => {
+                gripper_sequence += 1;
+                let m = EndEffectorCommand {
+                    id: crate::ros::topics::GRIPPER_ID,
+                    command: "go".into(),
+                    args: format!("{{\"position\": {percent:.1}}}"),
+                    sender: "simtwin".into(),
+                    sequence: gripper_sequence,
+                };
+                w.write(gc, at(*t), m.encode());
+            }
+            Event::Feedback(Feedback::Joints(j)) => {
+                let m = JointState {
+                    header: Header { seq: j.seq, stamp: stamp(j.stamp), frame_id: String::new() },
+                    name: j.names.clone(),
+                    position: j.position.clone(),
+                    velocity: j.velocity.clone(),
+                    effort: j.effort.clone(),
+                };
+                w.write(js, at(j.received), m.encode());
+            }
+            Event::Feedback(Feedback::Wrench(x)) => {
+                let m = EndpointState {
+                    header: Header { seq: x.seq, stamp: stamp(x.stamp), frame_id: "base".into() },
+                    orientation: [0.0, 0.0, 0.0, 1.0],
+                    wrench: [x.force[0], x.force[1], x.force[2], x.torque[0], x.torque[1], x.torque[2]],
+                    ..Default::default()
+                };
+                w.write(ep, at(x.received), m.encode());
+            }
+            Event::Feedback(Feedback::Gripper(_)) => {}
+        }
+    }
+    w.finish()
 }
 
 fn write_run(out: &Path, report: &DeployReport, log: &SessionLog) -> anyhow::Result<()> {

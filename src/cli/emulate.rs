@@ -1,7 +1,8 @@
 //! `simtwin emulate`: a ROS node that stands in for Baxter (see `ros::emulate`), with a hidden reality.
 
 use crate::config::Config;
-use crate::twin::emulator::{BaxterEmulator, EmulatorConfig, SensorNoise};
+use crate::sysid::reality::Reality;
+use crate::twin::emulator::{BaxterEmulator, EmulatorConfig};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
@@ -31,28 +32,19 @@ pub struct Args {
     pub start_offset: Vec<f64>,
 }
 
-/// The emulated robot's parameters and sensor noise: the nominal model with `reality`'s effects.
-pub fn hidden_reality(cfg: &Config, reality: Option<&Path>) -> anyhow::Result<(crate::physics::Params<f32>, SensorNoise, u64)> {
-    let (scene, mut params) = cfg.build()?;
-    let Some(path) = reality else {
-        return Ok((params, SensorNoise::default(), 1));
-    };
-    let r = crate::twin::reality::Reality::from_file(path)?;
-    r.apply_to_params(&scene, cfg.physics.physics_dt(), &mut params)?;
-    let noise = SensorNoise {
-        joint_position: r.noise.position,
-        joint_velocity: r.noise.velocity,
-        force: r.noise.wrench,
-        torque: r.noise.wrench / 10.0,
-    };
-    Ok((params, noise, r.seed))
+/// The hidden reality of `--reality` (the format of `simtwin rollout --reality`); none: the nominal model.
+pub fn hidden_reality(path: Option<&Path>) -> anyhow::Result<Reality> {
+    match path {
+        None => Ok(Reality::default()),
+        Some(p) => Reality::from_file(p),
+    }
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     let cfg = Config::load(args.config.as_deref())?;
-    let (params, noise, seed) = hidden_reality(&cfg, args.reality.as_deref())?;
-    let ecfg = EmulatorConfig { start_offset: args.start_offset.clone(), seed, ..EmulatorConfig::default() };
-    let mut emulator = BaxterEmulator::new(&cfg, params, noise, ecfg)?;
+    let reality = hidden_reality(args.reality.as_deref())?;
+    let ecfg = EmulatorConfig { start_offset: args.start_offset.clone(), ..EmulatorConfig::default() };
+    let mut emulator = BaxterEmulator::new(&cfg, &reality, ecfg)?;
     let out = crate::io::files::run_folder("emulate", args.out.clone())?;
     crate::ros::topics::init(&args.node_name)?;
     let stop = Arc::new(AtomicBool::new(false));

@@ -3,6 +3,7 @@
 pub mod bench;
 pub mod common;
 pub mod deploy;
+pub mod diagnose;
 pub mod dynamics;
 pub mod emulate;
 pub mod eval;
@@ -36,6 +37,8 @@ pub enum Command {
     Deploy(deploy::Args),
     /// A ROS node that stands in for Baxter (its topics and position mode), with a hidden reality.
     Emulate(emulate::Args),
+    /// Where measured robot data and the simulation disagree, which effect the model misses, and the fix.
+    Diagnose(diagnose::Args),
 }
 
 pub fn main() -> ExitCode {
@@ -47,6 +50,7 @@ pub fn main() -> ExitCode {
         Some(Command::Rollout(a)) => rollout::run(a),
         Some(Command::Deploy(a)) => deploy::run(a),
         Some(Command::Emulate(a)) => emulate::run(a),
+        Some(Command::Diagnose(a)) => diagnose::run(a),
         // The main job on its embedded default configuration (until training lands: the scripted
         // demonstration evaluated under full randomisation).
         None => eval::run(eval::Args::default()),

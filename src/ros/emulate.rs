@@ -147,7 +147,7 @@ pub fn run(emulator: &mut BaxterEmulator, cfg: &EmulateConfig, stop: &AtomicBool
         }
         emulator.step()?;
         let stamp = wall0 + emulator.time;
-        let js = emulator.joint_state(stamp);
+        let (js, w) = emulator.measure(stamp);
         let mut header = std_msgs::Header::default();
         header.stamp = ros_time(stamp);
         // seq 0: the publisher numbers the messages, as roscpp does.
@@ -160,7 +160,6 @@ pub fn run(emulator: &mut BaxterEmulator, cfg: &EmulateConfig, stop: &AtomicBool
                 effort: js.effort,
             })
             .map_err(|e| ros(&topics.joint_states, e))?;
-        let w = emulator.wrench(stamp);
         let (p, q) = emulator.endpoint_pose();
         let mut ep = baxter_core_msgs::EndpointState { header: header.clone(), ..Default::default() };
         (ep.pose.position.x, ep.pose.position.y, ep.pose.position.z) = (p[0], p[1], p[2]);

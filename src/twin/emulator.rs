@@ -5,24 +5,13 @@
 //! both drive this one core, so the fast tests and the ROS tests exercise the same robot.
 
 use super::robot::{Feedback, GripperFeedback, JointFeedback, Robot, RobotSettings, WrenchFeedback};
-use crate::backend::random::{Draws, Stream};
 use crate::config::Config;
 use crate::physics::kinematics::{forward_kinematics, Kinematics};
 use crate::physics::step::base_transform;
 use crate::physics::{control_step, Params, Scene, State};
+use crate::sysid::effect::Sample;
+use crate::sysid::reality::Reality;
 use std::sync::Arc;
-
-/// Noise on what the emulated robot measures (standard deviations).
-#[derive(Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct SensorNoise {
-    /// Joint positions (rad) and velocities (rad/s).
-    pub joint_position: f64,
-    pub joint_velocity: f64,
-    /// End-effector force (N) and torque (N m).
-    pub force: f64,
-    pub torque: f64,
-}
 
 #[derive(Clone, Debug)]
 pub struct EmulatorConfig {
@@ -34,7 +23,6 @@ pub struct EmulatorConfig {
     /// Added to the task's reset pose to give the arm's pose at power-on (rad, arm joint order), so the
     /// slow move to the start pose is exercised.
     pub start_offset: Vec<f64>,
-    pub seed: u64,
 }
 
 impl Default for EmulatorConfig {
@@ -44,7 +32,6 @@ impl Default for EmulatorConfig {
             command_timeout: 0.2,
             speed_ratio: 0.3,
             start_offset: vec![0.1, 0.0, 0.0, -0.1, 0.0, 0.0, 0.0],
-            seed: 1,
         }
     }
 }
@@ -69,8 +56,9 @@ pub struct BaxterEmulator {
     physics_dt: f32,
     substeps: usize,
     cfg: EmulatorConfig,
-    noise: SensorNoise,
-    draws: Draws,
+    /// The hidden reality: its effects are in `params`, its sensor effects and noise apply to what is
+    /// measured.
+    reality: Reality,
     pub arm_names: Vec<String>,
     /// The command being followed (rad, arm order); `None` while out of position mode, holding.
     command: Option<Vec<f64>>,
@@ -88,9 +76,10 @@ pub struct BaxterEmulator {
 }
 
 impl BaxterEmulator {
-    /// `params`: the hidden reality (the nominal model with its effects applied).
-    pub fn new(cfg: &Config, params: Params<f32>, noise: SensorNoise, ecfg: EmulatorConfig) -> anyhow::Result<Self> {
-        let (scene, _) = cfg.build()?;
+    /// The robot of `cfg`'s scene with `reality`'s hidden effects (the format of `--reality`).
+    pub fn new(cfg: &Config, reality: &Reality, ecfg: EmulatorConfig) -> anyhow::Result<Self> {
+        let (scene, mut params) = cfg.build()?;
+        reality.apply_to_params(&scene, cfg.physics.physics_dt(), &mut params)?;
         let scene = Arc::new(scene);
         let mut q = scene.reset_configuration();
         anyhow::ensure!(ecfg.start_offset.len() == scene.arm_dofs.len(), "emulator start offset: one value per arm joint");
@@ -107,8 +96,7 @@ impl BaxterEmulator {
             params,
             physics_dt,
             substeps,
-            noise,
-            draws: Draws::new(ecfg.seed, 0, 0, Stream::Observation),
+            reality: reality.clone(),
             arm_names,
             command: None,
             last_command: f64::NEG_INFINITY,
@@ -222,60 +210,51 @@ impl BaxterEmulator {
         Ok(())
     }
 
-    fn gauss(&mut self, std: f64) -> f64 {
-        if std == 0.0 {
-            return 0.0;
-        }
-        let (u1, u2) = (self.draws.uniform().max(1e-7) as f64, self.draws.uniform() as f64);
-        std * (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-    }
-
     /// The true drawer opening (m): what the experiment is judged by, never sent to the loop.
     pub fn opening(&self) -> f64 {
         self.state.q[self.scene.drawer_dof] as f64
     }
 
-    /// Joint states as Baxter publishes them: every joint by name (the other arm and the head at rest),
-    /// the right arm in Baxter's alphabetical order, with measurement noise. `stamp` is the robot's clock.
-    pub fn joint_state(&mut self, stamp: f64) -> JointFeedback {
+    /// One measurement as Baxter reports it: the joint states (every joint by name, the other arm and
+    /// the head at rest, the right arm in Baxter's alphabetical order) and the wrench estimated from joint
+    /// torques (robot base frame), with the reality's sensor effects and noise. `stamp`: the robot's clock.
+    pub fn measure(&mut self, stamp: f64) -> (JointFeedback, WrenchFeedback) {
+        let mut dofs = self.scene.arm_dofs.clone();
+        dofs.push(self.scene.gripper_dof);
+        let w = self.state.estimated_wrench;
+        let mut sample = Sample {
+            position: dofs.iter().map(|&d| self.state.q[d] as f64).collect(),
+            velocity: dofs.iter().map(|&d| self.state.qd[d] as f64).collect(),
+            effort: dofs.iter().map(|&d| self.state.tau_actuator[d] as f64).collect(),
+            wrench: w.map(|x| x as f64),
+            drawer: None,
+        };
+        self.joint_seq += 1;
+        self.reality.apply_to_sample(self.joint_seq as u64, &mut sample);
         let mut order: Vec<usize> = (0..self.arm_names.len()).collect();
         order.sort_by(|&a, &b| self.arm_names[a].cmp(&self.arm_names[b]));
+        order.push(self.arm_names.len());
         let mut names = vec!["head_nod".to_string(), "head_pan".to_string()];
-        let mut position = vec![0.0, 0.0];
-        let mut velocity = vec![0.0, 0.0];
-        let mut effort = vec![0.0, 0.0];
-        for j in ["e0", "e1", "s0", "s1", "w0", "w1", "w2"] {
-            names.push(format!("left_{j}"));
-            position.push(0.0);
-            velocity.push(0.0);
-            effort.push(0.0);
-        }
-        let (pn, vn) = (self.noise.joint_position, self.noise.joint_velocity);
+        names.extend(["e0", "e1", "s0", "s1", "w0", "w1", "w2"].map(|j| format!("left_{j}")));
+        let rest = names.len();
+        let (mut position, mut velocity, mut effort) = (vec![0.0; rest], vec![0.0; rest], vec![0.0; rest]);
         for i in order {
-            let d = self.scene.arm_dofs[i];
-            names.push(self.arm_names[i].clone());
-            let (q, qd, tau) = (self.state.q[d] as f64, self.state.qd[d] as f64, self.state.tau_actuator[d] as f64);
-            position.push(q + self.gauss(pn));
-            velocity.push(qd + self.gauss(vn));
-            effort.push(tau);
+            names.push(self.scene.tree.dofs[dofs[i]].name.clone());
+            position.push(sample.position[i]);
+            velocity.push(sample.velocity[i]);
+            effort.push(sample.effort[i]);
         }
-        let gd = self.scene.gripper_dof;
-        names.push(self.scene.tree.dofs[gd].name.clone());
-        position.push(self.state.q[gd] as f64);
-        velocity.push(self.state.qd[gd] as f64);
-        effort.push(self.state.tau_actuator[gd] as f64);
-        self.joint_seq += 1;
-        JointFeedback { seq: self.joint_seq, stamp, received: stamp, names, position, velocity, effort }
-    }
-
-    /// The wrench Baxter estimates from its joint torques (robot base frame), with noise.
-    pub fn wrench(&mut self, stamp: f64) -> WrenchFeedback {
-        let w = self.state.estimated_wrench;
-        let (fnoise, tnoise) = (self.noise.force, self.noise.torque);
-        let force = [0, 1, 2].map(|k| w[k] as f64 + self.gauss(fnoise));
-        let torque = [3, 4, 5].map(|k| w[k] as f64 + self.gauss(tnoise));
+        let js = JointFeedback { seq: self.joint_seq, stamp, received: stamp, names, position, velocity, effort };
         self.endpoint_seq += 1;
-        WrenchFeedback { seq: self.endpoint_seq, stamp, received: stamp, force, torque }
+        let ws = sample.wrench;
+        let wf = WrenchFeedback {
+            seq: self.endpoint_seq,
+            stamp,
+            received: stamp,
+            force: [ws[0], ws[1], ws[2]],
+            torque: [ws[3], ws[4], ws[5]],
+        };
+        (js, wf)
     }
 
     /// The end effector's pose in the robot base frame: position (m) and quaternion (w, x, y, z).
@@ -342,7 +321,7 @@ impl EmulatedRobot {
         if self.faults.silent_after.is_some_and(|s| t >= s) {
             return;
         }
-        let mut js = self.emulator.joint_state(t);
+        let (mut js, mut w) = self.emulator.measure(t);
         if self.faults.nan_at.is_some_and(|s| (t - s).abs() < 0.5 * self.emulator.period()) {
             let last = js.position.len() - 2;
             js.position[last] = f64::NAN;
@@ -352,7 +331,6 @@ impl EmulatedRobot {
                 *n = "right_elbow".into();
             }
         }
-        let mut w = self.emulator.wrench(t);
         if let Some((s, f)) = self.faults.force_spike {
             if t >= s {
                 w.force[0] += f;

@@ -160,11 +160,14 @@ fn run_inner(
         timing: timing.report(period),
     };
 
-    // Wait for the arm to speak before commanding it.
+    // Wait for the arm to speak before commanding it; what arrives meanwhile goes to the first sample.
     let t_begin = robot.now();
+    let mut arrived: Vec<Feedback> = Vec::new();
     loop {
         let fb = robot.receive()?;
-        if let Err(stop) = latest.take(&fb, &names, &cfg.safety) {
+        let taken = latest.take(&fb, &names, &cfg.safety);
+        arrived.extend(fb);
+        if let Err(stop) = taken {
             report.stop = Some(stop);
             return Ok(finish(report, &latest, &limiter, &timing, twin, period));
         }
@@ -194,7 +197,6 @@ fn run_inner(
     let mut policy_start = f64::NAN;
     let duration = cfg.duration.unwrap_or(twin.max_policy_seconds());
     let mut tick: u64 = 0;
-    let mut arrived: Vec<Feedback> = Vec::new();
     loop {
         let now = robot.now();
         let fb = robot.receive()?;
@@ -288,6 +290,9 @@ fn run_inner(
             next = t0 + tick as f64 * period;
         }
         robot.wait_until(next)?;
+    }
+    for o in observers.iter_mut() {
+        o.end(&arrived)?;
     }
     if report.policy_seconds == 0.0 && policy_start.is_finite() {
         report.policy_seconds = robot.now() - policy_start;

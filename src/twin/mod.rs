@@ -16,7 +16,6 @@ pub mod looper;
 pub mod metrics;
 pub mod observer;
 pub mod policy;
-pub mod reality;
 pub mod robot;
 pub mod safety;
 pub mod sim;

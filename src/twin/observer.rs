@@ -36,6 +36,10 @@ pub struct Sample<'a> {
 
 pub trait Observer {
     fn observe(&mut self, sample: &Sample, twin: &mut TwinSim) -> anyhow::Result<()>;
+    /// What arrived after the last command (the sample that made a safety stop, say), at the end.
+    fn end(&mut self, _arrived: &[Feedback]) -> anyhow::Result<()> {
+        Ok(())
+    }
 }
 
 /// What went out and what came in, with stamps, in order.
@@ -99,6 +103,11 @@ impl Observer for SessionLog {
             sim_abstract_state: sim.abstract_state,
             sim_estimated_force: [sim.estimated_wrench[0], sim.estimated_wrench[1], sim.estimated_wrench[2]],
         });
+        Ok(())
+    }
+
+    fn end(&mut self, arrived: &[Feedback]) -> anyhow::Result<()> {
+        self.events.extend(arrived.iter().cloned().map(Event::Feedback));
         Ok(())
     }
 }
