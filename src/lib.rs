@@ -8,6 +8,9 @@
 //! - [`task`]: the open-cabinet task (observations, reward, randomisation, demonstration) over any engine;
 //! - [`config`]: the TOML configuration embedded in the binary;
 //! - [`io`]: files, run folders and plots (PNG);
+//! - [`twin`]: the twin loop (policy in the simulator, a robot following at 100 Hz, observers, safety
+//!   stops) and the emulated Baxter, independent of ROS;
+//! - [`ros`]: the ROS 1 bridge (rosrust): Baxter's messages, the ROS robot, the `emulate` node;
 //! - [`cli`]: the command line, the only place that wires everything together.
 
 // `!(x > 0.0)` is deliberate throughout: it is true for NaN, which must fail those checks.

@@ -52,7 +52,7 @@ fn demo_opens_the_emulated_drawer_over_ros() {
 
 #[test]
 fn hidden_cabinet_offset_is_reported() {
-    let reality = "[[effect]]\nname = \"cabinet_offset\"\ndx = 0.03\n";
+    let reality = "[[effect]]\nname = \"cabinet_offset\"\ndx = 0.03\ndy = 0.0\n";
     let Some((report, emu, log, ok)) = session("ros_deploy_offset", Some(reality)) else { return };
     eprintln!("{log}");
     // No Twin module yet: whether the drawer opens with the cabinet 3 cm closer than the twin believes is

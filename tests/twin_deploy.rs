@@ -46,3 +46,18 @@ fn deploy_writes_a_session_bag_that_diagnose_reads() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn deploy_says_what_is_missing() {
+    let run = |args: &[&str]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_simtwin")).arg("deploy").args(args).output().unwrap();
+        assert!(!out.status.success());
+        String::from_utf8_lossy(&out.stderr).to_string()
+    };
+    let e = run(&["--run", "runs/train-1", "--robot", "emulated"]);
+    assert!(e.contains("not yet available") && e.contains("--policy demo"), "{e}");
+    let e = run(&["--policy", "sac", "--robot", "emulated"]);
+    assert!(e.contains("--policy sac"), "{e}");
+    let e = run(&["--robot", "emulated"]);
+    assert!(e.contains("--policy demo or --run RUN"), "{e}");
+}

@@ -82,7 +82,7 @@ fn emulator_hides_the_reality_of_its_file() {
     // The cabinet 3 cm closer and a force-sensor bias: the drawer sits elsewhere than the nominal model
     // says, and the measured wrench carries the bias.
     let cfg = Config::default_embedded();
-    let text = "[[effect]]\nname = \"cabinet_offset\"\ndx = 0.03\n[[effect]]\nname = \"force_sensor_bias\"\nfx = 2.0\n";
+    let text = "[[effect]]\nname = \"cabinet_offset\"\ndx = 0.03\ndy = 0.0\n[[effect]]\nname = \"force_sensor_bias\"\nfx = 2.0\nfy = 0.0\nfz = 0.0\n";
     let reality = Reality::from_toml_str(text, "reality.toml").unwrap();
     let ecfg = EmulatorConfig { start_offset: vec![0.0; 7], ..EmulatorConfig::default() };
     let mut hidden = BaxterEmulator::new(&cfg, &reality, ecfg.clone()).unwrap();

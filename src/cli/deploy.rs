@@ -57,6 +57,10 @@ pub struct Args {
     pub max_joint_speed: f64,
     #[arg(long, default_value = "right")]
     pub side: String,
+    /// Stay on the normal scheduler (by default the node asks for real-time FIFO scheduling, so that its
+    /// 100 Hz loop keeps time on a busy machine, and goes on without it if refused).
+    #[arg(long)]
+    pub no_realtime: bool,
     #[arg(long, default_value = "simtwin_deploy")]
     pub node_name: String,
     /// Print the report as JSON on stdout.
@@ -106,6 +110,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let unix_now = || std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0);
     let (report, emulated, clock) = match args.robot {
         RobotKind::Ros => {
+            // The simulator's thread pool starts now, on the normal scheduler: its workers spin while
+            // they look for work, which must not happen at real-time priority.
+            let _ = rayon::current_num_threads();
+            if !args.no_realtime {
+                if let Err(e) = crate::ros::topics::realtime(crate::ros::topics::REALTIME_PRIORITY) {
+                    eprintln!("deploy: {e}; running on the normal scheduler");
+                }
+            }
             crate::ros::topics::init(&args.node_name)?;
             let i = interrupt.clone();
             ctrlc::set_handler(move || i.store(true, Ordering::Relaxed))

@@ -25,6 +25,10 @@ pub struct Args {
     pub exit_after_idle: Option<f64>,
     #[arg(long, default_value = "right")]
     pub side: String,
+    /// Stay on the normal scheduler (by default the node asks for real-time FIFO scheduling, so that its
+    /// 100 Hz loop keeps time on a busy machine, and goes on without it if refused).
+    #[arg(long)]
+    pub no_realtime: bool,
     #[arg(long, default_value = "baxter_emulator")]
     pub node_name: String,
     /// The arm's pose at power-on, added to the task's reset pose (rad, seven values s0..w2).
@@ -46,6 +50,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let ecfg = EmulatorConfig { start_offset: args.start_offset.clone(), ..EmulatorConfig::default() };
     let mut emulator = BaxterEmulator::new(&cfg, &reality, ecfg)?;
     let out = crate::io::files::run_folder("emulate", args.out.clone())?;
+    if !args.no_realtime {
+        if let Err(e) = crate::ros::topics::realtime(crate::ros::topics::REALTIME_PRIORITY) {
+            eprintln!("emulate: {e}; running on the normal scheduler");
+        }
+    }
     crate::ros::topics::init(&args.node_name)?;
     let stop = Arc::new(AtomicBool::new(false));
     let s = stop.clone();

@@ -113,6 +113,9 @@ pub fn run(emulator: &mut BaxterEmulator, cfg: &EmulateConfig, stop: &AtomicBool
                 break;
             }
         }
+        if k % 50 == 0 {
+            super::topics::tcp_nodelay();
+        }
         let taken = std::mem::take(&mut *inbox.lock().unwrap());
         if let Some(t) = taken.timeout {
             emulator.set_command_timeout(t);

@@ -26,6 +26,7 @@ pub struct RosRobot {
     /// How long to wait for Baxter (or the emulator) to subscribe to the commands.
     pub connect_timeout: Duration,
     started: bool,
+    last_nodelay: Instant,
 }
 
 impl RosRobot {
@@ -94,6 +95,7 @@ impl RosRobot {
             gripper_sequence: 0,
             connect_timeout: Duration::from_secs(10),
             started: false,
+            last_nodelay: Instant::now(),
         })
     }
 
@@ -123,6 +125,7 @@ impl Robot for RosRobot {
             );
             std::thread::sleep(Duration::from_millis(10));
         }
+        super::topics::tcp_nodelay();
         self.settings(settings)?;
         self.started = true;
         Ok(())
@@ -151,6 +154,11 @@ impl Robot for RosRobot {
     }
 
     fn receive(&mut self) -> anyhow::Result<Vec<Feedback>> {
+        // Connections come up over the first moments (and again if a peer reconnects).
+        if self.last_nodelay.elapsed() > Duration::from_millis(500) {
+            super::topics::tcp_nodelay();
+            self.last_nodelay = Instant::now();
+        }
         Ok(std::mem::take(&mut *self.inbox.lock().unwrap()))
     }
 

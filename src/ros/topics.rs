@@ -26,6 +26,9 @@ impl Topics {
     }
 }
 
+/// FIFO priority of deploy's and emulate's loops: above ordinary work, below the kernel's own threads.
+pub const REALTIME_PRIORITY: i32 = 40;
+
 /// Baxter's position mode in `JointCommand.mode`.
 pub const POSITION_MODE: i32 = 1;
 /// The electric gripper's end-effector id.
@@ -59,4 +62,77 @@ pub fn sleep_until(deadline: std::time::Instant) {
     while std::time::Instant::now() < deadline {
         std::thread::yield_now();
     }
+}
+
+/// Sets TCP_NODELAY on every TCP socket of this process and returns how many it set.
+///
+/// rosrust never sets it, so its TCP streams run Nagle's algorithm: a 100 Hz stream of small messages
+/// then waits for the peer's delayed acknowledgements and arrives in bursts (measured on loopback:
+/// feedback 17 ms old at the median, 40 ms at p99, and stale-feedback stops). roscpp publishers, Baxter's
+/// among them, disable Nagle when the subscriber asks, as baxter_interface does. The sockets are rosrust's
+/// own, so they are found through the process's descriptor table; new connections appear as peers
+/// subscribe, so callers repeat this now and then.
+#[cfg(target_os = "linux")]
+pub fn tcp_nodelay() -> usize {
+    let Ok(dir) = std::fs::read_dir("/proc/self/fd") else { return 0 };
+    let mut set = 0;
+    for entry in dir.flatten() {
+        let Some(fd) = entry.file_name().to_str().and_then(|s| s.parse::<libc::c_int>().ok()) else { continue };
+        if !std::fs::read_link(entry.path()).is_ok_and(|l| l.to_string_lossy().starts_with("socket:")) {
+            continue;
+        }
+        let get = |level, name| {
+            let mut v: libc::c_int = 0;
+            let mut len = std::mem::size_of::<libc::c_int>() as libc::socklen_t;
+            // SAFETY: `fd` is a socket of this process (it may close meanwhile: then the call fails and
+            // nothing is read); `v` and `len` are valid for the int the option returns.
+            let r = unsafe { libc::getsockopt(fd, level, name, &mut v as *mut libc::c_int as *mut libc::c_void, &mut len) };
+            (r == 0).then_some(v)
+        };
+        let tcp = get(libc::SOL_SOCKET, libc::SO_TYPE) == Some(libc::SOCK_STREAM)
+            && matches!(get(libc::SOL_SOCKET, libc::SO_DOMAIN), Some(libc::AF_INET) | Some(libc::AF_INET6));
+        if !tcp || get(libc::IPPROTO_TCP, libc::TCP_NODELAY) == Some(1) {
+            continue;
+        }
+        let one: libc::c_int = 1;
+        // SAFETY: as above; `one` is a valid int option value.
+        let r = unsafe {
+            libc::setsockopt(
+                fd,
+                libc::IPPROTO_TCP,
+                libc::TCP_NODELAY,
+                &one as *const libc::c_int as *const libc::c_void,
+                std::mem::size_of::<libc::c_int>() as libc::socklen_t,
+            )
+        };
+        if r == 0 {
+            set += 1;
+        }
+    }
+    set
+}
+
+#[cfg(not(target_os = "linux"))]
+pub fn tcp_nodelay() -> usize {
+    0
+}
+
+/// Puts this thread, and the threads it starts afterwards (rosrust's), on the real-time FIFO scheduler
+/// at `priority` (1..99), so that a 100 Hz loop keeps its period on a busy machine. Needs root or
+/// CAP_SYS_NICE (or an rtprio limit); says why when it cannot.
+#[cfg(target_os = "linux")]
+pub fn realtime(priority: i32) -> Result<(), String> {
+    let param = libc::sched_param { sched_priority: priority };
+    // SAFETY: plain system call on the calling thread with a valid parameter block.
+    let r = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
+    if r == 0 {
+        Ok(())
+    } else {
+        Err(format!("real-time scheduling (SCHED_FIFO {priority}) refused: {}", std::io::Error::last_os_error()))
+    }
+}
+
+#[cfg(not(target_os = "linux"))]
+pub fn realtime(_priority: i32) -> Result<(), String> {
+    Err("real-time scheduling is only set up on Linux".into())
 }
