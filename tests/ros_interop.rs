@@ -57,7 +57,7 @@ fn rostopic_echo_reads_the_bridge_joint_command() {
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
-        .unwrap();
+        .unwrap_or_else(|e| panic!("rostopic: {e}; apt-get install python3-rostopic"));
     let deploy = m
         .simtwin()
         .args(["deploy", "--policy", "demo", "--duration", "1", "--out"])
@@ -67,9 +67,14 @@ fn rostopic_echo_reads_the_bridge_joint_command() {
         .unwrap();
     let d = wait(deploy, Duration::from_secs(60), "simtwin deploy");
     let echo = wait(echo, Duration::from_secs(20), "rostopic echo");
-    wait(emulate, Duration::from_secs(20), "simtwin emulate");
+    let e = wait(emulate, Duration::from_secs(20), "simtwin emulate");
     let text = String::from_utf8_lossy(&echo.stdout);
-    assert!(d.status.success(), "{}", String::from_utf8_lossy(&d.stderr));
+    assert!(
+        d.status.success(),
+        "deploy:\n{}\nemulate:\n{}",
+        String::from_utf8_lossy(&d.stderr),
+        String::from_utf8_lossy(&e.stderr)
+    );
     assert!(echo.status.success(), "rostopic echo failed: {}", String::from_utf8_lossy(&echo.stderr));
     eprintln!("{text}");
     assert!(text.contains("mode: 1"), "{text}");
@@ -95,7 +100,7 @@ fn rosbag_record_of_a_session_is_read_by_diagnose() {
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
-        .unwrap();
+        .unwrap_or_else(|e| panic!("rosbag: {e}; apt-get install python3-rosbag"));
     let emulate = m
         .simtwin()
         .args(["emulate", "--exit-after-idle", "1.0", "--duration", "40", "--out"])

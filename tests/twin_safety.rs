@@ -24,6 +24,12 @@ fn sequence_gaps_and_regressions_are_counted() {
         t.see(seq, stamp);
     }
     assert_eq!((t.received, t.dropped, t.reordered), (6, 2, 2));
+    // A publisher that never numbers its messages: judged by stamps only.
+    let mut t = SequenceTracker::default();
+    for (seq, stamp) in [(0, 0.01), (0, 0.02), (0, 0.015), (0, 0.03)] {
+        t.see(seq, stamp);
+    }
+    assert_eq!((t.dropped, t.reordered), (0, 1));
 }
 
 fn emulator() -> BaxterEmulator {

@@ -151,8 +151,7 @@ pub fn run(emulator: &mut BaxterEmulator, cfg: &EmulateConfig, stop: &AtomicBool
         emulator.step()?;
         let stamp = wall0 + emulator.time;
         let (js, w) = emulator.measure(stamp);
-        let mut header = std_msgs::Header::default();
-        header.stamp = ros_time(stamp);
+        let header = std_msgs::Header { stamp: ros_time(stamp), ..Default::default() };
         // seq 0: the publisher numbers the messages, as roscpp does.
         joint_pub
             .send(sensor_msgs::JointState {

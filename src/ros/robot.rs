@@ -114,9 +114,10 @@ impl Robot for RosRobot {
     }
 
     fn start(&mut self, settings: &RobotSettings) -> anyhow::Result<()> {
-        // `wait_for_subscribers` returns at once when there are none, so poll the count.
+        // `wait_for_subscribers` returns at once when there are none, so poll the count. Only the
+        // command topic is required: the settings are latched and reach a late subscriber.
         let t0 = Instant::now();
-        while self.command.subscriber_count() == 0 || self.speed.subscriber_count() == 0 || self.timeout.subscriber_count() == 0 {
+        while self.command.subscriber_count() == 0 {
             anyhow::ensure!(
                 t0.elapsed() < self.connect_timeout,
                 "nobody subscribed to {} within {:.0} s: is Baxter (or `simtwin emulate`) running on this master?",
@@ -124,6 +125,18 @@ impl Robot for RosRobot {
                 self.connect_timeout.as_secs_f64()
             );
             std::thread::sleep(Duration::from_millis(10));
+        }
+        let t1 = Instant::now();
+        while (self.speed.subscriber_count() == 0 || self.timeout.subscriber_count() == 0)
+            && t1.elapsed() < Duration::from_secs(1)
+        {
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        if self.speed.subscriber_count() == 0 || self.timeout.subscriber_count() == 0 {
+            eprintln!(
+                "deploy: warning: nobody subscribes to {} or {}; the robot may keep its own speed ratio and command timeout",
+                self.topics.speed_ratio, self.topics.command_timeout
+            );
         }
         super::topics::tcp_nodelay();
         self.settings(settings)?;

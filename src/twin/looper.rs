@@ -33,7 +33,7 @@ impl Default for LoopConfig {
             settings: RobotSettings { command_timeout: 0.2, speed_ratio: 0.5 },
             safety: SafetyConfig::default(),
             duration: None,
-            first_feedback_timeout: 2.0,
+            first_feedback_timeout: 5.0,
         }
     }
 }
@@ -91,6 +91,8 @@ impl Latest {
         Ok(())
     }
 
+    /// Age by arrival on the loop's clock, not by header stamp, so that an offset between the robot's
+    /// clock and this machine's cannot hide stale feedback or fake it.
     fn stale(&self, now: f64, limit: f64) -> Result<(), Stop> {
         let check = |topic: &str, received: Option<f64>| match received {
             Some(r) if now - r > limit => Err(Stop::Stale { topic: topic.into(), age: now - r, limit }),

@@ -177,11 +177,12 @@ impl SequenceTracker {
     pub fn see(&mut self, seq: u32, stamp: f64) {
         self.received += 1;
         if let Some((s, t)) = self.last {
-            if seq <= s || stamp < t {
+            // Publishers that leave every sequence number at zero are judged by their stamps alone.
+            if seq < s || (seq == s && seq != 0) || stamp < t {
                 self.reordered += 1;
                 return;
             }
-            self.dropped += (seq - s - 1) as u64;
+            self.dropped += seq.saturating_sub(s).saturating_sub(1) as u64;
         }
         self.last = Some((seq, stamp));
     }
