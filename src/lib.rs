@@ -9,6 +9,9 @@
 //! - [`rl`]: soft actor-critic from demonstrations on burn (networks, replay, training, checkpoints);
 //! - [`config`]: the TOML configuration embedded in the binary;
 //! - [`io`]: files, run folders and plots (PNG);
+//! - [`twin`]: the twin loop (policy in the simulator, a robot following at 100 Hz, observers, safety
+//!   stops) and the emulated Baxter, independent of ROS;
+//! - [`ros`]: the ROS 1 bridge (rosrust): Baxter's messages, the ROS robot, the `emulate` node;
 //! - [`cli`]: the command line, the only place that wires everything together.
 
 // `!(x > 0.0)` is deliberate throughout: it is true for NaN, which must fail those checks.
@@ -21,4 +24,7 @@ pub mod io;
 pub mod model;
 pub mod physics;
 pub mod rl;
+pub mod ros;
+pub mod sysid;
 pub mod task;
+pub mod twin;

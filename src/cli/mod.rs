@@ -2,7 +2,10 @@
 
 pub mod bench;
 pub mod common;
+pub mod deploy;
+pub mod diagnose;
 pub mod dynamics;
+pub mod emulate;
 pub mod eval;
 pub mod main_job;
 pub mod rollout;
@@ -40,6 +43,12 @@ pub enum Command {
     Ablation(train::AblationArgs),
     /// Environment steps per second of the batched solver, gripper on the handle, random actions.
     Bench(bench::Args),
+    /// The twin loop against Baxter over ROS 1: the policy runs in the simulator, the arm follows at 100 Hz.
+    Deploy(deploy::Args),
+    /// A ROS node that stands in for Baxter (its topics and position mode), with a hidden reality.
+    Emulate(emulate::Args),
+    /// Where measured robot data and the simulation disagree, which effect the model misses, and the fix.
+    Diagnose(diagnose::Args),
 }
 
 pub fn main() -> ExitCode {
@@ -51,6 +60,9 @@ pub fn main() -> ExitCode {
         Some(Command::Rollout(a)) => rollout::run(a),
         Some(Command::Train(a)) => train::run(a),
         Some(Command::Ablation(a)) => train::run_ablation(a),
+        Some(Command::Deploy(a)) => deploy::run(a),
+        Some(Command::Emulate(a)) => emulate::run(a),
+        Some(Command::Diagnose(a)) => diagnose::run(a),
         // The main job on its embedded default configuration.
         None => main_job::run(cli.main),
     };
