@@ -23,6 +23,9 @@ pub struct FitConfig {
     pub refine_points: usize,
     /// At most this many effects are added.
     pub max_effects: usize,
+    /// After the first round, only this many of the previous round's best candidates are fitted again
+    /// on top of the grown model (the others explained little on their own).
+    pub later_candidates: usize,
     /// How much lower (better) the criterion must be for an effect to be supported.
     pub margin: f64,
     /// ... and the share of the current model's excess over the noise (held-out chi-square above its
@@ -34,6 +37,8 @@ pub struct FitConfig {
     /// below what the search resolves (a replay through contact reacts to tiny changes), and are not
     /// supported.
     pub resolution: f64,
+    /// ... and a supported effect differs from "no effect" by this many standard deviations.
+    pub significance: f64,
     /// Held-out segments: the recording is cut into segments of this length (s) and every third is held out.
     pub segment: f64,
 }
@@ -47,9 +52,11 @@ impl Default for FitConfig {
             refine_rounds: 2,
             refine_points: 7,
             max_effects: 2,
+            later_candidates: 8,
             margin: 10.0,
             min_share: 0.25,
             resolution: 0.02,
+            significance: 3.0,
             segment: 1.0,
         }
     }
@@ -111,7 +118,14 @@ pub fn held_out(t: &[f64], segment: f64) -> Vec<bool> {
     t.iter().map(|&x| ((x / segment).floor() as i64) % 3 == 2).collect()
 }
 
-/// chi-square of a prediction over the samples where `mask == want`.
+/// Residuals (in noise units) beyond this count linearly, not quadratically (Huber's loss).
+pub const HUBER: f64 = 3.0;
+
+/// The robust chi-square of a prediction over the samples where `mask == want`: squared residuals in
+/// units of each channel's noise, linear beyond [`HUBER`]. A replay through contact has short, large
+/// disagreements (a grasp that slips a little earlier or later, sticking friction that holds a
+/// different stretch) which a model parameter cannot and should not explain; the linear tail keeps
+/// them from steering the fit, while a missing effect, which shifts many samples, still dominates.
 pub fn chi2(measured: &Signals, predicted: &Signals, sigma: &[f64], mask: &[bool], want: bool) -> f64 {
     let mut s = 0.0;
     for (i, (m, p)) in measured.iter().zip(predicted).enumerate() {
@@ -119,9 +133,9 @@ pub fn chi2(measured: &Signals, predicted: &Signals, sigma: &[f64], mask: &[bool
             continue;
         }
         for c in 0..sigma.len() {
-            let r = (m[c] - p[c]) / sigma[c];
+            let r = ((m[c] - p[c]) / sigma[c]).abs();
             if r.is_finite() {
-                s += r * r;
+                s += if r <= HUBER { r * r } else { 2.0 * HUBER * r - HUBER * HUBER };
             }
         }
     }
@@ -250,7 +264,7 @@ impl<'a> Searcher<'a> {
     }
 
     /// One round: every candidate fitted on top of `base`, ranked by the criterion.
-    pub fn round(&mut self, base: &Model) -> anyhow::Result<Vec<Candidate>> {
+    pub fn round(&mut self, base: &Model, only: Option<&[String]>) -> anyhow::Result<Vec<Candidate>> {
         let joints = self.worst_joints(base);
         let mut work = Vec::new();
         for e in library().into_iter().filter(|e| e.searched()) {
@@ -260,6 +274,10 @@ impl<'a> Searcher<'a> {
             };
             for joint in targets {
                 if base.effects.iter().any(|b| b.name == e.name() && b.joint == joint) {
+                    continue;
+                }
+                let label = EffectInstance { name: e.name().into(), joint: joint.clone(), values: Vec::new() }.label();
+                if only.is_some_and(|o| !o.contains(&label)) {
                     continue;
                 }
                 let specs = e.params();
@@ -351,7 +369,10 @@ impl<'a> Searcher<'a> {
             let chi2_held = chi2(&self.replay.measured, &predicted, &self.sigma, &self.held, true);
             // chi2 rises by 1 at one standard deviation when the residuals are white with the assumed
             // noise; scaled up by the reduced chi-square where the model still misses something.
-            let reduced = (chi2_train / (n_train * self.sigma.len() as f64)).max(1.0);
+            // Residuals correlated in time carry fewer independent samples: the AR(1) factor
+            // (1 + rho) / (1 - rho) of the lag-one autocorrelation widens the interval accordingly.
+            let rho = lag_one(&self.replay.measured, &predicted, &self.sigma).clamp(0.0, 0.99);
+            let reduced = (chi2_train / (n_train * self.sigma.len() as f64)).max(1.0) * (1.0 + rho) / (1.0 - rho);
             let uncertainty = curv.iter().map(|a| if *a > 0.0 { (reduced / a).sqrt() } else { f64::INFINITY }).collect();
             let k: usize = all.iter().map(|e| e.values.len()).sum();
             out.push(Candidate {
@@ -431,7 +452,10 @@ impl<'a> Searcher<'a> {
             .zip(e.null())
             .map(|((p, v), n)| (v - n).abs() / (p.upper - p.lower))
             .fold(0.0, f64::max);
-        gain > self.cfg.margin && gain > self.cfg.min_share * excess && size > self.cfg.resolution
+        // At least one parameter must differ from "no effect" by `significance` standard deviations.
+        let significant =
+            c.effect.values.iter().zip(e.null()).zip(&c.uncertainty).any(|((v, n), u)| (v - n).abs() > self.cfg.significance * u);
+        gain > self.cfg.margin && gain > self.cfg.min_share * excess && size > self.cfg.resolution && significant
     }
 
     /// The whole search: rounds until no candidate is supported or `max_effects` are in.
@@ -440,19 +464,70 @@ impl<'a> Searcher<'a> {
         let mut model = baseline.clone();
         let mut rounds = Vec::new();
         while model.effects.len() - start.len() < self.cfg.max_effects {
-            let ranked = self.round(&model)?;
+            let only: Option<Vec<String>> = rounds
+                .last()
+                .map(|r: &Vec<Candidate>| r.iter().take(self.cfg.later_candidates + 1).map(|c| c.effect.label()).collect());
+            let ranked = self.round(&model, only.as_deref())?;
             let best = ranked.iter().find(|c| self.supported(&model, c)).cloned();
             rounds.push(ranked);
             match best {
                 Some(b) if self.supported(&model, &b) => {
                     let mut effects = model.effects.clone();
-                    effects.push(b.effect.clone());
-                    model = Model { effects, predicted: b.predicted, chi2_held: b.chi2_held, criterion: b.criterion };
+                    let e = b.effect.effect();
+                    if e.params().len() > 1 && unidentified(&b).iter().any(|u| *u) {
+                        // A parameter the data do not determine keeps its "no effect" value, so that
+                        // the corrected model does not carry an arbitrary number.
+                        let mut fixed = b.effect.clone();
+                        for ((v, n), u) in fixed.values.iter_mut().zip(e.null()).zip(unidentified(&b)) {
+                            if u {
+                                *v = n;
+                            }
+                        }
+                        effects.push(fixed.clone());
+                        let m = self.model(&effects)?;
+                        if let Some(r) = rounds.last_mut() {
+                            if let Some(c) = r.iter_mut().find(|c| c.effect == b.effect) {
+                                c.effect = fixed;
+                                c.chi2_held = m.chi2_held;
+                                c.criterion = m.criterion;
+                                c.predicted = m.predicted.clone();
+                            }
+                        }
+                        model = m;
+                    } else {
+                        effects.push(b.effect.clone());
+                        model = Model { effects, predicted: b.predicted, chi2_held: b.chi2_held, criterion: b.criterion };
+                    }
                 }
                 _ => break,
             }
         }
         Ok(Search { sigma: self.sigma.clone(), held: self.held.clone(), baseline, rounds, model, rollouts: self.rollouts })
+    }
+}
+
+/// Which parameters of a fitted candidate the data do not determine: one standard deviation wider than
+/// a quarter of the parameter's search range.
+pub fn unidentified(c: &Candidate) -> Vec<bool> {
+    c.effect.effect().params().iter().zip(&c.uncertainty).map(|(p, u)| !(*u <= 0.25 * (p.upper - p.lower))).collect()
+}
+
+/// Lag-one autocorrelation of the normalised residuals, pooled over channels.
+fn lag_one(measured: &Signals, predicted: &Signals, sigma: &[f64]) -> f64 {
+    let (mut num, mut den) = (0.0, 0.0);
+    for c in 0..sigma.len() {
+        let r: Vec<f64> =
+            measured.iter().zip(predicted).map(|(m, p)| (m[c] - p[c]) / sigma[c]).filter(|x| x.is_finite()).collect();
+        let mean = r.iter().sum::<f64>() / r.len().max(1) as f64;
+        for w in r.windows(2) {
+            num += (w[0] - mean) * (w[1] - mean);
+        }
+        den += r.iter().map(|x| (x - mean).powi(2)).sum::<f64>();
+    }
+    if den > 0.0 {
+        num / den
+    } else {
+        0.0
     }
 }
 

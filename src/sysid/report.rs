@@ -126,6 +126,7 @@ fn effect_json(c: &Candidate, base_criterion: f64, next: Option<f64>) -> Value {
         "joint": e.joint,
         "params": named_values(e).into_iter().map(|(k, v)| (k, rounded(v))).collect::<Map<_, _>>(),
         "uncertainty": specs.iter().zip(&c.uncertainty).map(|(p, u)| (p.name.to_string(), rounded(*u))).collect::<Map<_, _>>(),
+        "identified": specs.iter().zip(super::fit::unidentified(c)).map(|(p, u)| (p.name.to_string(), json!(!u))).collect::<Map<_, _>>(),
         "units": specs.iter().map(|p| (p.name.to_string(), json!(p.unit))).collect::<Map<_, _>>(),
         "criterion": {
             "value": rounded(c.criterion),

@@ -1,0 +1,208 @@
+//! Data with an effect hidden in it (made by the recorded demonstration on a robot with a hidden
+//! reality, with sensor noise, written as a bag and read back); diagnose is not told about it. It must
+//! name the effect first, fit its parameters within 15% and remove at least 70% of the held-out gap
+//! above the noise; data without an effect gives "no effect supported"; data with two effects names both.
+//!
+//! CI runs a representative subset (`ci_*`). The whole matrix (every effect of the library at two
+//! magnitudes) takes about 15 minutes on two cores and is `#[ignore]`d:
+//! `cargo test --release --test diagnose_hidden -- --ignored --nocapture`.
+
+use serde_json::Value;
+use simtwin::config::Config;
+use simtwin::io::bag::Compression;
+use simtwin::sysid::fit::FitConfig;
+use simtwin::sysid::record::{record_demo, RecordConfig};
+use simtwin::sysid::Reality;
+use std::path::PathBuf;
+
+const NOISE: &str = "[noise]\nposition = 0.0005\nvelocity = 0.005\neffort = 0.05\nwrench = 0.3\ndrawer = 0.0005\n";
+
+/// An effect hidden in the data: its TOML lines and the values diagnose must find.
+struct Hidden {
+    name: &'static str,
+    joint: Option<&'static str>,
+    params: Vec<(&'static str, f64)>,
+}
+
+fn hidden(name: &'static str, joint: Option<&'static str>, params: &[(&'static str, f64)]) -> Hidden {
+    Hidden { name, joint, params: params.to_vec() }
+}
+
+fn reality_toml(seed: u64, effects: &[Hidden]) -> String {
+    let mut s = format!("seed = {seed}\n{NOISE}");
+    for e in effects {
+        s += &format!("\n[[effect]]\nname = \"{}\"\n", e.name);
+        if let Some(j) = e.joint {
+            s += &format!("joint = \"{j}\"\n");
+        }
+        for (k, v) in &e.params {
+            s += &format!("{k} = {v:?}\n");
+        }
+    }
+    s
+}
+
+fn dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("simtwin-hidden-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Records the demonstration with the hidden effects, writes a bag, diagnoses it; returns report.json.
+fn diagnose(case: &str, seed: u64, effects: &[Hidden]) -> Value {
+    let cfg = Config::default_embedded();
+    let reality = Reality::from_toml_str(&reality_toml(seed, effects), case).unwrap();
+    let rec = record_demo(&cfg, &reality, &RecordConfig::default(), &|| {}).unwrap();
+    let d = dir(case);
+    let bag = d.join("measured.bag");
+    rec.write_bag(&bag, Compression::Lz4, &cfg.scene.drawer_joint).unwrap();
+    let out = d.join("out");
+    std::fs::create_dir_all(&out).unwrap();
+    let written = simtwin::sysid::diagnose(&bag, &cfg, FitConfig::default(), &out, &|_| {}).unwrap();
+    // The corrected model loads as a config.
+    let model = out.join(written.json["model"].as_str().unwrap());
+    Config::load(Some(&model)).unwrap().build().unwrap();
+    assert!(out.join("signals.png").exists());
+    written.json
+}
+
+/// Problems with a report against what was hidden (empty when it passes).
+fn check(report: &Value, effects: &[Hidden]) -> Vec<String> {
+    let mut bad = Vec::new();
+    let found = report["effects"].as_array().unwrap();
+    if effects.is_empty() {
+        if report["no_effect_supported"] != Value::Bool(true) {
+            bad.push(format!("no effect was hidden, found {}", report["effects"]));
+        }
+        return bad;
+    }
+    for (k, h) in effects.iter().enumerate() {
+        // One effect: it must come first; two: both must be named (in either order).
+        let hit = found
+            .iter()
+            .enumerate()
+            .find(|(i, f)| f["name"] == h.name && f["joint"].as_str() == h.joint && (effects.len() > 1 || *i == 0));
+        let Some((_, f)) = hit else {
+            bad.push(format!("{} ({:?}) not named (effect {k}); found {}", h.name, h.joint, report["effects"]));
+            continue;
+        };
+        let norm = h.params.iter().map(|(_, v)| v * v).sum::<f64>().sqrt();
+        for (p, truth) in &h.params {
+            let got = f["params"][*p].as_f64().unwrap();
+            // Within 15% of the value (of the vector's size for a component that is zero).
+            let tol = 0.15 * if *truth == 0.0 { norm } else { truth.abs() };
+            if (got - truth).abs() > tol {
+                bad.push(format!("{}.{p} = {got}, hidden {truth} (more than 15% off)", h.name));
+            }
+        }
+    }
+    let reduction = report["gap_reduction"].as_f64().unwrap();
+    if reduction < 0.7 {
+        bad.push(format!("the held-out gap above the noise shrank by {:.0}% only", 100.0 * reduction));
+    }
+    bad
+}
+
+fn run(case: &str, seed: u64, effects: Vec<Hidden>) {
+    let report = diagnose(case, seed, &effects);
+    let bad = check(&report, &effects);
+    assert!(bad.is_empty(), "{case}: {bad:?}\nreport: {report:#}");
+}
+
+#[test]
+fn ci_no_effect() {
+    run("none", 11, vec![]);
+}
+
+#[test]
+fn ci_viscous_damping() {
+    run("damping", 12, vec![hidden("joint_viscous_damping", Some("right_e1"), &[("damping", 8.0)])]);
+}
+
+#[test]
+fn ci_cabinet_offset() {
+    run("cabinet", 13, vec![hidden("cabinet_offset", None, &[("dx", 0.03), ("dy", -0.02)])]);
+}
+
+#[test]
+fn ci_two_effects() {
+    run(
+        "two",
+        14,
+        vec![hidden("actuator_delay", None, &[("delay", 0.02)]), hidden("drawer_friction", None, &[("friction", 20.0)])],
+    );
+}
+
+/// Every effect at two magnitudes, no effect, and two at once; prints one line per case and fails at
+/// the end if any case failed.
+#[test]
+#[ignore]
+fn full_matrix() {
+    let cases: Vec<(&str, Vec<Hidden>)> = vec![
+        ("none", vec![]),
+        ("delay-15ms", vec![hidden("actuator_delay", None, &[("delay", 0.015)])]),
+        ("delay-30ms", vec![hidden("actuator_delay", None, &[("delay", 0.03)])]),
+        ("damping-4", vec![hidden("joint_viscous_damping", Some("right_e1"), &[("damping", 4.0)])]),
+        ("damping-12", vec![hidden("joint_viscous_damping", Some("right_s1"), &[("damping", 12.0)])]),
+        ("friction-2", vec![hidden("joint_coulomb_friction", Some("right_e1"), &[("friction", 2.0)])]),
+        ("friction-5", vec![hidden("joint_coulomb_friction", Some("right_s1"), &[("friction", 5.0)])]),
+        ("payload-0.5", vec![hidden("payload", None, &[("mass", 0.5)])]),
+        ("payload-1.5", vec![hidden("payload", None, &[("mass", 1.5)])]),
+        ("gravity-minus10", vec![hidden("gravity_compensation_error", None, &[("error", -0.1)])]),
+        ("gravity-plus20", vec![hidden("gravity_compensation_error", None, &[("error", 0.2)])]),
+        ("offset-0.02", vec![hidden("joint_position_offset", Some("right_w1"), &[("offset", 0.02)])]),
+        ("offset-minus0.05", vec![hidden("joint_position_offset", Some("right_e1"), &[("offset", -0.05)])]),
+        ("gain-0.6", vec![hidden("position_gain_error", Some("right_e1"), &[("scale", 0.6)])]),
+        ("gain-1.5", vec![hidden("position_gain_error", Some("right_s1"), &[("scale", 1.5)])]),
+        ("cabinet-small", vec![hidden("cabinet_offset", None, &[("dx", 0.02), ("dy", -0.015)])]),
+        ("cabinet-large", vec![hidden("cabinet_offset", None, &[("dx", -0.04), ("dy", 0.03)])]),
+        ("drawer-damping-30", vec![hidden("drawer_damping", None, &[("damping", 30.0)])]),
+        ("drawer-damping-80", vec![hidden("drawer_damping", None, &[("damping", 80.0)])]),
+        ("drawer-friction-8", vec![hidden("drawer_friction", None, &[("friction", 8.0)])]),
+        ("drawer-friction-25", vec![hidden("drawer_friction", None, &[("friction", 25.0)])]),
+        ("bias-small", vec![hidden("force_sensor_bias", None, &[("fx", 2.0), ("fy", 0.0), ("fz", -3.0)])]),
+        ("bias-large", vec![hidden("force_sensor_bias", None, &[("fx", -5.0), ("fy", 4.0), ("fz", 1.0)])]),
+        (
+            "two-delay-drawer",
+            vec![hidden("actuator_delay", None, &[("delay", 0.02)]), hidden("drawer_friction", None, &[("friction", 20.0)])],
+        ),
+        (
+            "two-payload-bias",
+            vec![
+                hidden("payload", None, &[("mass", 1.0)]),
+                hidden("force_sensor_bias", None, &[("fx", 3.0), ("fy", -2.0), ("fz", 0.0)]),
+            ],
+        ),
+    ];
+    let mut failed = Vec::new();
+    for (i, (case, effects)) in cases.iter().enumerate() {
+        let started = std::time::Instant::now();
+        let report = diagnose(case, 100 + i as u64, effects);
+        let bad = check(&report, effects);
+        let found: Vec<String> = report["effects"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|e| {
+                format!(
+                    "{}{} {}",
+                    e["name"].as_str().unwrap(),
+                    e["joint"].as_str().map(|j| format!("({j})")).unwrap_or_default(),
+                    e["params"]
+                )
+            })
+            .collect();
+        println!(
+            "{case:<20} {:<4} found [{}] gap reduction {:.2} in {:.1} s {}",
+            if bad.is_empty() { "ok" } else { "FAIL" },
+            found.join("; "),
+            report["gap_reduction"].as_f64().unwrap(),
+            started.elapsed().as_secs_f64(),
+            if bad.is_empty() { String::new() } else { format!("{bad:?}") }
+        );
+        if !bad.is_empty() {
+            failed.push(case.to_string());
+        }
+    }
+    assert!(failed.is_empty(), "failed: {failed:?}");
+}
