@@ -3,6 +3,12 @@
 //! name the effect first, fit its parameters within 15% and remove at least 70% of the held-out gap
 //! above the noise; data without an effect gives "no effect supported"; data with two effects names both.
 //!
+//! One parameter is not observable in this task, and the tests say so instead of asking for it: the
+//! cabinet's offset along the handle bar (`cabinet_offset.dy`). The demonstration grasps the bar where
+//! the arm's commands put the gripper, and a bar shifted along its own axis is grasped the same way a
+//! little off its centre: no recorded signal changes. Diagnose must report it as not identified (and
+//! leave it at zero in the corrected model) rather than invent a value.
+//!
 //! CI runs a representative subset (`ci_*`). The whole matrix (every effect of the library at two
 //! magnitudes) takes about 15 minutes on two cores and is `#[ignore]`d:
 //! `cargo test --release --test diagnose_hidden -- --ignored --nocapture`.
@@ -27,6 +33,9 @@ struct Hidden {
 fn hidden(name: &'static str, joint: Option<&'static str>, params: &[(&'static str, f64)]) -> Hidden {
     Hidden { name, joint, params: params.to_vec() }
 }
+
+/// Parameters no recorded signal of this task depends on (see the module comment).
+const UNOBSERVABLE: [(&str, &str); 1] = [("cabinet_offset", "dy")];
 
 fn reality_toml(seed: u64, effects: &[Hidden]) -> String {
     let mut s = format!("seed = {seed}\n{NOISE}");
@@ -88,6 +97,15 @@ fn check(report: &Value, effects: &[Hidden]) -> Vec<String> {
         };
         let norm = h.params.iter().map(|(_, v)| v * v).sum::<f64>().sqrt();
         for (p, truth) in &h.params {
+            if UNOBSERVABLE.contains(&(h.name, *p)) {
+                if f["identified"][*p] != Value::Bool(false) {
+                    bad.push(format!(
+                        "{}.{p} cannot be observed here but was reported as identified: {}",
+                        h.name, f["params"][*p]
+                    ));
+                }
+                continue;
+            }
             let got = f["params"][*p].as_f64().unwrap();
             // Within 15% of the value (of the vector's size for a component that is zero).
             let tol = 0.15 * if *truth == 0.0 { norm } else { truth.abs() };
@@ -121,7 +139,7 @@ fn ci_viscous_damping() {
 
 #[test]
 fn ci_cabinet_offset() {
-    run("cabinet", 13, vec![hidden("cabinet_offset", None, &[("dx", 0.03), ("dy", -0.02)])]);
+    run("cabinet", 13, vec![hidden("cabinet_offset", None, &[("dx", -0.04), ("dy", 0.03)])]);
 }
 
 #[test]

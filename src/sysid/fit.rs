@@ -210,6 +210,8 @@ pub struct Searcher<'a> {
     pub sigma: Vec<f64>,
     pub held: Vec<bool>,
     pub rollouts: usize,
+    /// Parameters held at a value while fitting (by effect label), for the nested tests.
+    fixed: Vec<(String, Vec<Option<f64>>)>,
     n_held: usize,
     progress: &'a dyn Fn(&str),
 }
@@ -219,7 +221,7 @@ impl<'a> Searcher<'a> {
         let sigma = noise_levels(replay);
         let held = held_out(&replay.t, cfg.segment);
         let n_held = held.iter().filter(|h| **h).count().max(1);
-        Searcher { replay, nominal, cfg, sigma, held, rollouts: 0, n_held, progress }
+        Searcher { replay, nominal, cfg, sigma, held, rollouts: 0, fixed: Vec::new(), n_held, progress }
     }
 
     fn simulate(&mut self, params: &[Params<f32>]) -> Vec<Option<Signals>> {
@@ -282,8 +284,17 @@ impl<'a> Searcher<'a> {
                 }
                 let specs = e.params();
                 let n = if specs.len() == 1 { self.cfg.grid } else { self.cfg.grid_2d };
-                let axes: Vec<Vec<f64>> = specs.iter().map(|s| linspace(s.lower, s.upper, n)).collect();
-                let step = specs.iter().map(|s| (s.upper - s.lower) / (n - 1).max(1) as f64).collect();
+                let fixed = self.fixed_values(&label, specs.len());
+                let axes: Vec<Vec<f64>> = specs
+                    .iter()
+                    .zip(&fixed)
+                    .map(|(s, f)| f.map(|v| vec![v]).unwrap_or_else(|| linspace(s.lower, s.upper, n)))
+                    .collect();
+                let step = specs
+                    .iter()
+                    .zip(&fixed)
+                    .map(|(s, f)| if f.is_some() { 0.0 } else { (s.upper - s.lower) / (n - 1).max(1) as f64 })
+                    .collect();
                 let sensor = sensor_only(self.replay, &self.nominal, e.as_ref());
                 let effect = super::effect::find(e.name()).expect("from the library");
                 work.push(Work { effect, joint, sensor, grid: cartesian(&axes), scores: Vec::new(), best: Vec::new(), step });
@@ -318,6 +329,9 @@ impl<'a> Searcher<'a> {
                     .enumerate()
                     .map(|(k, s)| {
                         let (lo, hi) = ((w.best[k] - w.step[k]).max(s.lower), (w.best[k] + w.step[k]).min(s.upper));
+                        if w.step[k] == 0.0 {
+                            return vec![w.best[k]];
+                        }
                         linspace(lo, hi, if specs.len() == 1 { r } else { r.min(5) })
                     })
                     .collect();
@@ -386,6 +400,54 @@ impl<'a> Searcher<'a> {
         }
         out.sort_by(|a, b| a.criterion.total_cmp(&b.criterion));
         Ok(out)
+    }
+
+    fn fixed_values(&self, label: &str, n: usize) -> Vec<Option<f64>> {
+        self.fixed.iter().find(|(l, _)| l == label).map(|(_, v)| v.clone()).unwrap_or_else(|| vec![None; n])
+    }
+
+    /// Nested tests of a multi-parameter effect: each parameter in turn is held at "no effect" and the
+    /// others refitted; where that costs less than the margin (after the criterion's saving of one
+    /// parameter), the data do not determine the parameter and it stays at "no effect".
+    fn prune(&mut self, base: &Model, b: Candidate) -> anyhow::Result<Candidate> {
+        let e = b.effect.effect();
+        let null = e.null();
+        let mut best = b;
+        let mut held: Vec<Option<f64>> = vec![None; null.len()];
+        loop {
+            let free: Vec<usize> = (0..null.len()).filter(|k| held[*k].is_none()).collect();
+            if free.len() <= 1 {
+                return Ok(best);
+            }
+            let mut pick: Option<(usize, Candidate)> = None;
+            for &k in &free {
+                let mut h = held.clone();
+                h[k] = Some(null[k]);
+                let label = best.effect.label();
+                self.fixed = vec![(label.clone(), h)];
+                let r = self.round(base, Some(std::slice::from_ref(&label)));
+                self.fixed.clear();
+                let Some(mut c) = r?.into_iter().next() else { continue };
+                let saved = (self.n_held as f64).ln() * (null.len() - free.len() + 1) as f64;
+                c.criterion -= saved;
+                for (i, u) in c.uncertainty.iter_mut().enumerate() {
+                    if i == k || held[i].is_some() {
+                        *u = f64::NAN;
+                    }
+                }
+                if c.criterion <= best.criterion + self.cfg.margin && pick.as_ref().is_none_or(|(_, p)| c.criterion < p.criterion)
+                {
+                    pick = Some((k, c));
+                }
+            }
+            match pick {
+                Some((k, c)) => {
+                    held[k] = Some(null[k]);
+                    best = c;
+                }
+                None => return Ok(best),
+            }
+        }
     }
 
     fn rounds_done(&self, base: &Model) -> usize {
@@ -472,32 +534,14 @@ impl<'a> Searcher<'a> {
             rounds.push(ranked);
             match best {
                 Some(b) if self.supported(&model, &b) => {
-                    let mut effects = model.effects.clone();
-                    let e = b.effect.effect();
-                    if e.params().len() > 1 && unidentified(&b).iter().any(|u| *u) {
-                        // A parameter the data do not determine keeps its "no effect" value, so that
-                        // the corrected model does not carry an arbitrary number.
-                        let mut fixed = b.effect.clone();
-                        for ((v, n), u) in fixed.values.iter_mut().zip(e.null()).zip(unidentified(&b)) {
-                            if u {
-                                *v = n;
-                            }
-                        }
-                        effects.push(fixed.clone());
-                        let m = self.model(&effects)?;
-                        if let Some(r) = rounds.last_mut() {
-                            if let Some(c) = r.iter_mut().find(|c| c.effect == b.effect) {
-                                c.effect = fixed;
-                                c.chi2_held = m.chi2_held;
-                                c.criterion = m.criterion;
-                                c.predicted = m.predicted.clone();
-                            }
-                        }
-                        model = m;
-                    } else {
-                        effects.push(b.effect.clone());
-                        model = Model { effects, predicted: b.predicted, chi2_held: b.chi2_held, criterion: b.criterion };
+                    let label = b.effect.label();
+                    let b = if b.effect.values.len() > 1 { self.prune(&model, b)? } else { b };
+                    if let Some(c) = rounds.last_mut().and_then(|r| r.iter_mut().find(|c| c.effect.label() == label)) {
+                        *c = b.clone();
                     }
+                    let mut effects = model.effects.clone();
+                    effects.push(b.effect.clone());
+                    model = Model { effects, predicted: b.predicted, chi2_held: b.chi2_held, criterion: b.criterion };
                 }
                 _ => break,
             }

@@ -167,14 +167,15 @@ impl Replay {
             }
             tg[g] = match rec.gripper_command.hold(tj) {
                 Some(p) => g_lo + (p[0] as f32 / 100.0).clamp(0.0, 1.0) * (g_hi - g_lo),
-                // Without gripper commands, the gripper follows where it was measured.
-                None => rec
-                    .position
-                    .hold(tj)
-                    .and_then(|v| v.get(n).copied())
-                    .filter(|x| x.is_finite())
-                    .or(first_grip)
-                    .unwrap_or(g_hi as f64) as f32,
+                // Without gripper commands: closed while the measured fingers are less than half open
+                // (Baxter's gripper squeezes what it holds; following the measured opening would not).
+                None => {
+                    let x = rec.position.hold(tj).and_then(|v| v.get(n).copied()).filter(|x| x.is_finite()).or(first_grip);
+                    match x {
+                        Some(x) if (x as f32) < 0.5 * (g_lo + g_hi) => g_lo,
+                        _ => g_hi,
+                    }
+                }
             };
             targets.push(tg);
         }

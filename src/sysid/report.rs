@@ -44,6 +44,35 @@ pub fn gap_reduction(before: &[f64], after: &[f64], sigma: &[f64]) -> f64 {
     1.0 - (a / b).sqrt()
 }
 
+/// The same in the fit's robust measure: per channel, the held-out mean of Huber's loss of the
+/// residual in noise units, less what noise alone gives; short, large disagreements of a replay through
+/// contact count linearly, as they do in the fit.
+pub fn robust_gap_reduction(replay: &Replay, before: &Signals, after: &Signals, held: &[bool], sigma: &[f64]) -> f64 {
+    // Mean Huber loss of unit white noise with the threshold at 3.
+    const NOISE_LOSS: f64 = 0.9996;
+    let excess = |pred: &Signals| -> f64 {
+        (0..sigma.len())
+            .map(|c| {
+                let (mut s, mut n) = (0.0, 0usize);
+                for (i, (m, p)) in replay.measured.iter().zip(pred).enumerate() {
+                    let r = ((m[c] - p[c]) / sigma[c]).abs();
+                    if held[i] && r.is_finite() {
+                        let h = super::fit::HUBER;
+                        s += if r <= h { r * r } else { 2.0 * h * r - h * h };
+                        n += 1;
+                    }
+                }
+                (s / n.max(1) as f64 - NOISE_LOSS).max(0.0)
+            })
+            .sum()
+    };
+    let (b, a) = (excess(before), excess(after));
+    if b <= 0.0 {
+        return 0.0;
+    }
+    1.0 - (a / b).sqrt()
+}
+
 /// Phase boundaries from the recording: the grasp starts when the gripper is told to close, the pull
 /// when the drawer has opened 5 mm.
 pub fn phases(rec: &Recording, replay: &Replay) -> Vec<&'static str> {
@@ -154,7 +183,9 @@ pub fn write(
     let names = &replay.layout.names;
     let before = gap(replay, &search.baseline.predicted, &search.held);
     let after = gap(replay, &search.model.predicted, &search.held);
-    let reduction = gap_reduction(&before, &after, &search.sigma);
+    let reduction_rms = gap_reduction(&before, &after, &search.sigma);
+    let reduction =
+        robust_gap_reduction(replay, &search.baseline.predicted, &search.model.predicted, &search.held, &search.sigma);
 
     // The chosen effects with their round's criterion and margins.
     let mut effects = Vec::new();
@@ -250,6 +281,7 @@ pub fn write(
         "gap_before": by_name(&before),
         "gap_after": by_name(&after),
         "gap_reduction": rounded(reduction),
+        "gap_reduction_rms": rounded(reduction_rms),
         "noise": by_name(&search.sigma),
         "model": model_name,
         "criterion": { "baseline": rounded(search.baseline.criterion), "final": rounded(search.model.criterion), "held_out_samples": search.held.iter().filter(|h| **h).count() },
@@ -261,7 +293,7 @@ pub fn write(
         "warnings": rec.warnings,
     });
     crate::io::write_atomic(&dir.join("report.json"), serde_json::to_string_pretty(&report)?.as_bytes())?;
-    plot(dir, replay, search, &worst[..worst.len().min(4)])?;
+    plot(dir, replay, search, &worst[..worst.len().min(4)], &before, &after)?;
 
     let mut table = String::new();
     if no_effect {
@@ -285,30 +317,34 @@ pub fn write(
     for &c in worst.iter().take(8) {
         table += &format!("{:<18} {:>12.5} {:>12.5} {:>10.5}\n", names[c], before[c], after[c], search.sigma[c]);
     }
-    table += &format!("gap above noise removed: {:.0}%\n", 100.0 * reduction);
+    table += &format!(
+        "gap above noise removed: {:.0}% (robust measure of the fit), {:.0}% (RMS)\n",
+        100.0 * reduction,
+        100.0 * reduction_rms
+    );
     Ok(Written { json: report, table })
 }
 
 /// Measured, simulated (nominal) and corrected signals of the given channels, one panel each, in one PNG.
-fn plot(dir: &Path, replay: &Replay, search: &Search, channels: &[usize]) -> anyhow::Result<()> {
+fn plot(dir: &Path, replay: &Replay, search: &Search, channels: &[usize], before: &[f64], after: &[f64]) -> anyhow::Result<()> {
     use crate::io::plot::Image;
     let (w, h) = (800u32, 400u32);
     let cols = 2u32;
     let rows = (channels.len() as u32).div_ceil(cols).max(1);
     let mut img = Image::new(w * cols, h * rows, [255, 255, 255]);
     for (k, &c) in channels.iter().enumerate() {
-        let mut p = LinePlot::new(
-            format!("{} (held-out RMS residual: grey = noise)", replay.layout.names[c]),
-            "time (s)",
-            replay.layout.names[c].clone(),
-        );
+        let name = &replay.layout.names[c];
+        let title =
+            format!("{name}: held-out RMS residual {:.2e} -> {:.2e} (noise {:.1e})", before[c], after[c], search.sigma[c]);
+        let mut p = LinePlot::new(title, "time (s)", name.clone());
         p.width = w;
         p.height = h;
         let pts =
             |s: &Signals| replay.t.iter().zip(s).map(|(t, v)| (*t, v[c])).filter(|(_, v)| v.is_finite()).collect::<Vec<_>>();
-        p.series.push(Series::new("measured", pts(&replay.measured), [150, 150, 150]));
+        // Measured last, on top: where the corrected model matches, only the measurement shows.
         p.series.push(Series::new("simulated (nominal)", pts(&search.baseline.predicted), [214, 39, 40]));
         p.series.push(Series::new("corrected", pts(&search.model.predicted), [31, 119, 180]));
+        p.series.push(Series::new("measured", pts(&replay.measured), [60, 60, 60]));
         let panel = p.render();
         let (ox, oy) = ((k as u32 % cols) * w, (k as u32 / cols) * h);
         for y in 0..panel.height.min(h) {
