@@ -213,3 +213,23 @@ fn csv_with_documented_columns() {
     let e = error_of(bad.as_bytes(), "bad.csv");
     assert!(e.contains("bad.csv") && e.contains("q.right_e1"), "{e}");
 }
+
+/// Bags written by another implementation (the Python `rosbags` package, from a half-second recording
+/// of this project), one with bz2 and one with lz4 chunks: both read, to the same numbers.
+#[test]
+fn bags_from_an_independent_writer() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
+    let a = Recording::read(&dir.join("rosbags-bz2.bag"), &channels()).unwrap();
+    let b = Recording::read(&dir.join("rosbags-lz4.bag"), &channels()).unwrap();
+    assert_eq!(a.position, b.position);
+    assert_eq!(a.command, b.command);
+    assert_eq!(a.wrench, b.wrench);
+    assert_eq!(a.position.len(), 51);
+    assert_eq!(a.position.t[0], 1000.0);
+    assert!((a.position.t[50] - 1000.5).abs() < 1e-9);
+    assert_eq!(a.position.values[0][0], 1.0, "right_s0 starts at the reset pose");
+    assert_eq!(a.drawer.len(), 51);
+    assert_eq!(a.gripper_command.values[0], vec![100.0]);
+    let bag = Bag::read(&dir.join("rosbags-lz4.bag")).unwrap();
+    assert_eq!(bag.connection(topics::ENDPOINT_STATE).unwrap().md5sum, EndpointState::md5sum());
+}

@@ -127,36 +127,10 @@ fn run(case: &str, seed: u64, effects: Vec<Hidden>) {
     assert!(bad.is_empty(), "{case}: {bad:?}\nreport: {report:#}");
 }
 
-#[test]
-fn ci_no_effect() {
-    run("none", 11, vec![]);
-}
-
-#[test]
-fn ci_viscous_damping() {
-    run("damping", 12, vec![hidden("joint_viscous_damping", Some("right_e1"), &[("damping", 8.0)])]);
-}
-
-#[test]
-fn ci_cabinet_offset() {
-    run("cabinet", 13, vec![hidden("cabinet_offset", None, &[("dx", -0.04), ("dy", 0.03)])]);
-}
-
-#[test]
-fn ci_two_effects() {
-    run(
-        "two",
-        14,
-        vec![hidden("actuator_delay", None, &[("delay", 0.02)]), hidden("drawer_friction", None, &[("friction", 20.0)])],
-    );
-}
-
-/// Every effect at two magnitudes, no effect, and two at once; prints one line per case and fails at
-/// the end if any case failed.
-#[test]
-#[ignore]
-fn full_matrix() {
-    let cases: Vec<(&str, Vec<Hidden>)> = vec![
+/// Every effect at two magnitudes, no effect, and two at once; the seed of each case's noise is 100 plus
+/// its place in this list.
+fn cases() -> Vec<(&'static str, Vec<Hidden>)> {
+    vec![
         ("none", vec![]),
         ("delay-15ms", vec![hidden("actuator_delay", None, &[("delay", 0.015)])]),
         ("delay-30ms", vec![hidden("actuator_delay", None, &[("delay", 0.03)])]),
@@ -191,7 +165,40 @@ fn full_matrix() {
                 hidden("force_sensor_bias", None, &[("fx", 3.0), ("fy", -2.0), ("fz", 0.0)]),
             ],
         ),
-    ];
+    ]
+}
+
+fn run_case(name: &str) {
+    let (i, (case, effects)) = cases().into_iter().enumerate().find(|(_, (c, _))| *c == name).expect("a case of the matrix");
+    run(case, 100 + i as u64, effects);
+}
+
+// The CI subset: no effect, a joint effect, a scene effect and two effects at once.
+#[test]
+fn ci_no_effect() {
+    run_case("none");
+}
+
+#[test]
+fn ci_viscous_damping() {
+    run_case("damping-12");
+}
+
+#[test]
+fn ci_cabinet_offset() {
+    run_case("cabinet-large");
+}
+
+#[test]
+fn ci_two_effects() {
+    run_case("two-delay-drawer");
+}
+
+/// The whole matrix; prints one line per case and fails at the end if any case failed.
+#[test]
+#[ignore]
+fn full_matrix() {
+    let cases = cases();
     let mut failed = Vec::new();
     for (i, (case, effects)) in cases.iter().enumerate() {
         let started = std::time::Instant::now();
