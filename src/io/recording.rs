@@ -491,8 +491,7 @@ impl Recording {
             w.add_connection(topics::CABINET_JOINT_STATES, JointState::TYPE, &JointState::md5sum(), &JointState::definition())
         });
         let rx = received(&self.position.t);
-        for i in 0..self.position.len() {
-            let t = self.position.t[i];
+        for (i, (&t, &received_at)) in self.position.t.iter().zip(&rx).enumerate() {
             let header = super::rosmsg::Header { seq: i as u32, stamp: Time::from_secs(t), frame_id: String::new() };
             let m = JointState {
                 header: header.clone(),
@@ -501,7 +500,7 @@ impl Recording {
                 velocity: self.velocity.values.get(i).cloned().unwrap_or_default(),
                 effort: self.effort.values.get(i).cloned().unwrap_or_default(),
             };
-            w.write(js, rx[i], m.encode());
+            w.write(js, received_at, m.encode());
         }
         for i in 0..self.command.len() {
             let m = JointCommand {
@@ -522,8 +521,7 @@ impl Recording {
             w.write(gc, Time::from_secs(self.gripper_command.t[i]), m.encode());
         }
         let rx = received(&self.wrench.t);
-        for i in 0..self.wrench.len() {
-            let t = self.wrench.t[i];
+        for (i, (&t, &received_at)) in self.wrench.t.iter().zip(&rx).enumerate() {
             let pose = self.pose.values.get(i).cloned().unwrap_or_else(|| vec![0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]);
             let m = EndpointState {
                 header: super::rosmsg::Header { seq: i as u32, stamp: Time::from_secs(t), frame_id: "base".into() },
@@ -535,7 +533,7 @@ impl Recording {
                     .try_into()
                     .map_err(|_| anyhow::anyhow!("a wrench sample is not 6 values"))?,
             };
-            w.write(ep, rx[i], m.encode());
+            w.write(ep, received_at, m.encode());
         }
         if let Some(cab) = cab {
             for i in 0..self.drawer.len() {

@@ -603,11 +603,12 @@ fn parabola(points: &[(f64, f64)], best: f64) -> Option<(f64, f64)> {
         if m[i][i].abs() < 1e-300 {
             return None;
         }
-        for r in 0..3 {
+        let pivot = m[i];
+        for (r, row) in m.iter_mut().enumerate() {
             if r != i {
-                let f = m[r][i] / m[i][i];
+                let f = row[i] / pivot[i];
                 for c in i..4 {
-                    m[r][c] -= f * m[i][c];
+                    row[c] -= f * pivot[c];
                 }
             }
         }

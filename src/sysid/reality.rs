@@ -144,7 +144,7 @@ impl Reality {
                     let list = v.as_array().ok_or_else(|| err("effects are written as [[effect]] tables".into()))?;
                     for (i, e) in list.iter().enumerate() {
                         let t = e.as_table().ok_or_else(|| err(format!("effect {i} is not a table")))?;
-                        r.effects.push(parse_effect(t, i).map_err(|m| err(m))?);
+                        r.effects.push(parse_effect(t, i).map_err(err)?);
                     }
                 }
                 other => return Err(err(format!("unknown key `{other}`; a reality has seed, [noise] and [[effect]] tables"))),

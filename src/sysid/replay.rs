@@ -226,7 +226,7 @@ impl Replay {
         let read = |batch: &CpuBatch, out: &mut Vec<Signals>, list: &[(usize, f64)]| {
             let w = batch.state.words();
             let at = |word: usize, e: usize| w[word * envs + e] as f64;
-            for e in 0..envs {
+            for (e, signals) in out.iter_mut().enumerate() {
                 let mut v = Vec::with_capacity(nch);
                 for &d in &self.arm {
                     v.push(at(wq + d, e));
@@ -245,7 +245,7 @@ impl Replay {
                 }
                 for &(i, wt) in list {
                     if wt != 0.0 {
-                        for (o, x) in out[e][i].iter_mut().zip(&v) {
+                        for (o, x) in signals[i].iter_mut().zip(&v) {
                             *o += wt * x;
                         }
                     }

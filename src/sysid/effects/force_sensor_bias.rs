@@ -26,13 +26,13 @@ impl Effect for ForceSensorBias {
         PARAMS
     }
     fn apply_sensor(&self, v: &[f64], s: &mut Sample) {
-        for k in 0..3 {
-            s.wrench[k] += v[k];
+        for (w, b) in s.wrench.iter_mut().zip(&v[..3]) {
+            *w += b;
         }
     }
     fn correct(&self, _joint: Option<&str>, v: &[f64], cfg: &mut Config) -> anyhow::Result<()> {
-        for k in 0..3 {
-            cfg.corrections.wrench_bias[k] += v[k];
+        for (w, b) in cfg.corrections.wrench_bias.iter_mut().zip(&v[..3]) {
+            *w += b;
         }
         Ok(())
     }
