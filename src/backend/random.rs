@@ -49,6 +49,8 @@ pub enum Stream {
     Replay = 4,
     Explore = 5,
     Policy = 6,
+    /// Network initialisation.
+    Init = 7,
     Test = 0xFFFF,
 }
 

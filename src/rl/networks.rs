@@ -1,9 +1,10 @@
 //! The networks of SAC: a tanh-squashed Gaussian actor and twin Q critics, plain ReLU MLPs.
 
+use crate::backend::random::{Draws, Stream};
 use burn::module::{Module, Param};
-use burn::nn::{Linear, LinearConfig};
+use burn::nn::Linear;
 use burn::tensor::activation::{relu, softplus, tanh};
-use burn::tensor::{Device, Tensor};
+use burn::tensor::{Device, Tensor, TensorData};
 
 /// Linear layers with ReLU between them (none after the last).
 #[derive(Module, Debug)]
@@ -12,11 +13,27 @@ pub struct Mlp {
 }
 
 impl Mlp {
-    pub fn new(input: usize, hidden: &[usize], output: usize, device: &Device) -> Mlp {
+    /// Weights and biases uniform in +-1/sqrt(fan_in) (PyTorch's default for linear layers), drawn from
+    /// Philox keyed by (seed, network, layer): burn's own initialisers share one generator across
+    /// threads, so two networks built at once would not get reproducible weights from them.
+    pub fn new(input: usize, hidden: &[usize], output: usize, device: &Device, seed: u64, network: u32) -> Mlp {
         let mut widths = vec![input];
         widths.extend_from_slice(hidden);
         widths.push(output);
-        Mlp { layers: widths.windows(2).map(|w| LinearConfig::new(w[0], w[1]).init(device)).collect() }
+        let layers = widths
+            .windows(2)
+            .enumerate()
+            .map(|(i, w)| {
+                let (fan_in, fan_out) = (w[0], w[1]);
+                let bound = 1.0 / (fan_in as f32).sqrt();
+                let mut rng = Draws::new(seed, network, i as u32, Stream::Init);
+                let mut draw = |n: usize| (0..n).map(|_| bound * (2.0 * rng.uniform() - 1.0)).collect::<Vec<f32>>();
+                let weight = Tensor::<2>::from_data(TensorData::new(draw(fan_in * fan_out), [fan_in, fan_out]), device);
+                let bias = Tensor::<1>::from_data(TensorData::new(draw(fan_out), [fan_out]), device);
+                Linear { weight: Param::from_tensor(weight), bias: Some(Param::from_tensor(bias)) }
+            })
+            .collect();
+        Mlp { layers }
     }
 
     pub fn forward(&self, mut x: Tensor<2>) -> Tensor<2> {
@@ -74,9 +91,9 @@ pub struct Actor {
 }
 
 impl Actor {
-    pub fn new(obs_dim: usize, action_dim: usize, hidden: &[usize], log_std: (f64, f64), device: &Device) -> Actor {
+    pub fn new(obs_dim: usize, action_dim: usize, hidden: &[usize], log_std: (f64, f64), device: &Device, seed: u64) -> Actor {
         Actor {
-            body: Mlp::new(obs_dim, hidden, 2 * action_dim, device),
+            body: Mlp::new(obs_dim, hidden, 2 * action_dim, device, seed, 0),
             action_dim,
             log_std_min: log_std.0,
             log_std_max: log_std.1,
@@ -117,10 +134,11 @@ pub struct TwinCritic {
 }
 
 impl TwinCritic {
-    pub fn new(obs_dim: usize, action_dim: usize, hidden: &[usize], device: &Device) -> TwinCritic {
+    /// `network` numbers this pair's first network for the initialisation draws.
+    pub fn new(obs_dim: usize, action_dim: usize, hidden: &[usize], device: &Device, seed: u64, network: u32) -> TwinCritic {
         TwinCritic {
-            q1: Mlp::new(obs_dim + action_dim, hidden, 1, device),
-            q2: Mlp::new(obs_dim + action_dim, hidden, 1, device),
+            q1: Mlp::new(obs_dim + action_dim, hidden, 1, device, seed, network),
+            q2: Mlp::new(obs_dim + action_dim, hidden, 1, device, seed, network + 1),
         }
     }
 

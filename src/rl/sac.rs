@@ -92,18 +92,10 @@ pub fn normals(seed: u64, stream: Stream, draw: u64, n: usize) -> Vec<f32> {
 impl Sac {
     /// `device` must be an autodiff device (`Device::ndarray().autodiff()` or a wgpu one).
     pub fn new(cfg: &SacConfig, obs_dim: usize, action_dim: usize, device: &Device, seed: u64) -> Sac {
-        // burn's initialisers draw from one generator per backend, shared by every thread: seed and
-        // draw under a lock so that two agents built at once (tests, ablations) still start from their
-        // own seeds.
-        static INIT: std::sync::Mutex<()> = std::sync::Mutex::new(());
-        let _guard = INIT.lock().unwrap_or_else(|p| p.into_inner());
-        device.seed(seed);
-        // Parameters are initialised lazily; materialise them here, under the lock.
-        let actor = Actor::new(obs_dim, action_dim, &cfg.hidden, (cfg.log_std_min, cfg.log_std_max), device).materialize();
-        let critic = TwinCritic::new(obs_dim, action_dim, &cfg.hidden, device).materialize();
+        let actor = Actor::new(obs_dim, action_dim, &cfg.hidden, (cfg.log_std_min, cfg.log_std_max), device, seed);
+        let critic = TwinCritic::new(obs_dim, action_dim, &cfg.hidden, device, seed, 1);
         // The target starts equal to the critic (tau = 1), with its own parameter identities.
-        let target = TwinCritic::new(obs_dim, action_dim, &cfg.hidden, device).soft_update(&critic, 1.0).no_grad();
-        drop(_guard);
+        let target = TwinCritic::new(obs_dim, action_dim, &cfg.hidden, device, seed, 3).soft_update(&critic, 1.0).no_grad();
         Sac {
             cfg: cfg.clone(),
             device: device.clone(),
