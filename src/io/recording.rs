@@ -127,6 +127,24 @@ const WRENCH: [&str; 6] = ["fx", "fy", "fz", "tx", "ty", "tz"];
 const POSE: [&str; 7] = ["px", "py", "pz", "qx", "qy", "qz", "qw"];
 
 impl Recording {
+    /// No samples yet: commands for the `arm` joints, states for `joints` (the arm and the gripper).
+    fn empty(file: PathBuf, arm: &[&str], joints: &[&str]) -> Recording {
+        Recording {
+            file,
+            command: Series::new(arm),
+            gripper_command: Series::new(&["percent"]),
+            position: Series::new(joints),
+            velocity: Series::new(joints),
+            effort: Series::new(joints),
+            wrench: Series::new(&WRENCH),
+            drawer: Series::new(&["opening"]),
+            pose: Series::new(&POSE),
+            warnings: Vec::new(),
+        }
+    }
+}
+
+impl Recording {
     /// A bag or a CSV file, by its first bytes.
     pub fn read(path: &Path, ch: &Channels) -> Result<Recording, RecordingError> {
         let bytes = std::fs::read(path).map_err(|source| RecordingError::Io { file: path.into(), source })?;
@@ -169,18 +187,7 @@ impl Recording {
         let arm: Vec<&str> = ch.arm_joints.iter().map(String::as_str).collect();
         let mut joints = arm.clone();
         joints.push(&ch.gripper_joint);
-        let mut rec = Recording {
-            file: file.clone(),
-            command: Series::new(&arm),
-            gripper_command: Series::new(&["percent"]),
-            position: Series::new(&joints),
-            velocity: Series::new(&joints),
-            effort: Series::new(&joints),
-            wrench: Series::new(&WRENCH),
-            drawer: Series::new(&["opening"]),
-            pose: Series::new(&POSE),
-            warnings: Vec::new(),
-        };
+        let mut rec = Recording::empty(file.clone(), &arm, &joints);
 
         for m in bag.on_topic(topics::JOINT_COMMAND) {
             let t = m.time.as_secs();
@@ -384,18 +391,7 @@ impl Recording {
         }
         let wrench: Vec<Option<usize>> = WRENCH.iter().map(|w| col(w)).collect();
         let (grip, drawer) = (col("gripper_cmd"), col("drawer"));
-        let mut rec = Recording {
-            file: path.into(),
-            command: Series::new(&arm),
-            gripper_command: Series::new(&["percent"]),
-            position: Series::new(&joints),
-            velocity: Series::new(&joints),
-            effort: Series::new(&joints),
-            wrench: Series::new(&WRENCH),
-            drawer: Series::new(&["opening"]),
-            pose: Series::new(&POSE),
-            warnings: Vec::new(),
-        };
+        let mut rec = Recording::empty(path.into(), &arm, &joints);
         for (i, line) in lines {
             let f: Vec<&str> = line.split(',').map(str::trim).collect();
             let lerr = |what: String| err(format!("line {}: {what}", i + 1));

@@ -5,7 +5,7 @@
 //! Layout: `SIMTWIN-SAC-CHECKPOINT 1\n`, then sections `name\n`, a little-endian u64 byte count and the
 //! bytes: `progress` (JSON), the burn records of the modules and optimisers, the replay parts as f32.
 
-use super::replay::{Replay, Transition};
+use super::replay::{self, Replay, Transition};
 use super::sac::Sac;
 use burn::module::Module;
 use burn::store::ModuleRecord;
@@ -57,33 +57,19 @@ fn section(out: &mut Vec<u8>, name: &str, bytes: &[u8]) {
     out.extend_from_slice(bytes);
 }
 
-fn floats(ts: &[Transition]) -> Vec<u8> {
-    let mut v = Vec::new();
-    for t in ts {
-        for x in t.obs.iter().chain(&t.action).chain([&t.ret]).chain(&t.next_obs).chain([&t.discount]) {
-            v.extend_from_slice(&x.to_le_bytes());
-        }
-    }
-    v
+fn floats(ts: &[Transition], obs_dim: usize, action_dim: usize) -> Vec<u8> {
+    replay::pack(ts, obs_dim, action_dim).iter().flat_map(|x| x.to_le_bytes()).collect()
 }
 
 fn transitions(bytes: &[u8], obs_dim: usize, action_dim: usize) -> anyhow::Result<Vec<Transition>> {
-    let w = 2 * obs_dim + action_dim + 2;
+    let w = replay::row_width(obs_dim, action_dim);
     anyhow::ensure!(
         bytes.len() % (4 * w) == 0,
         "a replay section of {} bytes is not whole transitions of {w} floats",
         bytes.len()
     );
     let f: Vec<f32> = bytes.chunks(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
-    Ok(f.chunks(w)
-        .map(|r| Transition {
-            obs: r[..obs_dim].to_vec(),
-            action: r[obs_dim..obs_dim + action_dim].to_vec(),
-            ret: r[obs_dim + action_dim],
-            next_obs: r[obs_dim + action_dim + 1..w - 1].to_vec(),
-            discount: r[w - 1],
-        })
-        .collect())
+    Ok(replay::unpack(&f, obs_dim, action_dim))
 }
 
 fn record_bytes<M: Module>(m: &M) -> anyhow::Result<Vec<u8>> {
@@ -107,8 +93,8 @@ pub fn save(path: &Path, sac: &Sac, replay: &Replay, progress: &Progress) -> any
     section(&mut out, "actor_opt", &opt(&sac.actor_opt)?);
     section(&mut out, "critic_opt", &opt(&sac.critic_opt)?);
     section(&mut out, "alpha_opt", &opt(&sac.alpha_opt)?);
-    section(&mut out, "replay_demo", &floats(&demo));
-    section(&mut out, "replay_agent", &floats(&agent));
+    section(&mut out, "replay_demo", &floats(&demo, sac.obs_dim, sac.action_dim));
+    section(&mut out, "replay_agent", &floats(&agent, sac.obs_dim, sac.action_dim));
     crate::io::write_atomic(path, &out)
 }
 

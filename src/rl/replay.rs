@@ -22,6 +22,39 @@ pub struct Transition {
     pub discount: f32,
 }
 
+/// Floats per stored row: obs | action | ret | next_obs | discount (the replay's and the checkpoint's).
+pub fn row_width(obs_dim: usize, action_dim: usize) -> usize {
+    2 * obs_dim + action_dim + 2
+}
+
+/// Transitions as rows of [`row_width`] floats.
+pub fn pack(ts: &[Transition], obs_dim: usize, action_dim: usize) -> Vec<f32> {
+    let mut v = Vec::with_capacity(ts.len() * row_width(obs_dim, action_dim));
+    for t in ts {
+        assert!(t.obs.len() == obs_dim && t.next_obs.len() == obs_dim && t.action.len() == action_dim);
+        v.extend_from_slice(&t.obs);
+        v.extend_from_slice(&t.action);
+        v.push(t.ret);
+        v.extend_from_slice(&t.next_obs);
+        v.push(t.discount);
+    }
+    v
+}
+
+/// The inverse of [`pack`].
+pub fn unpack(v: &[f32], obs_dim: usize, action_dim: usize) -> Vec<Transition> {
+    let (o, a, w) = (obs_dim, action_dim, row_width(obs_dim, action_dim));
+    v.chunks(w)
+        .map(|r| Transition {
+            obs: r[..o].to_vec(),
+            action: r[o..o + a].to_vec(),
+            ret: r[o + a],
+            next_obs: r[o + a + 1..2 * o + a + 1].to_vec(),
+            discount: r[w - 1],
+        })
+        .collect()
+}
+
 /// A batch on the device; `demo` marks rows drawn from the demonstration part.
 pub struct Batch {
     pub obs: Tensor<2>,
@@ -78,33 +111,15 @@ impl Replay {
     }
 
     fn width(&self) -> usize {
-        2 * self.obs_dim + self.action_dim + 2
+        row_width(self.obs_dim, self.action_dim)
     }
 
     fn pack(&self, ts: &[Transition]) -> Vec<f32> {
-        let mut v = Vec::with_capacity(ts.len() * self.width());
-        for t in ts {
-            assert!(t.obs.len() == self.obs_dim && t.next_obs.len() == self.obs_dim && t.action.len() == self.action_dim);
-            v.extend_from_slice(&t.obs);
-            v.extend_from_slice(&t.action);
-            v.push(t.ret);
-            v.extend_from_slice(&t.next_obs);
-            v.push(t.discount);
-        }
-        v
+        pack(ts, self.obs_dim, self.action_dim)
     }
 
     fn unpack(&self, v: &[f32]) -> Vec<Transition> {
-        let (o, a, w) = (self.obs_dim, self.action_dim, self.width());
-        v.chunks(w)
-            .map(|r| Transition {
-                obs: r[..o].to_vec(),
-                action: r[o..o + a].to_vec(),
-                ret: r[o + a],
-                next_obs: r[o + a + 1..2 * o + a + 1].to_vec(),
-                discount: r[w - 1],
-            })
-            .collect()
+        unpack(v, self.obs_dim, self.action_dim)
     }
 
     /// The demonstration part, written once; replaces any earlier one.
