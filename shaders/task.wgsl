@@ -140,8 +140,11 @@ fn reward(f: Features) -> f32 {
 // ---- abstract_state.rs
 
 fn abstract_state(opening_rate: f32) -> u32 {
-    let pressed = state(S_CONTACT_FORCE + F_LEFT_SLOT) > AS_CONTACT && state(S_CONTACT_FORCE + F_RIGHT_SLOT) > AS_CONTACT;
-    if (!pressed) {
+    var touching = false;
+    for (var k = 0u; k < N_SLOTS; k++) {
+        touching = touching || state(S_CONTACT_FORCE + k) > AS_CONTACT;
+    }
+    if (!touching) {
         return 0u;
     }
     if (opening_rate > AS_PULL) {

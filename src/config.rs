@@ -16,6 +16,9 @@ pub struct Config {
     pub physics: SolverConfig,
     pub task: crate::task::TaskConfig,
     pub sac: crate::rl::SacConfig,
+    /// The Twin-Net's dataset and training, and the Twin module (`[twin]`); left out: the defaults.
+    #[serde(default)]
+    pub twin: crate::twin::config::TwinConfig,
     /// Model corrections that the config's other tables cannot express, found by `simtwin diagnose`.
     #[serde(default, skip_serializing_if = "Corrections::is_empty")]
     pub corrections: Corrections,

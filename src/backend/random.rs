@@ -51,6 +51,8 @@ pub enum Stream {
     Policy = 6,
     /// Network initialisation.
     Init = 7,
+    /// The Twin-Net: its dataset's beliefs and sensor noise, its minibatches.
+    Twin = 8,
     Test = 0xFFFF,
 }
 

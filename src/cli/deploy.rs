@@ -31,6 +31,16 @@ pub struct Args {
     pub run: Option<PathBuf>,
     #[arg(long, value_enum, default_value = "ros")]
     pub robot: RobotKind,
+    /// The Twin-Net the Twin module uses: a `twin_net.bin` or a folder holding one (default: the one in
+    /// the `--run` folder, which the main job trains; with `--policy demo` and no `--twin`, no module).
+    #[arg(long)]
+    pub twin: Option<PathBuf>,
+    /// Run without the Twin module (the simulator is never corrected).
+    #[arg(long)]
+    pub no_twin: bool,
+    /// With `--robot emulated`: feedback latency (s).
+    #[arg(long, default_value_t = 0.0)]
+    pub latency: f64,
     /// With `--robot emulated`: the emulated robot's hidden reality.
     #[arg(long)]
     pub reality: Option<PathBuf>,
@@ -85,6 +95,29 @@ pub struct DeployReport {
     /// With `--robot emulated`: the emulated drawer's true opening at the end and its largest (m).
     pub emulated_opening: Option<f64>,
     pub emulated_max_opening: Option<f64>,
+    /// Whether the Twin module ran, what it corrected, and where it left the twin's cabinet relative to
+    /// the nominal one along world x (m).
+    pub twin_module: bool,
+    pub corrections: Vec<crate::twin::module::CorrectionRecord>,
+    pub twin_cabinet_offset_m: f64,
+}
+
+/// The Twin module of a deploy (and where its net came from), unless `--no-twin`.
+fn twin_module(args: &Args, cfg: &Config, twin: &TwinSim) -> anyhow::Result<Option<(PathBuf, crate::twin::module::TwinModule)>> {
+    if args.no_twin {
+        return Ok(None);
+    }
+    let source = match (&args.twin, &args.run) {
+        (Some(t), _) => t.clone(),
+        (None, Some(run)) => run.clone(),
+        (None, None) => {
+            eprintln!("deploy: no Twin-Net given (--twin DIR), so the Twin module is off");
+            return Ok(None);
+        }
+    };
+    let file = crate::twin::training::find_net(&source)?;
+    let (net, _) = crate::twin::net::load(&file, &crate::rl::device::cpu_device())?;
+    Ok(Some((file, crate::twin::module::TwinModule::new(net, &cfg.twin.module, twin))))
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -93,6 +126,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     anyhow::ensure!(args.command_timeout > 0.0, "--command-timeout must be positive");
     anyhow::ensure!(args.duration.is_none_or(|d| d > 0.0), "--duration must be positive");
     let mut twin = TwinSim::new(&cfg)?;
+    let nominal_x = twin.params().cabinet_base[0] as f64;
     let mut policy = policy(&args, &twin)?;
     let out = crate::io::files::run_folder("deploy", args.out.clone())?;
     let loop_cfg = LoopConfig {
@@ -103,6 +137,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     let interrupt = Arc::new(AtomicBool::new(false));
     let mut log = SessionLog::default();
+    let mut module = twin_module(&args, &cfg, &twin)?;
+    if let Some(m) = &module {
+        eprintln!("deploy: the Twin module corrects the cabinet's position from force ({})", m.0.display());
+    }
+    let mut module = module.take().map(|m| m.1);
+    let mut observers: Vec<&mut dyn crate::twin::observer::Observer> = vec![&mut log];
+    if let Some(m) = module.as_mut() {
+        observers.push(m);
+    }
     // The bag is dated in wall-clock time: the loop's clock plus this offset.
     let unix_now = || std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0);
     let (report, emulated, clock) = match args.robot {
@@ -122,20 +165,34 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             let mut robot = crate::ros::robot::RosRobot::new(&args.side)?;
             eprintln!("deploy: {} with policy {}", robot.describe(), policy.name());
             let clock = BagClock { offset: unix_now() - robot.now(), stamps_offset: 0.0 };
-            (run_loop(&mut robot, &mut twin, policy.as_mut(), &mut [&mut log], &loop_cfg, &interrupt)?, None, clock)
+            (run_loop(&mut robot, &mut twin, policy.as_mut(), &mut observers, &loop_cfg, &interrupt)?, None, clock)
         }
         RobotKind::Emulated => {
             let reality = crate::cli::emulate::hidden_reality(args.reality.as_deref())?;
             let emulator = BaxterEmulator::new(&cfg, &reality, EmulatorConfig::default())?;
             let mut robot = EmulatedRobot::new(emulator);
+            robot.latency = args.latency;
             // Simulated time from zero, for the loop and for the emulated stamps alike.
             let offset = unix_now();
             let clock = BagClock { offset, stamps_offset: offset };
-            let r = run_loop(&mut robot, &mut twin, policy.as_mut(), &mut [&mut log], &loop_cfg, &interrupt)?;
+            let r = run_loop(&mut robot, &mut twin, policy.as_mut(), &mut observers, &loop_cfg, &interrupt)?;
             (r, Some((robot.emulator.opening(), robot.emulator.max_opening)), clock)
         }
     };
-    let report = DeployReport { report, emulated_opening: emulated.map(|e| e.0), emulated_max_opening: emulated.map(|e| e.1) };
+    drop(observers);
+    let corrections = module.as_ref().map(|m| m.log.clone());
+    let report = DeployReport {
+        report,
+        emulated_opening: emulated.map(|e| e.0),
+        emulated_max_opening: emulated.map(|e| e.1),
+        twin_module: module.is_some(),
+        corrections: corrections.clone().unwrap_or_default(),
+        twin_cabinet_offset_m: twin.params().cabinet_base[0] as f64 - nominal_x,
+    };
+    if let Some(m) = &module {
+        crate::io::write_atomic(&out.join("twin_readings.csv"), m.readings_csv().as_bytes())?;
+        crate::io::write_atomic(&out.join("corrections.json"), serde_json::to_string_pretty(&m.log)?.as_bytes())?;
+    }
     write_run(&out, &report, &log)?;
     write_session_bag(&out.join("session.bag"), &log, &clock)?;
     print_report(&report, &out);

@@ -10,6 +10,8 @@ pub mod eval;
 pub mod main_job;
 pub mod rollout;
 pub mod train;
+pub mod transfer;
+pub mod twin;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -49,6 +51,10 @@ pub enum Command {
     Emulate(emulate::Args),
     /// Where measured robot data and the simulation disagree, which effect the model misses, and the fix.
     Diagnose(diagnose::Args),
+    /// The Twin-Net: `twin train` (dataset, training, held-out confusion matrix), `twin eval`.
+    Twin(twin::Args),
+    /// Sweep a hidden cabinet offset with the Twin module on and off against the emulated Baxter.
+    Transfer(transfer::Args),
 }
 
 pub fn main() -> ExitCode {
@@ -63,6 +69,8 @@ pub fn main() -> ExitCode {
         Some(Command::Deploy(a)) => deploy::run(a),
         Some(Command::Emulate(a)) => emulate::run(a),
         Some(Command::Diagnose(a)) => diagnose::run(a),
+        Some(Command::Twin(a)) => twin::run(a),
+        Some(Command::Transfer(a)) => transfer::run(a),
         // The main job on its embedded default configuration.
         None => main_job::run(cli.main),
     };

@@ -260,7 +260,7 @@ impl CabinetEnv {
                 let p = self.params.get(e);
                 let f = features(&self.scene, &self.frames, &p, &s);
                 let r = reward(&self.task.reward, &f, &acts[e * k..(e + 1) * k]).total;
-                let a = abstract_state(&self.task.abstract_state, &self.frames, &s, f.opening_rate);
+                let a = abstract_state(&self.task.abstract_state, &s, f.opening_rate);
                 (s, f, r, a)
             })
             .collect();
@@ -388,6 +388,51 @@ impl CabinetEnv {
         Ok(())
     }
 
+    /// Starts environment `e`'s episode over in the world its parameters now describe (after a
+    /// correction of the twin), from the arm pose `arm` (rad, arm order: where the real arm is, at
+    /// rest) or, without it, from where the simulated arm is: the drawer is closed again, the gripper
+    /// opens, the contacts let go, and the episode's clock, return and handle start restart, so that the
+    /// policy plans anew. Returns the new observation.
+    pub fn replan(&mut self, e: usize, arm: Option<&[f32]>) -> anyhow::Result<[f32; OBS_DIM]> {
+        anyhow::ensure!(self.device.is_none(), "replan: the twin runs on the CPU engine");
+        anyhow::ensure!(e < self.envs, "replan: environment {e} of {}", self.envs);
+        self.engine.set_params(&self.params)?;
+        let mut all = self.engine.read_state()?;
+        let mut s = all.get(e);
+        if let Some(q) = arm {
+            anyhow::ensure!(q.len() == self.scene.arm_dofs.len(), "replan: {} arm angles for {} joints", q.len(), self.scene.arm_dofs.len());
+            for (i, &d) in self.scene.arm_dofs.iter().enumerate() {
+                s.q[d] = q[i];
+                s.qd[d] = 0.0;
+                s.q_target[d] = q[i];
+                s.history.iter_mut().for_each(|h| h[d] = q[i]);
+                self.targets[d * self.envs + e] = q[i];
+            }
+        }
+        let drawer = self.scene.drawer_dof;
+        s.q[drawer] = self.reset_state.q[drawer];
+        s.qd[drawer] = 0.0;
+        s.spring = self.reset_state.spring;
+        all.set(e, &s);
+        self.engine.write_state(&all)?;
+        self.gripped[e] = false;
+        let g = &self.scene.tree.dofs[self.scene.gripper_dof];
+        self.targets[self.scene.gripper_dof * self.envs + e] = g.upper;
+        self.engine.set_targets(&self.targets)?;
+        self.step_in_episode[e] = 0;
+        self.returns[e] = 0.0;
+        let p = self.params.get(e);
+        self.handle_start[e] = features(&self.scene, &self.frames, &p, &self.reset_state).handle_point;
+        let f = features(&self.scene, &self.frames, &p, &s);
+        self.last_features[e] = f;
+        Ok(self.observation(e, &s, &f))
+    }
+
+    /// The drives' current position targets of environment `e`.
+    pub fn targets_of(&self, e: usize) -> Vec<f32> {
+        (0..MAX_DOFS).map(|d| self.targets[d * self.envs + e]).collect()
+    }
+
     /// Integrates one environment's action onto its position targets (the released code's mapping).
     fn apply(&mut self, e: usize, a: &[f32]) {
         let (n, scale) = (self.envs, self.dt * self.task.action_speed as f32);
@@ -417,6 +462,14 @@ impl CabinetEnv {
 
     /// The scripted demonstration's actions for every environment at their current step.
     pub fn demo_actions(&mut self) -> anyhow::Result<Vec<f32>> {
+        self.demo_actions_believing(&vec![Vec3::new(0.0, 0.0, 0.0); self.envs])
+    }
+
+    /// The demonstration of an operator who believes each environment's handle stands `handle_error[e]`
+    /// (world frame, m) from where it truly is: its waypoints move, the world does not. The Twin-Net's
+    /// dataset uses it to show what touching the cabinet early, or closing on air, feels like.
+    pub fn demo_actions_believing(&mut self, handle_error: &[Vec3<f32>]) -> anyhow::Result<Vec<f32>> {
+        anyhow::ensure!(handle_error.len() == self.envs, "demo: {} handle errors for {} environments", handle_error.len(), self.envs);
         self.refresh_mirrors()?;
         let k = self.action_dim();
         let mut out = vec![0.0f32; self.envs * k];
@@ -424,13 +477,15 @@ impl CabinetEnv {
             let p = self.params.get(e);
             let roots: [Transform<f32>; 2] = [base_transform(&p.robot_base), base_transform(&p.cabinet_base)];
             let q_target: Vec<f32> = (0..MAX_DOFS).map(|d| self.targets[d * self.envs + e]).collect();
+            let mut believed = self.last_features[e];
+            believed.handle_point = believed.handle_point + handle_error[e];
             demo_action(
                 &self.scene,
                 &self.task,
                 &roots,
                 &q_target,
-                &self.last_features[e],
-                self.handle_start[e],
+                &believed,
+                self.handle_start[e] + handle_error[e],
                 self.step_in_episode[e] as usize,
                 self.dt,
                 a,

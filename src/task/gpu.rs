@@ -86,8 +86,6 @@ fn task_constants(scene: &Scene<f32>, task: &TaskConfig, frames: &TaskFrames, dt
         ("F_HANDLE_BODY", format!("{}u", frames.handle_body)),
         ("F_HANDLE_LOCAL", tr(&frames.handle_local)),
         ("F_DRAWER_BODY", format!("{}u", frames.drawer_body)),
-        ("F_LEFT_SLOT", format!("{}u", frames.left_pad_slot)),
-        ("F_RIGHT_SLOT", format!("{}u", frames.right_pad_slot)),
     ] {
         writeln!(s, "const {name} = {value};").unwrap();
     }

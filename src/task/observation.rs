@@ -138,3 +138,17 @@ pub fn observe(preset: Preset, scene: &Scene<f32>, frames: &TaskFrames, s: &Stat
     }
     o
 }
+
+/// The observation a policy would get if the handle stood `handle_error` (world frame, m) from where
+/// it is: the handle components of a preset move, nothing else does (what a mistaken belief about the
+/// cabinet's position changes).
+pub fn shift_handle(preset: Preset, base: &Transform<f32>, handle_error: Vec3<f32>, o: &mut [f32; OBS_DIM]) {
+    let d = base.rot.tmul_vec(handle_error).to_array();
+    let first = match preset {
+        Preset::Released => 9,
+        Preset::Paper => 6,
+    };
+    for i in 0..3 {
+        o[first + i] += d[i];
+    }
+}

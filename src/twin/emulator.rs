@@ -299,6 +299,11 @@ pub struct Faults {
 pub struct EmulatedRobot {
     pub emulator: BaxterEmulator,
     pub faults: Faults,
+    /// Feedback reaches the loop this long after it is measured (s): the network and the robot's own
+    /// filtering, which a real Baxter has and the loop must live with.
+    pub latency: f64,
+    /// Measured, not yet delivered: (arrival time, feedback).
+    in_flight: std::collections::VecDeque<(f64, Feedback)>,
     inbox: Vec<Feedback>,
     settings: Option<RobotSettings>,
     /// Commands refused (unknown names and the like), with why.
@@ -311,7 +316,15 @@ impl EmulatedRobot {
     }
 
     pub fn with_faults(emulator: BaxterEmulator, faults: Faults) -> EmulatedRobot {
-        let mut r = EmulatedRobot { emulator, faults, inbox: Vec::new(), settings: None, refusals: Vec::new() };
+        let mut r = EmulatedRobot {
+            emulator,
+            faults,
+            latency: 0.0,
+            in_flight: std::collections::VecDeque::new(),
+            inbox: Vec::new(),
+            settings: None,
+            refusals: Vec::new(),
+        };
         r.publish();
         r
     }
@@ -319,6 +332,7 @@ impl EmulatedRobot {
     fn publish(&mut self) {
         let t = self.emulator.time;
         if self.faults.silent_after.is_some_and(|s| t >= s) {
+            self.deliver();
             return;
         }
         let (mut js, mut w) = self.emulator.measure(t);
@@ -336,9 +350,22 @@ impl EmulatedRobot {
                 w.force[0] += f;
             }
         }
-        self.inbox.push(Feedback::Joints(js));
-        self.inbox.push(Feedback::Wrench(w));
-        self.inbox.push(Feedback::Gripper(self.emulator.gripper_state(t)));
+        let mut g = self.emulator.gripper_state(t);
+        let arrival = t + self.latency;
+        (js.received, w.received, g.received) = (arrival, arrival, arrival);
+        self.in_flight.push_back((arrival, Feedback::Joints(js)));
+        self.in_flight.push_back((arrival, Feedback::Wrench(w)));
+        self.in_flight.push_back((arrival, Feedback::Gripper(g)));
+        self.deliver();
+    }
+
+    /// Moves what has arrived by now into the inbox, in order.
+    fn deliver(&mut self) {
+        let now = self.emulator.time + 1e-9;
+        while self.in_flight.front().is_some_and(|(a, _)| *a <= now) {
+            let (_, f) = self.in_flight.pop_front().unwrap();
+            self.inbox.push(f);
+        }
     }
 }
 

@@ -19,8 +19,9 @@ pub struct LoopConfig {
     pub rate_hz: f64,
     pub settings: RobotSettings,
     pub safety: SafetyConfig,
-    /// How long the policy phase lasts (s); `None`: one episode of the task. After the episode the
-    /// simulator holds its last state and the arm keeps following it.
+    /// How long the policy phase lasts (s); `None`: until the policy's episode ends (a correction of
+    /// the twin starts a new one). After the episode the simulator holds its last state and the arm
+    /// keeps following it.
     pub duration: Option<f64>,
     /// How long to wait for the first joint state and wrench (s).
     pub first_feedback_timeout: f64,
@@ -197,7 +198,6 @@ fn run_inner(
     let mut phase = Phase::Approach;
     let t0 = robot.now();
     let mut policy_start = f64::NAN;
-    let duration = cfg.duration.unwrap_or(twin.max_policy_seconds());
     let mut tick: u64 = 0;
     loop {
         let now = robot.now();
@@ -236,7 +236,9 @@ fn run_inner(
             }
             Phase::Policy => {
                 let tp = now - policy_start;
-                if tp >= duration {
+                // Without a set duration, the policy's episode ends the loop; a replan after a
+                // correction gives it a new one.
+                if cfg.duration.map_or(twin.finished(), |d| tp >= d) {
                     report.policy_seconds = tp;
                     break;
                 }

@@ -9,16 +9,30 @@
 //! - [`safety`]: command clamps, feedback checks and the stops they make;
 //! - [`observer`]: the observer trait and the session log;
 //! - [`emulator`]: the emulated Baxter (hidden parameters, Baxter's position-mode behaviour);
-//! - [`metrics`]: loop rate, jitter and latency.
+//! - [`metrics`]: loop rate, jitter and latency;
+//! - [`condensed`]: the Twin-Net's condensed observation, made the same from simulator and robot;
+//! - [`dataset`]: the Twin-Net's dataset from the batched simulator;
+//! - [`net`]: the Twin-Net, its training, confusion matrix and file;
+//! - [`module`]: the Twin module, the observer that corrects the twin, and its corrections;
+//! - [`training`]: dataset, training and evaluation of the Twin-Net into a run folder;
+//! - [`transfer`]: the sweep of hidden cabinet offsets with the module on and off;
+//! - [`config`]: the `[twin]` table.
 
+pub mod condensed;
+pub mod config;
+pub mod dataset;
 pub mod emulator;
 pub mod looper;
 pub mod metrics;
+pub mod module;
+pub mod net;
 pub mod observer;
 pub mod policy;
 pub mod robot;
 pub mod safety;
 pub mod sim;
+pub mod training;
+pub mod transfer;
 
 pub use looper::{run_loop, LoopConfig, LoopReport};
 pub use robot::Robot;

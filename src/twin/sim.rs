@@ -34,6 +34,8 @@ pub struct TwinSim {
     pub arm_names: Vec<String>,
     dt: f64,
     steps: usize,
+    /// The step at which the current plan began (0, or the step of the latest correction).
+    episode_start: usize,
     max_steps: usize,
     obs: [f32; OBS_DIM],
     prev: State<f32>,
@@ -54,6 +56,7 @@ impl TwinSim {
             arm_names,
             dt: cfg.physics.control_dt,
             steps: 0,
+            episode_start: 0,
             // Stop one step short of the episode's end so the environment does not reset itself.
             max_steps: cfg.task.episode_steps.saturating_sub(1),
             obs,
@@ -73,9 +76,29 @@ impl TwinSim {
         self.arm(&self.state.q)
     }
 
-    /// The policy has used up the episode; the simulator holds its last state.
+    /// The policy has used up its episode (counted from its latest replan); the simulator holds its last
+    /// state.
     pub fn finished(&self) -> bool {
-        self.steps >= self.max_steps
+        self.steps - self.episode_start >= self.max_steps
+    }
+
+    /// The latest control step's full simulator state.
+    pub fn state(&self) -> &State<f32> {
+        &self.state
+    }
+
+    /// After a correction of the parameters: the episode starts over (see `CabinetEnv::replan`) with
+    /// the twin's arm put where the real arm is (`arm`, rad, arm order), so that the twin touches where
+    /// the robot touches and the next commands start from the real pose, with a full episode ahead of
+    /// the policy. Simulated time runs on.
+    pub fn replan(&mut self, arm: Option<&[f64]>) -> anyhow::Result<()> {
+        let arm: Option<Vec<f32>> = arm.map(|q| q.iter().map(|&v| v as f32).collect());
+        self.obs = self.env.replan(0, arm.as_deref())?;
+        self.state = self.env.engine.read_state()?.get(0);
+        self.prev = self.state;
+        self.abstract_state = AbstractState::NotGrasping;
+        self.episode_start = self.steps;
+        Ok(())
     }
 
     fn arm(&self, v: &[f32]) -> Vec<f64> {

@@ -1,0 +1,156 @@
+//! `simtwin transfer`: the hidden cabinet offset swept with the Twin module on and off against the
+//! in-process emulated Baxter; a CSV of every case, a PNG of success rate versus offset, and the
+//! tolerable range of each.
+
+use crate::config::Config;
+use crate::io::plot::{palette, LinePlot, Series};
+use crate::twin::net::TwinNet;
+use crate::twin::policy::{DemoPolicy, Policy, SacPolicy};
+use crate::twin::sim::TwinSim;
+use crate::twin::training::find_net;
+use crate::twin::transfer::{success_rates, sweep, tolerable, TransferConfig};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::PathBuf;
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// The Twin-Net: a `twin_net.bin`, or a folder holding one (a `twin train` folder or a main-job run).
+    #[arg(long)]
+    pub twin: PathBuf,
+    /// A training run whose SAC policy runs in the twin (default: the scripted demonstration).
+    #[arg(long)]
+    pub run: Option<PathBuf>,
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Episodes per offset (each with its own sensor noise).
+    #[arg(long, default_value_t = 4)]
+    pub episodes: usize,
+    /// Offsets (cm), comma-separated (default -10..10 in 1 cm steps).
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    pub offsets_cm: Option<Vec<f64>>,
+    /// Sweep the offset sideways (world y) instead of along the approach axis.
+    #[arg(long)]
+    pub lateral: bool,
+    /// Feedback latency of the emulated robot (s).
+    #[arg(long, default_value_t = 0.02)]
+    pub latency: f64,
+    /// The real handle's radius and half length (mm); the defaults are smaller than the model's.
+    #[arg(long)]
+    pub handle_radius_mm: Option<f64>,
+    #[arg(long)]
+    pub handle_half_length_mm: Option<f64>,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(serde::Serialize)]
+struct Summary {
+    policy: String,
+    axis: &'static str,
+    offsets_m: Vec<f64>,
+    episodes: usize,
+    success_with_twin: Vec<f64>,
+    success_without_twin: Vec<f64>,
+    tolerable_with_twin_m: Option<[f64; 2]>,
+    tolerable_without_twin_m: Option<[f64; 2]>,
+    mean_corrections_with_twin: f64,
+    wall_time_s: f64,
+}
+
+pub fn run(a: Args) -> anyhow::Result<()> {
+    let t0 = std::time::Instant::now();
+    let cfg = match (&a.run, &a.config) {
+        (Some(r), None) => crate::rl::train::run_config(r)?,
+        (_, c) => Config::load(c.as_deref())?,
+    };
+    let mut t = TransferConfig::sweep(a.lateral, a.episodes, a.seed, cfg.task.success_opening);
+    t.latency = a.latency;
+    if let Some(r) = a.handle_radius_mm {
+        t.handle_radius = r / 1000.0;
+    }
+    if let Some(h) = a.handle_half_length_mm {
+        t.handle_half_length = h / 1000.0;
+    }
+    if let Some(cm) = &a.offsets_cm {
+        t.offsets = cm.iter().map(|c| c / 100.0).map(|d| if a.lateral { [0.0, d] } else { [d, 0.0] }).collect();
+    }
+    let file = find_net(&a.twin)?;
+    crate::twin::net::load(&file, &crate::rl::device::cpu_device())?;
+    let net_file = file.clone();
+    let make_net = move || -> anyhow::Result<TwinNet> { Ok(crate::twin::net::load(&net_file, &crate::rl::device::cpu_device())?.0) };
+    let run = a.run.clone();
+    let make_policy = move |twin: &TwinSim| -> anyhow::Result<Box<dyn Policy>> {
+        Ok(match &run {
+            Some(r) => Box::new(SacPolicy::load(r, &twin.env)?),
+            None => Box::new(DemoPolicy),
+        })
+    };
+    let out = crate::io::run_folder("transfer", a.out.clone())?;
+    let cases = t.offsets.len() * t.episodes * 2;
+    let bar = ProgressBar::new(cases as u64);
+    bar.set_style(ProgressStyle::with_template("transfer {bar:40} {pos}/{len} episodes").unwrap());
+    let results = sweep(&cfg, &t, &cfg.twin.module, &make_policy, Some(&make_net), &|| bar.inc(1))?;
+    bar.finish_and_clear();
+
+    let axis = if a.lateral { "y (sideways)" } else { "x (approach, + toward the robot)" };
+    let offsets: Vec<f64> = t.offsets.iter().map(|o| if a.lateral { o[1] } else { o[0] }).collect();
+    let with = success_rates(&t, &results, true);
+    let without = success_rates(&t, &results, false);
+    let twin_cases: Vec<_> = results.iter().filter(|r| r.twin).collect();
+    let summary = Summary {
+        policy: a.run.as_ref().map(|r| format!("sac ({})", r.display())).unwrap_or_else(|| "demo".into()),
+        axis,
+        tolerable_with_twin_m: tolerable(&offsets, &with, 0.9),
+        tolerable_without_twin_m: tolerable(&offsets, &without, 0.9),
+        offsets_m: offsets.clone(),
+        episodes: t.episodes,
+        success_with_twin: with.clone(),
+        success_without_twin: without.clone(),
+        mean_corrections_with_twin: twin_cases.iter().map(|r| r.corrections.len() as f64).sum::<f64>() / twin_cases.len().max(1) as f64,
+        wall_time_s: t0.elapsed().as_secs_f64(),
+    };
+
+    let mut csv = String::from("offset_x_m,offset_y_m,twin,episode,opening_m,success,corrections,estimated_offset_m,stop\n");
+    for r in &results {
+        csv += &format!(
+            "{},{},{},{},{:.4},{},{},{:.4},\"{}\"\n",
+            r.offset[0],
+            r.offset[1],
+            r.twin,
+            r.episode,
+            r.opening,
+            r.success,
+            r.corrections.len(),
+            r.estimated_offset,
+            r.stop.clone().unwrap_or_default().replace('"', "'")
+        );
+    }
+    crate::io::write_atomic(&out.join("transfer.csv"), csv.as_bytes())?;
+    crate::io::write_atomic(&out.join("corrections.json"), serde_json::to_string_pretty(&results)?.as_bytes())?;
+    crate::io::write_atomic(&out.join("transfer.json"), serde_json::to_string_pretty(&summary)?.as_bytes())?;
+    let mut plot = LinePlot::new("Success rate vs hidden cabinet offset", format!("offset along {axis} (cm)"), "success rate");
+    let pts = |s: &[f64]| offsets.iter().zip(s).map(|(o, v)| (100.0 * o, *v)).collect::<Vec<_>>();
+    plot.series.push(Series::new("with the Twin module", pts(&with), palette(0)));
+    plot.series.push(Series::new("randomisation only", pts(&without), palette(1)));
+    plot.save_png(&out.join("transfer.png"))?;
+
+    if a.json {
+        println!("{}", serde_json::to_string(&summary)?);
+        return Ok(());
+    }
+    eprintln!("{:>10} {:>12} {:>12}", "offset cm", "with twin", "without");
+    for (i, o) in offsets.iter().enumerate() {
+        eprintln!("{:>10.1} {:>11.0}% {:>11.0}%", 100.0 * o, 100.0 * with[i], 100.0 * without[i]);
+    }
+    let range = |r: Option<[f64; 2]>| match r {
+        Some([lo, hi]) => format!("{:+.0} .. {:+.0} cm", 100.0 * lo, 100.0 * hi),
+        None => "none (the nominal position fails)".into(),
+    };
+    eprintln!("tolerable range (>= 90% success): with the Twin module {}, without {}", range(summary.tolerable_with_twin_m), range(summary.tolerable_without_twin_m));
+    println!("{}", out.display());
+    Ok(())
+}

@@ -1,0 +1,121 @@
+//! `simtwin twin train` as a library call: the dataset on the batched simulator (a training set and a
+//! held-out set of other episodes, from another seed), the Twin-Net trained on the simulator's device,
+//! its confusion matrix on the held-out episodes, and every file in the run folder.
+
+use super::dataset::{class_counts, generate, BatchPolicy, Episode};
+use super::net::{self, Confusion, EpochRow, TwinNetInfo};
+use crate::backend::{AdapterKind, BackendKind};
+use crate::config::Config;
+use crate::task::CabinetEnv;
+use indicatif::{ProgressBar, ProgressStyle};
+use serde::Serialize;
+use std::path::Path;
+
+pub const NET_FILE: &str = "twin_net.bin";
+
+#[derive(Clone, Debug, Serialize)]
+pub struct TwinOutcome {
+    pub device: String,
+    pub envs: usize,
+    pub train_episodes: usize,
+    pub heldout_episodes: usize,
+    pub train_samples: usize,
+    /// Samples per class (not grasping, grasping, pulling back).
+    pub train_class_counts: [usize; 3],
+    pub heldout: Confusion,
+    pub per_class_accuracy: Vec<f64>,
+    pub wall_time_s: f64,
+    pub seed: u64,
+}
+
+fn dataset(
+    cfg: &Config,
+    backend: BackendKind,
+    adapter: AdapterKind,
+    episodes: usize,
+    seed: u64,
+    policy: Option<&mut BatchPolicy>,
+    what: &str,
+) -> anyhow::Result<(Vec<Episode>, CabinetEnv)> {
+    let c = &cfg.twin.dataset;
+    let mut env = CabinetEnv::new(cfg, backend, adapter, c.envs, seed)?;
+    let bar = ProgressBar::new((episodes * cfg.task.episode_steps) as u64);
+    bar.set_style(ProgressStyle::with_template(&format!("{what} {{bar:40}} {{pos}}/{{len}} steps ({} envs)", c.envs)).unwrap());
+    let eps = generate(&mut env, c, episodes, seed, policy, &|n| bar.set_position(n))?;
+    bar.finish_and_clear();
+    Ok((eps, env))
+}
+
+/// Generates, trains, evaluates and writes `twin_net.bin`, `twin_train.csv`, `twin_confusion.csv`,
+/// `twin_confusion.png` and `twin_eval.json` into `out`. `policy` (a trained SAC actor) joins the
+/// demonstration in the dataset when given.
+pub fn train_twin(
+    cfg: &Config,
+    backend: BackendKind,
+    adapter: AdapterKind,
+    seed: u64,
+    mut policy: Option<&mut BatchPolicy>,
+    out: &Path,
+) -> anyhow::Result<TwinOutcome> {
+    let t0 = std::time::Instant::now();
+    let c = &cfg.twin.dataset;
+    let (train_set, env) = dataset(cfg, backend, adapter, c.episodes, seed, policy.as_deref_mut(), "twin dataset")?;
+    let heldout_episodes = c.episodes.div_ceil(4);
+    let (heldout, _) = dataset(cfg, backend, adapter, heldout_episodes, seed ^ 0x5eed_0ff, policy, "held-out episodes")?;
+    let (device, device_name) = crate::rl::device::learner_device(&env)?;
+    let bar = ProgressBar::new(cfg.twin.net.epochs as u64);
+    bar.set_style(ProgressStyle::with_template("twin-net {bar:40} {pos}/{len} epochs, {msg}").unwrap());
+    let (trained, rows) = net::train(&cfg.twin.net, &train_set, &device, seed, &|r: &EpochRow| {
+        bar.set_message(format!("loss {:.4}, train accuracy {:.3}", r.loss, r.train_accuracy));
+        bar.inc(1);
+    })?;
+    bar.finish_and_clear();
+    let confusion = net::confusion(&trained, &heldout)?;
+    let train_samples = train_set.iter().map(|e| e.labels.len()).sum();
+    let info = TwinNetInfo {
+        config: cfg.twin.net.clone(),
+        history: super::condensed::HISTORY,
+        condensed_dim: super::condensed::CONDENSED_DIM,
+        seed,
+        train_samples,
+    };
+    net::save(&out.join(NET_FILE), &trained, &info)?;
+    let mut csv = String::from("epoch,loss,train_accuracy\n");
+    for r in &rows {
+        csv += &format!("{},{:.6},{:.5}\n", r.epoch, r.loss, r.train_accuracy);
+    }
+    crate::io::write_atomic(&out.join("twin_train.csv"), csv.as_bytes())?;
+    write_confusion(out, &confusion, "Twin-Net on held-out randomised episodes")?;
+    let outcome = TwinOutcome {
+        device: device_name,
+        envs: c.envs,
+        train_episodes: train_set.len(),
+        heldout_episodes: heldout.len(),
+        train_samples,
+        train_class_counts: class_counts(&train_set),
+        per_class_accuracy: confusion.per_class_accuracy.clone(),
+        heldout: confusion,
+        wall_time_s: t0.elapsed().as_secs_f64(),
+        seed,
+    };
+    crate::io::write_atomic(&out.join("twin_eval.json"), serde_json::to_string_pretty(&outcome)?.as_bytes())?;
+    Ok(outcome)
+}
+
+pub fn write_confusion(out: &Path, c: &Confusion, title: &str) -> anyhow::Result<()> {
+    crate::io::write_atomic(&out.join("twin_confusion.csv"), c.csv().as_bytes())?;
+    c.save_png(&out.join("twin_confusion.png"), title)
+}
+
+/// The Twin-Net file of `path`: the file itself, or `twin_net.bin` in a run folder or in its `twin/`.
+pub fn find_net(path: &Path) -> anyhow::Result<std::path::PathBuf> {
+    for p in [path.to_path_buf(), path.join(NET_FILE), path.join("twin").join(NET_FILE)] {
+        if p.is_file() {
+            return Ok(p);
+        }
+    }
+    anyhow::bail!(
+        "{}: no Twin-Net there (looked for the file, {NET_FILE} and twin/{NET_FILE}); make one with `simtwin twin train --out DIR`",
+        path.display()
+    )
+}

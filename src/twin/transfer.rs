@@ -1,0 +1,193 @@
+//! The transfer experiment of the paper's Sec. IV-E: the cabinet stands elsewhere than the twin
+//! believes, by a hidden offset swept along the approach axis (and, on request, sideways); each offset
+//! is tried over several episodes with the Twin module on and off, against the in-process emulated
+//! Baxter (the hidden offset, the paper's smaller real handle, Baxter's sensor noise, feedback latency),
+//! all cases at once on the CPU's cores. Reports the success rate per offset and the tolerable range:
+//! the widest interval of offsets around zero in which every offset succeeds in at least 90% of its
+//! episodes.
+
+use super::config::ModuleConfig;
+use super::emulator::{BaxterEmulator, EmulatedRobot, EmulatorConfig};
+use super::module::{CorrectionRecord, TwinModule};
+use super::net::TwinNet;
+use super::observer::Observer;
+use super::policy::Policy;
+use super::sim::TwinSim;
+use super::{run_loop, LoopConfig};
+use crate::config::Config;
+use crate::sysid::reality::Reality;
+use rayon::prelude::*;
+use serde::Serialize;
+use std::sync::atomic::AtomicBool;
+
+#[derive(Clone, Debug, Serialize)]
+pub struct TransferConfig {
+    /// Hidden offsets of the cabinet (world x toward the robot, world y), m.
+    pub offsets: Vec<[f64; 2]>,
+    pub episodes: usize,
+    /// The real handle (m): the paper's is smaller than the simulated one.
+    pub handle_radius: f64,
+    pub handle_half_length: f64,
+    /// Feedback latency of the emulated robot (s).
+    pub latency: f64,
+    /// Baxter's sensor noise times this.
+    pub noise_scale: f64,
+    /// Success: the real drawer opened at least this far (m).
+    pub success_opening: f64,
+    pub seed: u64,
+}
+
+impl TransferConfig {
+    /// -10..10 cm in 1 cm steps along the approach axis, or sideways with `lateral`.
+    pub fn sweep(lateral: bool, episodes: usize, seed: u64, success_opening: f64) -> TransferConfig {
+        let offsets = (-10..=10).map(|k| k as f64 * 0.01).map(|d| if lateral { [0.0, d] } else { [d, 0.0] }).collect();
+        TransferConfig {
+            offsets,
+            episodes,
+            handle_radius: 0.0095,
+            handle_half_length: 0.06,
+            latency: 0.02,
+            noise_scale: 1.0,
+            success_opening,
+            seed,
+        }
+    }
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct CaseResult {
+    pub offset: [f64; 2],
+    pub twin: bool,
+    pub episode: usize,
+    /// The emulated (real) drawer's opening at the end and its largest (m).
+    pub opening: f64,
+    pub success: bool,
+    /// A safety stop, if the loop made one.
+    pub stop: Option<String>,
+    pub corrections: Vec<CorrectionRecord>,
+    /// The twin's cabinet x at the end minus its nominal (m): the module's estimate of the offset.
+    pub estimated_offset: f64,
+}
+
+/// The reality of one case as `--reality` TOML: Baxter's sensor noise, the offset, the smaller handle.
+pub fn reality_toml(t: &TransferConfig, offset: [f64; 2], seed: u64) -> String {
+    let k = t.noise_scale;
+    format!(
+        "seed = {seed}\n[noise]\nposition = {}\nvelocity = {}\neffort = {}\nwrench = {}\n\
+         [[effect]]\nname = \"cabinet_offset\"\ndx = {}\ndy = {}\n\
+         [[effect]]\nname = \"handle_size\"\nradius = {}\nhalf_length = {}\n",
+        0.0005 * k,
+        0.005 * k,
+        0.05 * k,
+        0.3 * k,
+        offset[0],
+        offset[1],
+        t.handle_radius,
+        t.handle_half_length
+    )
+}
+
+/// Makes a fresh policy for one case (cases run on several threads).
+pub type PolicyFactory = dyn Fn(&TwinSim) -> anyhow::Result<Box<dyn Policy>> + Sync;
+/// Makes a fresh Twin-Net for one case.
+pub type NetFactory = dyn Fn() -> anyhow::Result<TwinNet> + Sync;
+
+/// One episode at one offset.
+pub fn run_case(
+    cfg: &Config,
+    t: &TransferConfig,
+    module: &ModuleConfig,
+    offset: [f64; 2],
+    episode: usize,
+    policy: &PolicyFactory,
+    net: Option<&NetFactory>,
+) -> anyhow::Result<CaseResult> {
+    let seed = t.seed.wrapping_mul(1000).wrapping_add(episode as u64);
+    let reality = Reality::from_toml_str(&reality_toml(t, offset, seed), "transfer reality")?;
+    let mut robot = EmulatedRobot::new(BaxterEmulator::new(cfg, &reality, EmulatorConfig::default())?);
+    robot.latency = t.latency;
+    let mut twin = TwinSim::new(cfg)?;
+    let nominal_x = twin.params().cabinet_base[0] as f64;
+    let mut policy = policy(&twin)?;
+    let mut twin_module = match net {
+        Some(make) => Some(TwinModule::new(make()?, module, &twin)),
+        None => None,
+    };
+    let mut observers: Vec<&mut dyn Observer> = Vec::new();
+    if let Some(m) = twin_module.as_mut() {
+        observers.push(m);
+    }
+    let report = run_loop(&mut robot, &mut twin, policy.as_mut(), &mut observers, &LoopConfig::default(), &AtomicBool::new(false))?;
+    let opening = robot.emulator.opening();
+    Ok(CaseResult {
+        offset,
+        twin: net.is_some(),
+        episode,
+        opening,
+        success: report.stop.is_none() && opening >= t.success_opening,
+        stop: report.stop.map(|s| s.to_string()),
+        corrections: twin_module.map(|m| m.log).unwrap_or_default(),
+        estimated_offset: twin.params().cabinet_base[0] as f64 - nominal_x,
+    })
+}
+
+/// Every offset x episode, with the module (if `net` is given) and without, in parallel.
+pub fn sweep(
+    cfg: &Config,
+    t: &TransferConfig,
+    module: &ModuleConfig,
+    policy: &PolicyFactory,
+    net: Option<&NetFactory>,
+    progress: &(dyn Fn() + Sync),
+) -> anyhow::Result<Vec<CaseResult>> {
+    let mut cases = Vec::new();
+    for &offset in &t.offsets {
+        for episode in 0..t.episodes {
+            cases.push((offset, episode, false));
+            if net.is_some() {
+                cases.push((offset, episode, true));
+            }
+        }
+    }
+    cases
+        .into_par_iter()
+        .map(|(offset, episode, with)| {
+            let r = run_case(cfg, t, module, offset, episode, policy, if with { net } else { None });
+            progress();
+            r
+        })
+        .collect()
+}
+
+/// Success rate per offset (in `offsets` order) for the cases with or without the module.
+pub fn success_rates(t: &TransferConfig, results: &[CaseResult], twin: bool) -> Vec<f64> {
+    t.offsets
+        .iter()
+        .map(|o| {
+            let cases: Vec<&CaseResult> = results.iter().filter(|r| r.twin == twin && r.offset == *o).collect();
+            if cases.is_empty() {
+                f64::NAN
+            } else {
+                cases.iter().filter(|r| r.success).count() as f64 / cases.len() as f64
+            }
+        })
+        .collect()
+}
+
+/// The widest interval [lo, hi] of offsets around zero (`offsets` sorted, one of them zero) in which
+/// every offset's success rate is at least `threshold`; `None` if zero itself fails.
+pub fn tolerable(offsets: &[f64], success: &[f64], threshold: f64) -> Option<[f64; 2]> {
+    let zero = offsets.iter().position(|o| o.abs() < 1e-9)?;
+    let ok = |i: usize| success[i] >= threshold;
+    if !ok(zero) {
+        return None;
+    }
+    let (mut lo, mut hi) = (zero, zero);
+    while lo > 0 && ok(lo - 1) {
+        lo -= 1;
+    }
+    while hi + 1 < offsets.len() && ok(hi + 1) {
+        hi += 1;
+    }
+    Some([offsets[lo], offsets[hi]])
+}

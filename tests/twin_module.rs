@@ -1,0 +1,140 @@
+//! The Twin-Net and the Twin module: the net learns the simulator's abstract states from what a robot
+//! measures; the module corrects the twin when the robot and the twin disagree, and only then; and the
+//! loop with the module opens the drawer where the loop without it fails.
+
+use simtwin::backend::{AdapterKind, BackendKind};
+use simtwin::config::Config;
+use simtwin::task::abstract_state::AbstractState;
+use simtwin::twin::module::{CabinetPosition, Correction, Mismatch};
+use simtwin::twin::net::TwinNet;
+use simtwin::twin::policy::{DemoPolicy, Policy};
+use simtwin::twin::sim::TwinSim;
+use simtwin::twin::transfer::{run_case, CaseResult, TransferConfig};
+use std::path::PathBuf;
+use std::sync::OnceLock;
+
+/// One Twin-Net for the whole file, trained on half the default dataset (512 episodes) with a fixed seed.
+fn trained_net() -> &'static PathBuf {
+    static NET: OnceLock<PathBuf> = OnceLock::new();
+    NET.get_or_init(|| {
+        let mut cfg = Config::default_embedded();
+        cfg.twin.dataset.envs = 128;
+        cfg.twin.dataset.episodes = 4;
+        cfg.twin.net.epochs = 20;
+        let dir = std::env::temp_dir().join(format!("simtwin-twin-test-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let o = simtwin::twin::training::train_twin(&cfg, BackendKind::Cpu, AdapterKind::Hardware, 3, None, &dir).unwrap();
+        eprintln!("held-out per-class accuracy {:?} over {} samples", o.per_class_accuracy, o.heldout.samples);
+        dir.join(simtwin::twin::training::NET_FILE)
+    })
+}
+
+fn load(path: &PathBuf) -> TwinNet {
+    simtwin::twin::net::load(path, &simtwin::rl::device::cpu_device()).unwrap().0
+}
+
+#[test]
+fn the_twin_net_learns_the_abstract_states_on_held_out_episodes() {
+    let path = trained_net();
+    let eval: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(path.parent().unwrap().join("twin_eval.json")).unwrap()).unwrap();
+    let acc: Vec<f64> = eval["per_class_accuracy"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+    let counts: Vec<u64> = eval["train_class_counts"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap()).collect();
+    // Every class is in the data, and the net is far better than the majority class on each: on this
+    // reduced set (seed 3) it measures about 0.95 / 0.90 / 0.94; the full default set gives 0.97+.
+    assert!(counts.iter().all(|&n| n > 1000), "class counts {counts:?}");
+    for (c, a) in acc.iter().enumerate() {
+        assert!(*a > 0.85, "class {} accuracy {a:.3} (all: {acc:?})", AbstractState::from_index(c).name());
+    }
+    // The file reloads to the same answers.
+    let net = load(path);
+    let again = load(path);
+    let history = vec![[0.5, -1.0, 2.0, 0.01, 0.0, -0.02, 0.9, 1.0]; 8];
+    assert_eq!(net.classify(&history).unwrap().1, again.classify(&history).unwrap().1);
+}
+
+fn case(offset: f64, twin: bool, episode: usize, noise_scale: f64) -> CaseResult {
+    let cfg = Config::default_embedded();
+    let mut t = TransferConfig::sweep(false, 1, 11, cfg.task.success_opening);
+    t.noise_scale = noise_scale;
+    let policy = |_: &TwinSim| -> anyhow::Result<Box<dyn Policy>> { Ok(Box::new(DemoPolicy)) };
+    let path = trained_net().clone();
+    let net = move || -> anyhow::Result<TwinNet> { Ok(load(&path)) };
+    run_case(&cfg, &t, &cfg.twin.module, [offset, 0.0], episode, &policy, if twin { Some(&net) } else { None }).unwrap()
+}
+
+#[test]
+fn the_twin_opens_the_drawer_at_offsets_where_the_loop_without_it_fails() {
+    for offset in [0.04, -0.06] {
+        let without = case(offset, false, 0, 1.0);
+        let with = case(offset, true, 0, 1.0);
+        eprintln!(
+            "offset {offset:+.2} m: without {:.3} m ({:?}), with {:.3} m after {} corrections, estimate {:+.3} m",
+            without.opening,
+            without.stop,
+            with.opening,
+            with.corrections.len(),
+            with.estimated_offset
+        );
+        assert!(!without.success, "without the module the drawer opened {:.3} m at {offset:+.2} m", without.opening);
+        assert!(with.success, "with the module: {:.3} m, stop {:?}, corrections {:#?}", with.opening, with.stop, with.corrections);
+        // The module's estimate of where the cabinet stands is the hidden offset, to a centimetre.
+        assert!((with.estimated_offset - offset).abs() < 0.01, "estimate {:+.3} m for {offset:+.2} m", with.estimated_offset);
+    }
+}
+
+#[test]
+fn agreement_and_sensor_noise_alone_make_no_correction() {
+    for (episode, noise) in [(0, 1.0), (1, 1.0), (2, 2.0), (3, 2.0)] {
+        let r = case(0.0, true, episode, noise);
+        assert!(r.success, "nominal cabinet, noise x{noise}: opened {:.3} m, stop {:?}", r.opening, r.stop);
+        assert!(r.corrections.is_empty(), "noise x{noise} made corrections: {:#?}", r.corrections);
+    }
+}
+
+#[test]
+fn a_touch_the_twin_does_not_feel_moves_the_cabinet_to_where_it_was_felt() {
+    let cfg = Config::default_embedded();
+    let mut twin = TwinSim::new(&cfg).unwrap();
+    let mut demo = DemoPolicy;
+    // Into the move toward the grasp: the fingers are near the bar but do not touch it yet.
+    twin.advance_to(1.7, &mut demo).unwrap();
+    assert_eq!(twin.simulated().abstract_state, AbstractState::NotGrasping);
+    let mut c = CabinetPosition::new(&cfg.twin.module, &twin);
+    let arm = twin.simulated().q;
+    let mismatch = |measured, simulated| Mismatch {
+        t: 1.7,
+        sim_step: 102,
+        measured,
+        simulated,
+        probabilities: [0.0, 1.0, 0.0],
+        measured_q: arm.clone(),
+    };
+    // Agreeing states, or a disagreement about the drawer's motion, are not the cabinet's position.
+    let x0 = twin.params().cabinet_base[0];
+    for (m, s) in [(AbstractState::Grasping, AbstractState::PullingBack), (AbstractState::PullingBack, AbstractState::Grasping)] {
+        assert!(c.correct(&mismatch(m, s), &mut twin).unwrap().is_none());
+    }
+    assert_eq!(twin.params().cabinet_base[0], x0);
+    // A touch: the cabinet moves toward the robot by the gap the solver's own narrow phase measures
+    // between the gripper and the cabinet along world x, to the search step.
+    let change = c.correct(&mismatch(AbstractState::Grasping, AbstractState::NotGrasping), &mut twin).unwrap().unwrap();
+    let shift = change.after - change.before;
+    assert!(shift > 0.0 && shift < 0.15, "{change:?}");
+    assert_eq!(twin.params().cabinet_base[0] as f64, change.after);
+    // The replan restarts the episode: the twin's gripper now sits on the corrected cabinet.
+    assert!(!twin.finished());
+    let q = twin.state().q;
+    let p = twin.params();
+    let scene = &twin.env.scene;
+    let roots = [
+        simtwin::physics::step::base_transform(&p.robot_base),
+        simtwin::physics::step::base_transform(&p.cabinet_base),
+    ];
+    let mut kin = simtwin::physics::kinematics::Kinematics::default();
+    simtwin::physics::kinematics::forward_kinematics(&scene.tree, &roots, &q, &mut kin);
+    let gap = (0..scene.slots.len())
+        .map(|k| simtwin::physics::contacts::slot_geometry(scene, &p, &kin, k).distance)
+        .fold(f32::INFINITY, f32::min);
+    assert!(gap <= 0.0 && gap > -(cfg.twin.module.search_step as f32) - 1e-4, "closest gap after the correction {gap} m");
+}
