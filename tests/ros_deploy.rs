@@ -1,5 +1,6 @@
 //! End to end over a real ROS master: `simtwin emulate` stands in for Baxter, `simtwin deploy --policy
-//! demo` runs the twin loop against it, each in its own process.
+//! demo` runs the twin loop against it, each in its own process; with a hidden cabinet offset, with the
+//! Twin module and without it.
 
 mod ros_support;
 
@@ -9,7 +10,7 @@ use std::time::Duration;
 
 /// Runs emulate and deploy against one master; returns (deploy report, emulate summary, deploy stderr,
 /// whether deploy exited successfully: it fails when a safety stop ended the session).
-fn session(name: &str, reality: Option<&str>) -> Option<(serde_json::Value, serde_json::Value, String, bool)> {
+fn session(name: &str, reality: Option<&str>, deploy_args: &[&str]) -> Option<(serde_json::Value, serde_json::Value, String, bool)> {
     let m = master(name)?;
     let dir = temp_dir(name);
     let mut emulate = m.simtwin();
@@ -22,7 +23,9 @@ fn session(name: &str, reality: Option<&str>) -> Option<(serde_json::Value, serd
     let emulate = emulate.stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
     let deploy = m
         .simtwin()
-        .args(["deploy", "--policy", "demo", "--out"])
+        .args(["deploy", "--policy", "demo"])
+        .args(deploy_args)
+        .arg("--out")
         .arg(dir.join("deploy"))
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -39,7 +42,7 @@ fn session(name: &str, reality: Option<&str>) -> Option<(serde_json::Value, serd
 
 #[test]
 fn demo_opens_the_emulated_drawer_over_ros() {
-    let Some((report, emu, log, ok)) = session("ros_deploy_nominal", None) else { return };
+    let Some((report, emu, log, ok)) = session("ros_deploy_nominal", None, &[]) else { return };
     eprintln!("{log}");
     assert!(ok && report["stop"].is_null(), "{log}");
     let opening = emu["final_opening"].as_f64().unwrap();
@@ -50,25 +53,54 @@ fn demo_opens_the_emulated_drawer_over_ros() {
     assert!(report["timing"]["commands"].as_u64().unwrap() > 800, "{report:#}");
 }
 
+/// A Twin-Net trained by the CLI on half the default dataset, once for this file.
+fn twin_net() -> std::path::PathBuf {
+    static NET: std::sync::OnceLock<std::path::PathBuf> = std::sync::OnceLock::new();
+    NET.get_or_init(|| {
+        let dir = temp_dir("ros_deploy_twin_net");
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_simtwin"))
+            .args(["twin", "train", "--backend", "cpu", "--envs", "128", "--episodes", "4", "--epochs", "20", "--seed", "3", "--out"])
+            .arg(&dir)
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "twin train failed:\n{}", String::from_utf8_lossy(&out.stderr));
+        dir
+    })
+    .clone()
+}
+
 #[test]
-fn hidden_cabinet_offset_is_reported() {
-    let reality = "[[effect]]\nname = \"cabinet_offset\"\ndx = 0.03\ndy = 0.0\n";
-    let Some((report, emu, log, ok)) = session("ros_deploy_offset", Some(reality)) else { return };
+fn hidden_4cm_offset_the_twin_module_opens_the_drawer_and_without_it_is_reported() {
+    // The cabinet stands 4 cm nearer the robot than the twin believes (world x toward the robot).
+    let reality = "[[effect]]\nname = \"cabinet_offset\"\ndx = 0.04\ndy = 0.0\n";
+    let net = twin_net();
+    let net = net.to_str().unwrap();
+    let Some((report, emu, log, ok)) = session("ros_deploy_offset_twin", Some(reality), &["--twin", net]) else { return };
     eprintln!("{log}");
-    // No Twin module yet: whether the drawer opens with the cabinet 3 cm closer than the twin believes is
-    // reported, not required. What is required: the session ends either at its end or at a safety stop
-    // (the fingers running into the drawer front push the wrench over its limit), and says which.
+    let opening = emu["final_opening"].as_f64().unwrap();
+    let corrections = report["corrections"].as_array().unwrap();
+    eprintln!(
+        "hidden 4 cm offset, Twin module on: emulated drawer {opening:.3} m after {} corrections, twin cabinet moved {:+.3} m",
+        corrections.len(),
+        report["twin_cabinet_offset_m"].as_f64().unwrap()
+    );
+    assert!(ok && report["stop"].is_null(), "with the Twin module the session must end without a stop\n{log}");
+    assert!(opening >= 0.3, "with the Twin module the emulated drawer opened {opening:.3} m\n{report:#}");
+    assert!(!corrections.is_empty() && report["twin_module"] == true, "{report:#}");
+    assert!((report["twin_cabinet_offset_m"].as_f64().unwrap() - 0.04).abs() < 0.01, "{report:#}");
+
+    // Without the module: reported as it comes out, not required. What is required: the session ends at
+    // its end or at a safety stop (the fingers running into the cabinet push the wrench over its
+    // limit), and says which.
+    let Some((report, emu, log, ok)) = session("ros_deploy_offset_no_twin", Some(reality), &["--no-twin"]) else { return };
     let opening = emu["final_opening"].as_f64().unwrap();
     let stop = &report["stop"];
     eprintln!(
-        "hidden 3 cm cabinet offset: twin opening {:.3} m, emulated drawer {opening:.3} m ({}); stop: {}",
-        report["sim_opening"].as_f64().unwrap(),
+        "hidden 4 cm offset, Twin module off: emulated drawer {opening:.3} m ({}); stop: {}",
         if opening >= 0.3 { "success" } else { "failure" },
         if stop.is_null() { "none".to_string() } else { stop.to_string() }
     );
+    assert_eq!(report["twin_module"], false, "{report:#}");
     assert_eq!(ok, stop.is_null(), "deploy's exit status must say whether it stopped early\n{log}");
     assert!(stop.is_null() || stop["kind"] == "wrench", "{log}");
-    if stop.is_null() {
-        assert!(report["sim_opening"].as_f64().unwrap() >= 0.3, "the twin opens its own drawer when nothing stops it");
-    }
 }

@@ -1,6 +1,7 @@
 //! The main job (`simtwin` with no subcommand, i.e. `cargo run --release`): train SAC from
 //! demonstrations on the embedded default configuration, evaluate the trained policy on fresh
-//! randomised episodes, print one summary table and leave `summary.json` in the run folder.
+//! randomised episodes, train the Twin-Net, print one summary table and leave `summary.json` in the
+//! run folder.
 
 use crate::cli::common::DeviceArgs;
 use crate::cli::eval::{evaluate_sac, summarize};
@@ -45,6 +46,9 @@ pub struct Summary {
     pub updates: u64,
     pub eval_episodes: usize,
     pub quick: bool,
+    /// The Twin-Net's accuracy per class (not grasping, grasping, pulling back) on held-out episodes.
+    pub twin_per_class_accuracy: Vec<f64>,
+    pub twin_wall_time_s: f64,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -91,6 +95,19 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     )?;
     let stats = evaluate_sac(&mut env, &trained.sac, args.eval_episodes)?;
     let e = summarize("sac", env.describe(), &stats);
+
+    // The Twin-Net, on rollouts of the trained policy and of the demonstration, into RUN/twin (where
+    // `simtwin deploy --run RUN` finds it).
+    let twin_dir = setup.out.join("twin");
+    std::fs::create_dir_all(&twin_dir)?;
+    let mut twin_cfg = setup.cfg.clone();
+    if args.quick {
+        (twin_cfg.twin.dataset.envs, twin_cfg.twin.dataset.episodes, twin_cfg.twin.net.epochs) = (32, 2, 5);
+    }
+    println!("Twin-Net: {} environments x {} episodes, {} epochs", twin_cfg.twin.dataset.envs, twin_cfg.twin.dataset.episodes, twin_cfg.twin.net.epochs);
+    let mut act = |obs: &[f32]| trained.sac.act(obs, true, 0);
+    let twin =
+        crate::twin::training::train_twin(&twin_cfg, args.device.backend, args.device.adapter, args.seed, Some(&mut act), &twin_dir)?;
     let p = &trained.progress;
     let summary = Summary {
         success_rate: e.success_rate,
@@ -110,6 +127,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         updates: p.updates,
         eval_episodes: stats.len(),
         quick: args.quick,
+        twin_per_class_accuracy: twin.per_class_accuracy.clone(),
+        twin_wall_time_s: twin.wall_time_s,
     };
     crate::io::write_atomic(&setup.out.join("summary.json"), serde_json::to_string_pretty(&summary)?.as_bytes())?;
     crate::io::write_atomic(&setup.out.join("eval.json"), serde_json::to_string_pretty(&e)?.as_bytes())?;
@@ -132,6 +151,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         summary.mean_opening,
         summary.min_opening
     );
+    let acc: Vec<String> = summary.twin_per_class_accuracy.iter().map(|a| format!("{:.1}%", 100.0 * a)).collect();
+    println!("Twin-Net held-out accuracy (not grasping / grasping / pulling back): {} ({:.0} s)", acc.join(" / "), summary.twin_wall_time_s);
     println!("run folder: {} (evaluate again: simtwin eval --run {} --seed S)", setup.out.display(), setup.out.display());
     Ok(())
 }
