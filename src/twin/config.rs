@@ -25,8 +25,10 @@ pub struct DatasetConfig {
     pub exact_belief_share: f64,
     /// Lateral belief error (world y), uniform in +-this (m).
     pub lateral_belief_error: f64,
-    /// The handle's radius is scaled by a factor drawn uniformly in this range (the real handle is
-    /// smaller than the simulated one).
+    /// The handle's radius is scaled by a factor drawn uniformly in this range. Default: the model's
+    /// handle only, as in the paper (trained on the simulated handle, deployed on a smaller real one).
+    /// Thin bars hurt more than they help: the gripper's encoder reads nearly the same on a 19 mm bar
+    /// as on air, so a still grasp of one is ambiguous (measured: grasping accuracy 98.7% -> 96.9%).
     pub handle_radius_scale: [f64; 2],
     /// Sensor noise: white noise on the force (N), a per-episode force bias (N, std per axis), joint
     /// position (rad; m for the gripper) and velocity (rad/s) noise.
@@ -48,7 +50,7 @@ impl Default for DatasetConfig {
             belief_error: 0.10,
             exact_belief_share: 0.25,
             lateral_belief_error: 0.005,
-            handle_radius_scale: [0.85, 1.0],
+            handle_radius_scale: [1.0, 1.0],
             force_noise: 0.3,
             force_bias: 0.5,
             position_noise: 0.0005,
@@ -87,8 +89,8 @@ pub struct ModuleConfig {
     /// module believes it (noise makes single-step disagreements): for a touch the twin does not have,
     /// which must be answered before the arm presses hard...
     pub persistence: usize,
-    /// ...and for a grasp the robot does not have, counted only while the real gripper stands still
-    /// (a gripper still closing behind the twin's has not missed yet).
+    /// ...and for a grasp the robot does not have, counted only while the twin pulls the drawer and the
+    /// real gripper stands still (a gripper still closing behind the twin's has not missed yet).
     pub persistence_missed_touch: usize,
     /// A step counts toward a disagreement only if the Twin-Net gives the measured state at least this
     /// probability.
@@ -107,6 +109,6 @@ pub struct ModuleConfig {
 
 impl Default for ModuleConfig {
     fn default() -> ModuleConfig {
-        ModuleConfig { persistence: 2, confidence: 0.9, persistence_missed_touch: 15, settle_steps: 20, max_corrections: 4, max_shift: 0.15, search_step: 0.001, probe: 0.10 }
+        ModuleConfig { persistence: 2, confidence: 0.9, persistence_missed_touch: 30, settle_steps: 20, max_corrections: 4, max_shift: 0.15, search_step: 0.001, probe: 0.10 }
     }
 }

@@ -259,7 +259,11 @@ impl Observer for TwinModule {
         let half = |r: std::ops::Range<usize>| r.clone().map(|i| self.history[i][6]).sum::<f32>() / r.len() as f32;
         let gripper_moving = (half(HISTORY / 2..HISTORY) - half(0..HISTORY / 2)).abs() > GRIPPER_SETTLED;
         let sure = probabilities[measured.index()] as f64 >= self.cfg.confidence;
-        let counts = measured != simulated && sure && (touching(measured) || !gripper_moving);
+        // A grasp the robot lacks is believed only while the twin pulls: a held handle then drags the
+        // drawer's resistance into the measured force, whereas a still grasp of a thin bar and a grasp
+        // of air look alike to the gripper's encoder.
+        let missed = !touching(measured) && simulated == AbstractState::PullingBack && !gripper_moving;
+        let counts = measured != simulated && sure && (touching(measured) && !touching(simulated) || missed);
         self.disagree = if counts { self.disagree + 1 } else { 0 };
         if self.disagree < self.persistence(measured, simulated) || self.log.len() >= self.cfg.max_corrections {
             return Ok(());
