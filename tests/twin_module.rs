@@ -29,7 +29,7 @@ fn trained_net() -> &'static PathBuf {
     })
 }
 
-fn load(path: &PathBuf) -> TwinNet {
+fn load(path: &std::path::Path) -> TwinNet {
     simtwin::twin::net::load(path, &simtwin::rl::device::cpu_device()).unwrap().0
 }
 

@@ -478,7 +478,7 @@ impl CabinetEnv {
             let roots: [Transform<f32>; 2] = [base_transform(&p.robot_base), base_transform(&p.cabinet_base)];
             let q_target: Vec<f32> = (0..MAX_DOFS).map(|d| self.targets[d * self.envs + e]).collect();
             let mut believed = self.last_features[e];
-            believed.handle_point = believed.handle_point + handle_error[e];
+            believed.handle_point += handle_error[e];
             demo_action(
                 &self.scene,
                 &self.task,
