@@ -191,6 +191,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     if let Some(m) = &module {
         crate::io::write_atomic(&out.join("twin_readings.csv"), m.readings_csv().as_bytes())?;
+        m.readings_plot().save_png(&out.join("twin_states.png"))?;
         crate::io::write_atomic(&out.join("corrections.json"), serde_json::to_string_pretty(&m.log)?.as_bytes())?;
     }
     write_run(&out, &report, &log)?;
@@ -333,6 +334,17 @@ fn print_report(r: &DeployReport, out: &Path) {
     eprintln!("twin drawer        {:.3} m after {} steps", l.sim_opening, l.sim_steps);
     if let Some(o) = r.emulated_opening {
         eprintln!("emulated drawer    {o:.3} m (largest {:.3} m)", r.emulated_max_opening.unwrap_or(0.0));
+    }
+    if r.twin_module {
+        eprintln!("twin corrections   {} (the twin's cabinet now {:+.3} m along x)", r.corrections.len(), r.twin_cabinet_offset_m);
+        for c in &r.corrections {
+            eprintln!(
+                "  t = {:.2} s  measured {:?}, twin {:?}: {} {:.4} -> {:.4} ({})",
+                c.mismatch.t, c.mismatch.measured, c.mismatch.simulated, c.change.parameter, c.change.before, c.change.after, c.change.how
+            );
+        }
+    } else {
+        eprintln!("twin corrections   none (no Twin module)");
     }
     eprintln!("wrote              {}", out.display());
 }

@@ -161,6 +161,9 @@ pub struct TwinModule {
     last_step: Option<usize>,
     disagree: usize,
     settle: usize,
+    /// Once the twin has opened its drawer this far, the task is done and nothing is corrected: the
+    /// replan of a correction would close the twin's drawer while the real one stands open.
+    done_opening: f64,
     pub log: Vec<CorrectionRecord>,
     pub readings: Vec<Reading>,
 }
@@ -185,6 +188,7 @@ impl TwinModule {
             last_step: None,
             disagree: 0,
             settle: 0,
+            done_opening: twin.env.task.success_opening,
             log: Vec::new(),
             readings: Vec::new(),
         }
@@ -198,6 +202,20 @@ impl TwinModule {
         } else {
             self.cfg.persistence_missed_touch
         }
+    }
+
+    /// The measured (Twin-Net) and simulated abstract states over time (0 not grasping, 1 grasping, 2
+    /// pulling back), with a mark at each correction.
+    pub fn readings_plot(&self) -> crate::io::plot::LinePlot {
+        use crate::io::plot::{palette, LinePlot, Series};
+        let mut p = LinePlot::new("Abstract states: robot (Twin-Net) and twin", "time (s)", "state (0 not grasping, 1 grasping, 2 pulling)");
+        let measured = self.readings.iter().map(|r| (r.t, r.measured.index() as f64 + 0.05)).collect();
+        let simulated = self.readings.iter().map(|r| (r.t, r.simulated.index() as f64 - 0.05)).collect();
+        p.series.push(Series::new("robot (Twin-Net)", measured, palette(0)));
+        p.series.push(Series::new("twin", simulated, palette(1)));
+        let marks = self.log.iter().map(|c| (c.mismatch.t, 2.5)).collect();
+        p.series.push(Series { label: "correction".into(), points: marks, color: palette(3), markers: true });
+        p
     }
 
     /// `readings` as CSV.
@@ -265,7 +283,10 @@ impl Observer for TwinModule {
         let missed = !touching(measured) && simulated == AbstractState::PullingBack && !gripper_moving;
         let counts = measured != simulated && sure && (touching(measured) && !touching(simulated) || missed);
         self.disagree = if counts { self.disagree + 1 } else { 0 };
-        if self.disagree < self.persistence(measured, simulated) || self.log.len() >= self.cfg.max_corrections {
+        if self.disagree < self.persistence(measured, simulated)
+            || self.log.len() >= self.cfg.max_corrections
+            || sim.opening >= self.done_opening
+        {
             return Ok(());
         }
         let mismatch =
