@@ -138,3 +138,33 @@ fn a_touch_the_twin_does_not_feel_moves_the_cabinet_to_where_it_was_felt() {
         .fold(f32::INFINITY, f32::min);
     assert!(gap <= 0.0 && gap > -(cfg.twin.module.search_step as f32) - 1e-4, "closest gap after the correction {gap} m");
 }
+
+fn simtwin(args: &[&str]) -> serde_json::Value {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_simtwin")).args(args).output().unwrap();
+    assert!(out.status.success(), "simtwin {args:?} failed:\n{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8_lossy(&out.stdout);
+    serde_json::from_str(text.lines().next().unwrap()).unwrap_or_else(|e| panic!("{e}: {text}"))
+}
+
+#[test]
+fn transfer_and_twin_eval_print_their_json() {
+    let net = trained_net().to_str().unwrap().to_string();
+    let dir = std::env::temp_dir().join(format!("simtwin-transfer-cli-{}", std::process::id()));
+    let out = dir.to_str().unwrap();
+    let t = simtwin(&["transfer", "--twin", &net, "--episodes", "1", "--offsets-cm=-1,0,5", "--out", out, "--json"]);
+    assert_eq!(t["offsets_m"], serde_json::json!([-0.01, 0.0, 0.05]));
+    let (with, without) = (t["success_with_twin"].as_array().unwrap(), t["success_without_twin"].as_array().unwrap());
+    assert_eq!((with.len(), without.len()), (3, 3));
+    // 5 cm nearer than believed: the fingers run into the cabinet without the module, not with it.
+    assert_eq!((with[2].as_f64(), without[2].as_f64()), (Some(1.0), Some(0.0)), "{t:#}");
+    assert_eq!(t["tolerable_with_twin_m"], serde_json::json!([-0.01, 0.05]), "{t:#}");
+    assert_eq!(t["tolerable_without_twin_m"], serde_json::json!([-0.01, 0.0]), "{t:#}");
+    for f in ["transfer.csv", "transfer.png", "transfer.json", "corrections.json"] {
+        assert!(dir.join(f).is_file(), "transfer wrote no {f}");
+    }
+    let e = simtwin(&["twin", "eval", "--twin", &net, "--envs", "16", "--seed", "77", "--out", out, "--json"]);
+    let acc = e["per_class_accuracy"].as_array().unwrap();
+    assert_eq!(acc.len(), 3);
+    assert!(acc.iter().all(|a| a.as_f64().unwrap() > 0.8), "{e:#}");
+    assert!(dir.join("twin_confusion.png").is_file() && dir.join("twin_confusion.csv").is_file());
+}

@@ -34,6 +34,9 @@ pub struct Args {
     /// Feedback latency of the emulated robot (s).
     #[arg(long, default_value_t = 0.02)]
     pub latency: f64,
+    /// Baxter's sensor noise on the emulated robot, times this.
+    #[arg(long, default_value_t = 1.0)]
+    pub noise_scale: f64,
     /// The real handle's radius and half length (mm); the defaults are smaller than the model's.
     #[arg(long)]
     pub handle_radius_mm: Option<f64>,
@@ -69,6 +72,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     };
     let mut t = TransferConfig::sweep(a.lateral, a.episodes, a.seed, cfg.task.success_opening);
     t.latency = a.latency;
+    t.noise_scale = a.noise_scale;
     if let Some(r) = a.handle_radius_mm {
         t.handle_radius = r / 1000.0;
     }
