@@ -40,11 +40,12 @@ fn the_twin_net_learns_the_abstract_states_on_held_out_episodes() {
         serde_json::from_str(&std::fs::read_to_string(path.parent().unwrap().join("twin_eval.json")).unwrap()).unwrap();
     let acc: Vec<f64> = eval["per_class_accuracy"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
     let counts: Vec<u64> = eval["train_class_counts"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap()).collect();
-    // Every class is in the data, and the net is far better than the majority class on each: on this
-    // reduced set (seed 3) it measures about 0.95 / 0.90 / 0.94; the full default set gives 0.97+.
+    // Every class is in the data, and each is recognised: on this half-size set (seed 3) the net
+    // measures 0.996 / 0.985 / 0.989, the full default set 0.998 / 0.987 / 0.991. The margin of three
+    // points leaves room for another platform's float rounding, not for a net that lost a class.
     assert!(counts.iter().all(|&n| n > 1000), "class counts {counts:?}");
     for (c, a) in acc.iter().enumerate() {
-        assert!(*a > 0.85, "class {} accuracy {a:.3} (all: {acc:?})", AbstractState::from_index(c).name());
+        assert!(*a > 0.95, "class {} accuracy {a:.3} (all: {acc:?})", AbstractState::from_index(c).name());
     }
     // The file reloads to the same answers.
     let net = load(path);
