@@ -277,3 +277,21 @@ fn n_step_returns_fold_rewards_and_stop_at_episode_ends() {
     // And the next episode starts with an empty window.
     assert!(ns.step(0, &o(0.0), &a, 1.0, &o(1.0), false).is_empty());
 }
+
+#[test]
+fn with_a_policy_delay_the_actor_and_temperature_learn_on_every_second_update_only() {
+    let mut sac = tiny_sac(1.0);
+    sac.cfg.policy_delay = 2;
+    let d = sac.device.clone();
+    let actor = |s: &Sac| s.actor.body.layers.iter().map(|l| host(l.weight.val())).collect::<Vec<_>>();
+    let critic = |s: &Sac| host(s.critic.q1.layers[0].weight.val());
+    let alpha = |s: &Sac| host1(s.temperature.log_alpha.val());
+    for draw in 0..4u64 {
+        let (a0, c0, t0) = (actor(&sac), critic(&sac), alpha(&sac));
+        sac.update(&device_batch(&random_batch(10 + draw), &d), draw);
+        assert_ne!(critic(&sac), c0, "update {draw}: the critic learns at every update");
+        let learned = draw % 2 == 0;
+        assert_eq!(actor(&sac) != a0, learned, "update {draw}: actor learned {}", !learned);
+        assert_eq!(alpha(&sac) != t0, learned, "update {draw}: temperature learned {}", !learned);
+    }
+}

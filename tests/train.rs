@@ -19,6 +19,10 @@ fn small_config(episode_steps: usize, envs: usize, total: usize) -> Config {
     r.replay_capacity = 10_000;
     r.total_env_steps = total;
     r.checkpoint_updates = 1_000_000;
+    // Two held-out episodes every two episode rounds (2 environments): the loop's evaluations and the
+    // best actor are part of what a resume must reproduce.
+    cfg.sac.eval.every_env_steps = 2 * envs * episode_steps;
+    cfg.sac.eval.episodes = 2;
     cfg
 }
 
@@ -33,6 +37,15 @@ fn setup(cfg: Config, out: std::path::PathBuf, seed: u64) -> TrainSetup {
         out,
         progress_bar: false,
     }
+}
+
+fn actor_params(actor: &simtwin::rl::networks::Actor) -> Vec<Vec<f32>> {
+    let mut v = Vec::new();
+    for l in &actor.body.layers {
+        v.push(l.weight.val().into_data().try_into_vec::<f32>().unwrap());
+        v.push(l.bias.as_ref().unwrap().val().into_data().try_into_vec::<f32>().unwrap());
+    }
+    v
 }
 
 fn params(sac: &simtwin::rl::Sac) -> Vec<Vec<f32>> {
@@ -64,10 +77,22 @@ fn resumed_run_is_the_uninterrupted_run() {
     assert!(first.progress.updates > 0 && first.progress.updates < whole.progress.updates);
     let resumed = train(&setup(small_config(20, 2, 160), dir.join("split"), 5), true, &never).unwrap();
     assert_eq!(resumed.progress.env_steps, whole.progress.env_steps);
-    assert_eq!(resumed.progress.updates, whole.progress.updates);
-    assert_eq!(resumed.progress.rows.len(), whole.progress.rows.len());
     // The same run to f32 rounding (1e-6 relative was seen); not yet bit for bit after a resume.
     let near = |a: f64, b: f64, tol: f64| (a - b).abs() <= tol * (1.0 + b.abs());
+    assert_eq!(resumed.progress.updates, whole.progress.updates);
+    assert_eq!(resumed.progress.rows.len(), whole.progress.rows.len());
+    assert_eq!(whole.progress.evals.len(), 2, "evaluations at 80 and 160 environment steps");
+    assert_eq!(resumed.progress.evals.len(), whole.progress.evals.len());
+    for (a, b) in resumed.progress.evals.iter().zip(&whole.progress.evals) {
+        assert_eq!((a.env_steps, a.updates, a.best), (b.env_steps, b.updates, b.best));
+        assert!(near(a.mean_opening, b.mean_opening, 1e-4) && near(a.mean_return, b.mean_return, 1e-4), "{a:?} vs {b:?}");
+    }
+    let best = |sac: &simtwin::rl::Sac| actor_params(sac.best_actor.as_ref().expect("a best actor after evaluations"));
+    for (a, b) in best(&resumed.sac).iter().zip(&best(&whole.sac)) {
+        for (x, y) in a.iter().zip(b) {
+            assert!(near(*x as f64, *y as f64, 1e-4), "best actors differ after resume: {x} vs {y}");
+        }
+    }
     for (a, b) in resumed.progress.rows.iter().zip(&whole.progress.rows) {
         assert_eq!(a.updates, b.updates);
         assert!(near(a.episode_return, b.episode_return, 1e-4) && near(a.opening, b.opening, 1e-4), "{a:?} vs {b:?}");
@@ -89,6 +114,7 @@ fn resumed_run_is_the_uninterrupted_run() {
     let mut replay = simtwin::rl::replay::Replay::new(&whole.sac.device, simtwin::task::OBS_DIM, 8, 10_000, None, 5);
     simtwin::rl::checkpoint::load(&dir.join("whole").join("checkpoint.bin"), &mut again, &mut replay).unwrap();
     assert_eq!(params(&again), params(&whole.sac));
+    assert_eq!(best(&again), best(&whole.sac));
     assert!(dir.join("whole/metrics.csv").is_file() && dir.join("whole/reward.png").is_file());
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -145,4 +171,52 @@ fn a_short_run_learns_to_reach_the_handle() {
     let before: f64 = gains.iter().map(|g| g.1).sum::<f64>() / gains.len() as f64;
     let after: f64 = gains.iter().map(|g| g.2).sum::<f64>() / gains.len() as f64;
     assert!(after > 1.25 * before, "mean over seeds {before:.2} -> {after:.2}: {gains:?}");
+}
+
+#[test]
+fn the_run_policy_is_the_best_evaluated_actor() {
+    let dir = std::env::temp_dir().join(format!("simtwin-best-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    // 2 environments x 20-step episodes, an evaluation of 4 held-out episodes every round: 10 of them.
+    let mut cfg = small_config(20, 2, 400);
+    cfg.sac.eval.every_env_steps = 40;
+    cfg.sac.eval.episodes = 4;
+    let s = setup(cfg.clone(), dir.clone(), 3);
+    let run = train(&s, false, &AtomicBool::new(false)).unwrap();
+    let evals = &run.progress.evals;
+    assert_eq!(evals.len(), 10, "{evals:?}");
+    // The flags mark exactly the running best (success rate, then mean opening in millimetres, then
+    // mean return; ties keep the earlier).
+    let key = |e: &simtwin::rl::checkpoint::EvalRow| (e.success_rate, (e.mean_opening * 1000.0).round(), e.mean_return);
+    let mut best: Option<&simtwin::rl::checkpoint::EvalRow> = None;
+    for e in evals {
+        let better = best.is_none_or(|b| key(e) > key(b));
+        assert_eq!(e.best, better, "{e:?} after best {best:?}");
+        if better {
+            best = Some(e);
+        }
+    }
+    let best = best.unwrap();
+    assert_eq!(run.progress.best_eval(), Some(best));
+    assert!(evals.iter().all(|e| key(e) <= key(best)));
+
+    // The policy a run folder gives (eval --run, the main job, deployment) scores on the same held-out
+    // episodes what the best evaluation logged, so it is that actor; the last actor scores what the
+    // last evaluation logged.
+    let cfg = simtwin::rl::train::run_config(&dir).unwrap();
+    let mut env = simtwin::task::CabinetEnv::new(&cfg, BackendKind::Cpu, AdapterKind::Hardware, 4, 3 + simtwin::rl::train::EVAL_SEED_OFFSET)
+        .unwrap();
+    let policy = simtwin::rl::train::load_policy(&dir, &cfg, &env).unwrap();
+    let near = |a: f64, b: f64| (a - b).abs() <= 1e-4 * (1.0 + b.abs());
+    let (n, success, opening, ret) = simtwin::rl::train::held_out_eval(&mut env, &policy).unwrap();
+    assert_eq!((n, success), (4, best.success_rate));
+    assert!(near(opening, best.mean_opening) && near(ret, best.mean_return), "{opening} {ret} vs {best:?}");
+    let last = evals.last().unwrap();
+    let (_, _, opening_last, ret_last) = simtwin::rl::train::held_out_eval(&mut env, &run.sac).unwrap();
+    assert!(near(opening_last, last.mean_opening) && near(ret_last, last.mean_return), "{opening_last} vs {last:?}");
+    if !last.best {
+        assert_ne!(actor_params(&policy.actor), actor_params(&run.sac.actor), "the last actor was loaded, not the best");
+    }
+    println!("best of {} evaluations: number {} ({best:?})", evals.len(), evals.iter().position(|e| e == best).unwrap() + 1);
+    let _ = std::fs::remove_dir_all(&dir);
 }

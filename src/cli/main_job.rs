@@ -5,7 +5,7 @@
 use crate::cli::common::DeviceArgs;
 use crate::cli::eval::{evaluate_sac, summarize};
 use crate::cli::train::{run_training, Args as TrainArgs};
-use crate::rl::train::reward_plot;
+use crate::rl::train::{load_policy, training_plot};
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -36,6 +36,13 @@ pub struct Summary {
     pub train_wall_time_s: f64,
     pub sim_share: f64,
     pub learn_share: f64,
+    /// Share of the training's wall time spent in the held-out evaluations that pick the policy.
+    pub eval_share: f64,
+    /// When the evaluated policy was trained (environment steps; the last step without evaluations).
+    pub policy_env_steps: u64,
+    /// Its success rate on the held-out episodes that picked it (not the figure above: those are other
+    /// episodes).
+    pub policy_held_out_success: Option<f64>,
     pub device: String,
     pub learner: String,
     pub envs: usize,
@@ -89,7 +96,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         args.eval_episodes.clamp(1, 256),
         eval_seed,
     )?;
-    let stats = evaluate_sac(&mut env, &trained.sac, args.eval_episodes)?;
+    // The run's policy as `simtwin eval --run` and deployment load it: the best actor of the held-out
+    // evaluations during training.
+    let policy = load_policy(&setup.out, &setup.cfg, &env)?;
+    let stats = evaluate_sac(&mut env, &policy, args.eval_episodes)?;
     let e = summarize("sac", env.describe(), &stats);
     let p = &trained.progress;
     let summary = Summary {
@@ -101,6 +111,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         train_wall_time_s: p.wall_time_s,
         sim_share: p.sim_time_s / p.wall_time_s.max(1e-9),
         learn_share: p.learn_time_s / p.wall_time_s.max(1e-9),
+        eval_share: p.eval_time_s / p.wall_time_s.max(1e-9),
+        policy_env_steps: p.best_eval().map_or(p.env_steps, |b| b.env_steps),
+        policy_held_out_success: p.best_eval().map(|b| b.success_rate),
         device: trained.device.clone(),
         learner: trained.learner.clone(),
         envs: trained.envs,
@@ -113,7 +126,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     crate::io::write_atomic(&setup.out.join("summary.json"), serde_json::to_string_pretty(&summary)?.as_bytes())?;
     crate::io::write_atomic(&setup.out.join("eval.json"), serde_json::to_string_pretty(&e)?.as_bytes())?;
-    reward_plot("SAC from demonstrations: episodic reward", &[("", &p.rows)]).save_png(&setup.out.join("reward.png"))?;
+    training_plot("SAC from demonstrations: episodic reward", p).save_png(&setup.out.join("reward.png"))?;
 
     println!(
         "| device | learner | envs | env steps | wall time | success (>= {} m) | mean opening | min opening |",
@@ -132,6 +145,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         summary.mean_opening,
         summary.min_opening
     );
+    if let Some(b) = p.best_eval() {
+        println!(
+            "policy: the actor of {} environment steps ({:.0}% of {} held-out episodes during training; {} evaluations in all)",
+            b.env_steps,
+            100.0 * b.success_rate,
+            b.episodes_evaluated,
+            p.evals.len()
+        );
+    }
     println!("run folder: {} (evaluate again: simtwin eval --run {} --seed S)", setup.out.display(), setup.out.display());
     Ok(())
 }

@@ -48,6 +48,44 @@ pub struct Progress {
     pub learn_time_s: f64,
     pub replay_head: usize,
     pub rows: Vec<EpisodeRow>,
+    /// Wall time spent in the held-out evaluations (inside `wall_time_s`).
+    #[serde(default)]
+    pub eval_time_s: f64,
+    #[serde(default)]
+    pub evals: Vec<EvalRow>,
+}
+
+/// One held-out evaluation of the deterministic policy during training, as evals.csv has it.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct EvalRow {
+    pub env_steps: u64,
+    pub updates: u64,
+    /// Training episodes finished when it ran (its place on the reward curve).
+    pub episodes: u64,
+    pub wall_time_s: f64,
+    pub episodes_evaluated: usize,
+    pub success_rate: f64,
+    pub mean_opening: f64,
+    pub mean_return: f64,
+    /// Whether this actor became the run's policy (the best so far).
+    pub best: bool,
+}
+
+impl EvalRow {
+    /// Better than `other`: a higher success rate; at the same, a larger mean opening (by at least a
+    /// millimetre: below that it is the simulator's rounding); at the same again, a higher mean return
+    /// (which separates policies that never move the drawer). Ties keep the earlier actor.
+    pub fn beats(&self, other: &EvalRow) -> bool {
+        let key = |e: &EvalRow| (e.success_rate, (e.mean_opening * 1000.0).round(), e.mean_return);
+        key(self) > key(other)
+    }
+}
+
+impl Progress {
+    /// The evaluation whose actor is the run's policy.
+    pub fn best_eval(&self) -> Option<&EvalRow> {
+        self.evals.iter().rev().find(|e| e.best)
+    }
 }
 
 fn section(out: &mut Vec<u8>, name: &str, bytes: &[u8]) {
@@ -87,6 +125,9 @@ pub fn save(path: &Path, sac: &Sac, replay: &Replay, progress: &Progress) -> any
     section(&mut out, "critic", &record_bytes(&sac.critic)?);
     section(&mut out, "target", &record_bytes(&sac.target)?);
     section(&mut out, "temperature", &record_bytes(&sac.temperature)?);
+    if let Some(best) = &sac.best_actor {
+        section(&mut out, "best_actor", &record_bytes(best)?);
+    }
     let opt = |o: &burn::optim::ModuleOptimizer| -> anyhow::Result<Vec<u8>> {
         Ok(o.into_bytes().map_err(|e| anyhow::anyhow!("{e}"))?.to_vec())
     };
@@ -141,6 +182,10 @@ pub fn load(path: &Path, sac: &mut Sac, replay: &mut Replay) -> anyhow::Result<P
     sac.critic = sac.critic.clone().load_record(module_record(path, &sections, "critic")?);
     sac.target = sac.target.clone().load_record(module_record(path, &sections, "target")?).no_grad();
     sac.temperature = sac.temperature.clone().load_record(module_record(path, &sections, "temperature")?);
+    sac.best_actor = match sections.contains_key("best_actor") {
+        true => Some(sac.actor.clone().load_record(module_record(path, &sections, "best_actor")?)),
+        false => None,
+    };
     let opt = |o: &burn::optim::ModuleOptimizer, name: &str| -> anyhow::Result<burn::optim::ModuleOptimizer> {
         o.clone().from_bytes(Bytes::from_bytes_vec(get(name)?.clone())).map_err(|e| damaged(path, format!("{name}: {e}")))
     };
@@ -153,9 +198,11 @@ pub fn load(path: &Path, sac: &mut Sac, replay: &mut Replay) -> anyhow::Result<P
     Ok(progress)
 }
 
-/// Only the actor, for evaluation and deployment.
+/// Only the run's policy, into `sac.actor`, for evaluation and deployment: the actor that scored best
+/// in the held-out evaluations, or the last actor of a run trained without them.
 pub fn load_actor(path: &Path, sac: &mut Sac) -> anyhow::Result<()> {
     let sections = read_sections(path)?;
-    sac.actor = sac.actor.clone().load_record(module_record(path, &sections, "actor")?);
+    let name = if sections.contains_key("best_actor") { "best_actor" } else { "actor" };
+    sac.actor = sac.actor.clone().load_record(module_record(path, &sections, name)?);
     Ok(())
 }

@@ -11,6 +11,11 @@ pub struct SacConfig {
     pub actor_lr: f64,
     pub critic_lr: f64,
     pub alpha_lr: f64,
+    /// Rewards are multiplied by this in the replay (episode returns are reported unscaled): the
+    /// shaped rewards here reach several per step, so Q values reach hundreds, and a smaller scale keeps
+    /// the critic's targets in the range its initialisation and step sizes suit.
+    #[serde(default = "unit")]
+    pub reward_scale: f64,
     /// Discount per control step.
     pub gamma: f64,
     /// Soft target update: target <- tau * online + (1 - tau) * target, after every critic update.
@@ -23,6 +28,13 @@ pub struct SacConfig {
     pub log_std_min: f64,
     pub log_std_max: f64,
     pub demo: DemoReplayConfig,
+    /// The actor and the temperature learn once every this many critic updates (TD3's delayed policy
+    /// updates): the actor then follows a critic that has moved less between its steps.
+    #[serde(default = "one")]
+    pub policy_delay: usize,
+    /// Deterministic evaluations on held-out episodes during training, which pick the run's policy.
+    #[serde(default)]
+    pub eval: EvalConfig,
     /// `paper` or `large`: which of the regimes below `simtwin train` uses unless `--regime` says.
     pub regime: String,
     pub paper: Regime,
@@ -42,6 +54,34 @@ pub struct DemoReplayConfig {
     /// the critic rates the demonstrated action above the policy's (a Q filter); 0 turns it off and
     /// leaves the paper's plain SAC.
     pub bc_weight: f64,
+}
+
+fn one() -> usize {
+    1
+}
+
+fn unit() -> f64 {
+    1.0
+}
+
+/// Every `every_env_steps` environment steps the deterministic policy runs `episodes` held-out episodes
+/// (their own seed, the training's randomisation); the actor that scores best (success rate, then mean
+/// opening) is kept and is the run's policy. SAC's last actor is not always its best: learning can
+/// lose a skill it had found.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct EvalConfig {
+    /// 0 turns the evaluations off (the last actor is then the policy).
+    pub every_env_steps: usize,
+    /// Episodes per evaluation, one per environment, all stepped together.
+    pub episodes: usize,
+}
+
+impl Default for EvalConfig {
+    /// Off: run folders from before the evaluations existed load as they were trained.
+    fn default() -> EvalConfig {
+        EvalConfig { every_env_steps: 0, episodes: 0 }
+    }
 }
 
 /// How data is collected and how often the networks learn from it.
@@ -114,6 +154,15 @@ impl SacConfig {
         }
         if !(self.demo.bc_weight >= 0.0) {
             return Err(format!("sac.demo.bc_weight = {} must be >= 0", self.demo.bc_weight));
+        }
+        if !(self.reward_scale > 0.0 && self.reward_scale.is_finite()) {
+            return Err(format!("sac.reward_scale = {} must be a positive number", self.reward_scale));
+        }
+        if self.policy_delay == 0 {
+            return Err("sac.policy_delay must be >= 1 (1: the actor learns at every update)".into());
+        }
+        if self.eval.every_env_steps > 0 && self.eval.episodes == 0 {
+            return Err("sac.eval.episodes must be >= 1 when sac.eval.every_env_steps is set".into());
         }
         self.regime(&self.regime).map_err(|e| e.to_string())?;
         for (name, r) in [("paper", &self.paper), ("large", &self.large)] {

@@ -72,6 +72,12 @@ pub struct Sac {
     pub actor_opt: ModuleOptimizer,
     pub critic_opt: ModuleOptimizer,
     pub alpha_opt: ModuleOptimizer,
+    /// The actor that scored best in the run's held-out evaluations so far (kept in the checkpoint);
+    /// `None` before the first evaluation or with evaluations off.
+    pub best_actor: Option<Actor>,
+    /// The actor-side losses of the last actor update, reported again on updates that skip the actor
+    /// (`policy_delay` > 1): actor, temperature, entropy, cloning.
+    actor_losses: Option<[Tensor<1>; 4]>,
 }
 
 /// Standard normal numbers number `draw` of a stream (Box-Muller on Philox uniforms).
@@ -110,6 +116,8 @@ impl Sac {
             actor_opt: AdamConfig::new().init(),
             critic_opt: AdamConfig::new().init(),
             alpha_opt: AdamConfig::new().init(),
+            best_actor: None,
+            actor_losses: None,
         }
     }
 
@@ -158,31 +166,38 @@ impl Sac {
         (log_alpha * (log_prob + self.target_entropy)).mean().neg()
     }
 
-    /// One gradient step of the critics, the actor and the temperature, then the soft target update.
-    /// `draw` numbers the update (it selects the noise).
+    /// One gradient step of the critics, of the actor and the temperature (on every `policy_delay`-th
+    /// update), then the soft target update. `draw` numbers the update (it selects the noise and
+    /// whether the actor learns, so a resumed run keeps the rhythm).
     pub fn update(&mut self, b: &Batch, draw: u64) -> Losses {
         let [batch, _] = b.obs.dims();
-        let (next_noise, noise) = (self.noise(Stream::Policy, 2 * draw, batch), self.noise(Stream::Policy, 2 * draw + 1, batch));
+        let next_noise = self.noise(Stream::Policy, 2 * draw, batch);
 
         let (critic_loss, q_data) = self.critic_loss(b, next_noise);
         let grads = GradientsParams::from_grads(critic_loss.backward(), &self.critic);
         self.critic = self.critic_opt.step(self.cfg.critic_lr, self.critic.clone(), grads);
 
-        let (actor_loss, log_prob, bc) = self.actor_loss(b, noise, q_data.clone());
-        let grads = GradientsParams::from_grads(actor_loss.backward(), &self.actor);
-        self.actor = self.actor_opt.step(self.cfg.actor_lr, self.actor.clone(), grads);
+        if draw % self.cfg.policy_delay as u64 == 0 {
+            let noise = self.noise(Stream::Policy, 2 * draw + 1, batch);
+            let (actor_loss, log_prob, bc) = self.actor_loss(b, noise, q_data.clone());
+            let grads = GradientsParams::from_grads(actor_loss.backward(), &self.actor);
+            self.actor = self.actor_opt.step(self.cfg.actor_lr, self.actor.clone(), grads);
 
-        let alpha_loss = self.alpha_loss(log_prob.clone());
-        let grads = GradientsParams::from_grads(alpha_loss.backward(), &self.temperature);
-        self.temperature = self.alpha_opt.step(self.cfg.alpha_lr, self.temperature.clone(), grads);
+            let alpha_loss = self.alpha_loss(log_prob.clone());
+            let grads = GradientsParams::from_grads(alpha_loss.backward(), &self.temperature);
+            self.temperature = self.alpha_opt.step(self.cfg.alpha_lr, self.temperature.clone(), grads);
+            self.actor_losses = Some([actor_loss.detach(), alpha_loss.detach(), log_prob.mean().neg(), bc]);
+        }
 
         self.target = self.target.clone().soft_update(&self.critic, self.cfg.tau);
+        let zero = || Tensor::<1>::zeros([1], &self.device);
+        let [actor, alpha, entropy, bc] = self.actor_losses.clone().unwrap_or_else(|| [zero(), zero(), zero(), zero()]);
         Losses {
             critic: critic_loss.detach(),
-            actor: actor_loss.detach(),
-            alpha: alpha_loss.detach(),
+            actor,
+            alpha,
             alpha_value: self.temperature.log_alpha.val().detach().exp(),
-            entropy: log_prob.mean().neg(),
+            entropy,
             q: q_data.mean(),
             bc,
         }

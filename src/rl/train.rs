@@ -3,7 +3,7 @@
 //! checkpoints every K updates (at the next episode boundary, so a resumed run is the same run), the
 //! reward curve as PNG.
 
-use super::checkpoint::{self, EpisodeRow, Progress};
+use super::checkpoint::{self, EpisodeRow, EvalRow, Progress};
 use super::replay::{NStep, Replay, Transition};
 use super::sac::{Losses, Sac};
 use crate::backend::random::{Draws, Stream};
@@ -17,6 +17,10 @@ use std::time::Instant;
 
 pub const CHECKPOINT: &str = "checkpoint.bin";
 pub const CONFIG: &str = "config.toml";
+/// The held-out evaluations' episodes are those of seed + this (training uses the seed itself, the main
+/// job's final evaluation seed + 1,000,000): the policy is picked on episodes it never trained on and
+/// judged on others again.
+pub const EVAL_SEED_OFFSET: u64 = 2_000_000;
 
 /// What to train and where.
 #[derive(Clone, Debug)]
@@ -59,6 +63,11 @@ pub fn train(setup: &TrainSetup, resume: bool, stop: &AtomicBool) -> anyhow::Res
     let mut replay = Replay::new(&device, OBS_DIM, k, regime.replay_capacity, demo_fraction, setup.seed);
     let mut nstep = NStep::new(n, regime.n_step, cfg.sac.gamma);
     let ckpt_path = setup.out.join(CHECKPOINT);
+    let eval_every = cfg.sac.eval.every_env_steps as u64;
+    let mut eval_env = match eval_every {
+        0 => None,
+        _ => Some(CabinetEnv::new(cfg, setup.backend, setup.adapter, cfg.sac.eval.episodes, setup.seed + EVAL_SEED_OFFSET)?),
+    };
 
     let mut progress;
     let mut obs: Vec<[f32; OBS_DIM]>;
@@ -84,10 +93,12 @@ pub fn train(setup: &TrainSetup, resume: bool, stop: &AtomicBool) -> anyhow::Res
             learn_time_s: 0.0,
             replay_head: 0,
             rows: Vec::new(),
+            eval_time_s: 0.0,
+            evals: Vec::new(),
         };
         obs = env.reset_all()?;
         if !setup.no_demo && cfg.sac.demo.episodes > 0 {
-            let (demo, next_obs) = collect_demonstrations(&mut env, &mut nstep, obs, cfg.sac.demo.episodes, setup.progress_bar)?;
+            let (demo, next_obs) = collect_demonstrations(&mut env, &mut nstep, obs, cfg.sac.demo.episodes, cfg.sac.reward_scale as f32, setup.progress_bar)?;
             replay.set_demonstrations(&demo);
             obs = next_obs;
         }
@@ -99,6 +110,10 @@ pub fn train(setup: &TrainSetup, resume: bool, stop: &AtomicBool) -> anyhow::Res
     let started = Instant::now();
     let wall_before = progress.wall_time_s;
     let mut next_checkpoint = (progress.updates / regime.checkpoint_updates as u64 + 1) * regime.checkpoint_updates as u64;
+    // The first multiple of the interval past the last step: on resume, the evaluation the uninterrupted
+    // run would have run next (evaluations come before checkpoints within a step).
+    let next_eval = |env_steps: u64| (env_steps / eval_every.max(1) + 1) * eval_every.max(1);
+    let mut eval_due = next_eval(progress.env_steps);
     let mut due_since: Option<u64> = None;
     let mut last: Option<Losses> = None;
     let mut last_host = [0.0f64; 7];
@@ -123,10 +138,11 @@ pub fn train(setup: &TrainSetup, resume: bool, stop: &AtomicBool) -> anyhow::Res
         progress.vector_steps += 1;
         progress.env_steps += n as u64;
 
+        let scale = cfg.sac.reward_scale as f32;
         let mut fresh: Vec<Transition> = Vec::new();
         for e in 0..n {
             let ended = out.done[e];
-            fresh.extend(nstep.step(e, &obs[e], &actions[e * k..(e + 1) * k], out.reward[e], &out.obs[e], ended));
+            fresh.extend(nstep.step(e, &obs[e], &actions[e * k..(e + 1) * k], scale * out.reward[e], &out.obs[e], ended));
         }
         replay.push(&fresh);
         obs = out.obs;
@@ -180,6 +196,13 @@ pub fn train(setup: &TrainSetup, resume: bool, stop: &AtomicBool) -> anyhow::Res
         }
         bar.set_position(progress.env_steps);
 
+        if let Some(eval_env) = eval_env.as_mut().filter(|_| progress.env_steps >= eval_due) {
+            let wall = wall_before + started.elapsed().as_secs_f64();
+            let row = evaluate_and_keep(eval_env, &mut sac, &mut progress, wall)?;
+            say(&bar, setup.progress_bar, eval_line(&row));
+            eval_due = next_eval(progress.env_steps);
+        }
+
         if progress.updates >= next_checkpoint {
             due_since.get_or_insert(progress.vector_steps);
             // At an episode boundary every environment restarts exactly as on resume; if failures have
@@ -189,18 +212,94 @@ pub fn train(setup: &TrainSetup, resume: bool, stop: &AtomicBool) -> anyhow::Res
                 progress.wall_time_s = wall_before + started.elapsed().as_secs_f64();
                 progress.next_episodes = next_episodes(&env, boundary);
                 checkpoint::save(&ckpt_path, &sac, &replay, &progress)?;
-                write_metrics(&setup.out, &progress.rows)?;
+                write_metrics(&setup.out, &progress)?;
                 next_checkpoint += regime.checkpoint_updates as u64;
                 due_since = None;
             }
         }
     }
+    // The last actor competes too, unless the step it was evaluated at was the last.
+    if let Some(eval_env) = eval_env.as_mut().filter(|_| finished && progress.evals.last().map(|e| e.env_steps) != Some(progress.env_steps)) {
+        let row = evaluate_and_keep(eval_env, &mut sac, &mut progress, wall_before + started.elapsed().as_secs_f64())?;
+        say(&bar, setup.progress_bar, eval_line(&row));
+    }
     bar.finish_and_clear();
     progress.wall_time_s = wall_before + started.elapsed().as_secs_f64();
     progress.next_episodes = next_episodes(&env, env.step_in_episode.iter().all(|s| *s == 0));
     checkpoint::save(&ckpt_path, &sac, &replay, &progress)?;
-    write_metrics(&setup.out, &progress.rows)?;
+    write_metrics(&setup.out, &progress)?;
     Ok(TrainOutcome { sac, progress, device: env.describe(), learner, envs: n, finished })
+}
+
+/// Success rate, mean opening and mean return of the deterministic policy, one episode per environment
+/// of `env`, always its first episodes: every evaluation of a run sees the same held-out episodes, so
+/// two evaluations differ only by the actor.
+pub fn held_out_eval(env: &mut CabinetEnv, sac: &Sac) -> anyhow::Result<(usize, f64, f64, f64)> {
+    let n = env.envs();
+    let mut obs: Vec<f32> = env.restart(&vec![0; n])?.iter().flatten().copied().collect();
+    let mut first: Vec<Option<crate::task::EpisodeStats>> = vec![None; n];
+    for _ in 0..env.task.episode_steps {
+        let out = env.step(&sac.act(&obs, true, 0)?)?;
+        obs = out.obs.iter().flatten().copied().collect();
+        for s in out.info.iter().filter_map(|i| i.episode_end) {
+            first[s.env].get_or_insert(s);
+        }
+    }
+    let stats: Vec<_> = first.into_iter().flatten().collect();
+    let m = stats.len().max(1) as f64;
+    Ok((
+        stats.len(),
+        stats.iter().filter(|s| s.success).count() as f64 / m,
+        stats.iter().map(|s| s.opening as f64).sum::<f64>() / m,
+        stats.iter().map(|s| s.episode_return as f64).sum::<f64>() / m,
+    ))
+}
+
+/// Evaluates the current actor on the held-out episodes, logs the result in `progress` and keeps the
+/// actor as `sac.best_actor` if it beats the best so far.
+fn evaluate_and_keep(env: &mut CabinetEnv, sac: &mut Sac, progress: &mut Progress, wall: f64) -> anyhow::Result<EvalRow> {
+    let t = Instant::now();
+    let (episodes_evaluated, success_rate, mean_opening, mean_return) = held_out_eval(env, sac)?;
+    let mut row = EvalRow {
+        env_steps: progress.env_steps,
+        updates: progress.updates,
+        episodes: progress.rows.len() as u64,
+        wall_time_s: wall,
+        episodes_evaluated,
+        success_rate,
+        mean_opening,
+        mean_return,
+        best: false,
+    };
+    row.best = progress.best_eval().is_none_or(|b| row.beats(b));
+    if row.best {
+        sac.best_actor = Some(sac.actor.clone());
+    }
+    progress.evals.push(row.clone());
+    progress.eval_time_s += t.elapsed().as_secs_f64();
+    Ok(row)
+}
+
+/// A line above the progress bar; on a terminal-less run (output to a log) the bar is hidden and would
+/// swallow it, so it goes to stderr.
+fn say(bar: &ProgressBar, progress_bar: bool, line: String) {
+    match (progress_bar, bar.is_hidden()) {
+        (false, _) => {}
+        (true, false) => bar.println(line),
+        (true, true) => eprintln!("{line}"),
+    }
+}
+
+fn eval_line(r: &EvalRow) -> String {
+    format!(
+        "eval at {} env-steps: {:.0}% of {} held-out episodes, opening {:.3} m, return {:.1}{}",
+        r.env_steps,
+        100.0 * r.success_rate,
+        r.episodes_evaluated,
+        r.mean_opening,
+        r.mean_return,
+        if r.best { " (best so far: the run's policy)" } else { "" }
+    )
 }
 
 /// The episode each environment starts on resume: the current one at a boundary (it has just begun),
@@ -210,12 +309,13 @@ fn next_episodes(env: &CabinetEnv, boundary: bool) -> Vec<u32> {
 }
 
 /// Steps every environment with the scripted demonstration until `episodes` episodes have ended and
-/// returns their transitions (and the observations to continue from).
+/// returns their transitions, rewards times `reward_scale` (and the observations to continue from).
 pub fn collect_demonstrations(
     env: &mut CabinetEnv,
     nstep: &mut NStep,
     mut obs: Vec<[f32; OBS_DIM]>,
     episodes: usize,
+    reward_scale: f32,
     progress_bar: bool,
 ) -> anyhow::Result<(Vec<Transition>, Vec<[f32; OBS_DIM]>)> {
     let (n, k) = (env.envs(), env.action_dim());
@@ -228,7 +328,7 @@ pub fn collect_demonstrations(
         let actions = env.demo_actions()?;
         let step = env.step(&actions)?;
         for e in 0..n {
-            out.extend(nstep.step(e, &obs[e], &actions[e * k..(e + 1) * k], step.reward[e], &step.obs[e], step.done[e]));
+            out.extend(nstep.step(e, &obs[e], &actions[e * k..(e + 1) * k], reward_scale * step.reward[e], &step.obs[e], step.done[e]));
         }
         obs = step.obs;
         bar.inc(1);
@@ -238,8 +338,10 @@ pub fn collect_demonstrations(
     Ok((out, obs))
 }
 
-/// metrics.csv (one row per episode) and reward.png (raw and smoothed episodic return).
-pub fn write_metrics(out: &Path, rows: &[EpisodeRow]) -> anyhow::Result<()> {
+/// metrics.csv (one row per episode), evals.csv (one row per held-out evaluation) and reward.png (raw
+/// and smoothed episodic return, with the evaluations' mean return).
+pub fn write_metrics(out: &Path, progress: &Progress) -> anyhow::Result<()> {
+    let rows = &progress.rows;
     let mut csv = String::from(
         "episode,env_steps,updates,wall_time_s,return,smoothed_return,opening,success,critic_loss,actor_loss,alpha,entropy,q,bc\n",
     );
@@ -263,10 +365,30 @@ pub fn write_metrics(out: &Path, rows: &[EpisodeRow]) -> anyhow::Result<()> {
         );
     }
     crate::io::write_atomic(&out.join("metrics.csv"), csv.as_bytes())?;
+    let mut csv = String::from("env_steps,updates,episodes,wall_time_s,episodes_evaluated,success_rate,mean_opening,mean_return,best\n");
+    for e in &progress.evals {
+        csv += &format!(
+            "{},{},{},{:.3},{},{},{},{},{}\n",
+            e.env_steps, e.updates, e.episodes, e.wall_time_s, e.episodes_evaluated, e.success_rate, e.mean_opening, e.mean_return, e.best
+        );
+    }
+    crate::io::write_atomic(&out.join("evals.csv"), csv.as_bytes())?;
     if rows.len() >= 2 {
-        reward_plot("episodic reward", &[("", rows)]).save_png(&out.join("reward.png"))?;
+        training_plot("episodic reward", progress).save_png(&out.join("reward.png"))?;
     }
     Ok(())
+}
+
+/// One run's reward curve with its held-out evaluations' mean return (deterministic actions) at the
+/// episode count they ran at.
+pub fn training_plot(title: &str, progress: &Progress) -> crate::io::plot::LinePlot {
+    let mut plot = reward_plot(title, &[("", &progress.rows)]);
+    if !progress.evals.is_empty() {
+        let points = progress.evals.iter().map(|e| (e.episodes as f64, e.mean_return)).collect();
+        let color = crate::io::plot::palette(3);
+        plot.series.push(crate::io::plot::Series { label: "held-out evaluation (deterministic)".into(), points, color, markers: true });
+    }
+    plot
 }
 
 /// The episodic-reward curve of one or more runs: raw returns light, the paper's smoothing bold.
