@@ -131,7 +131,14 @@ fn normals(n: usize, seed: u64) -> Vec<f64> {
 
 #[test]
 fn the_three_losses_match_a_hand_computation() {
-    let sac = tiny_sac(0.5);
+    for q_filter in [true, false] {
+        the_three_losses_match_a_hand_computation_with(q_filter);
+    }
+}
+
+fn the_three_losses_match_a_hand_computation_with(q_filter: bool) {
+    let mut sac = tiny_sac(0.5);
+    sac.cfg.demo.q_filter = q_filter;
     let d = sac.device.clone();
     let h = random_batch(1);
     let b = device_batch(&h, &d);
@@ -156,7 +163,7 @@ fn the_three_losses_match_a_hand_computation() {
         let q_pi = q_by_hand(&sac.critic.q1, o, &pa).min(q_by_hand(&sac.critic.q2, o, &pa));
         a_ref += (alpha * lp - q_pi) / B as f64;
         q_abs += q_pi.abs() / B as f64;
-        if h.demo[i] > 0.0 && q1.min(q2) > q_pi {
+        if h.demo[i] > 0.0 && (!q_filter || q1.min(q2) > q_pi) {
             bc_sum += (0..ACT).map(|j| (mean[j] - a[j]).powi(2)).sum::<f64>();
             bc_rows += 1.0;
         }
@@ -168,12 +175,17 @@ fn the_three_losses_match_a_hand_computation() {
     let close = |name: &str, got: f64, want: f64| {
         assert!((got - want).abs() <= 1e-4 * (1.0 + want.abs()), "{name}: burn {got}, by hand {want}");
     };
+    let close = |name: &str, got: f64, want: f64| close(&format!("{name} (q_filter {q_filter})"), got, want);
     close("critic loss", host1(critic_loss), c_ref);
     close("behaviour cloning term", host1(bc), bc_ref);
     close("actor loss", host1(actor_loss), a_ref);
     close("temperature loss", host1(alpha_loss), al_ref);
     // The hand computation must exercise both branches of the Q filter for the check to mean something.
-    assert!(bc_rows >= 1.0, "no demonstration row passed the Q filter; choose another batch");
+    let demo_rows = h.demo.iter().filter(|d| **d > 0.0).count() as f64;
+    match q_filter {
+        true => assert!(bc_rows >= 1.0 && bc_rows < demo_rows, "{bc_rows} of {demo_rows} demonstration rows passed the Q filter; choose another batch"),
+        false => assert_eq!(bc_rows, demo_rows),
+    }
 }
 
 #[test]
@@ -294,4 +306,24 @@ fn with_a_policy_delay_the_actor_and_temperature_learn_on_every_second_update_on
         assert_eq!(actor(&sac) != a0, learned, "update {draw}: actor learned {}", !learned);
         assert_eq!(alpha(&sac) != t0, learned, "update {draw}: temperature learned {}", !learned);
     }
+}
+
+#[test]
+fn the_policy_average_moves_toward_the_actor_by_its_tau_and_is_what_evaluation_uses() {
+    let mut sac = tiny_sac(1.0);
+    sac.cfg.policy_average_tau = 0.25;
+    sac.actor_average = Some(sac.actor.clone());
+    let d = sac.device.clone();
+    let weights = |a: &simtwin::rl::networks::Actor| a.body.layers.iter().map(|l| host(l.weight.val())).collect::<Vec<_>>();
+    let before = weights(&sac.actor);
+    sac.update(&device_batch(&random_batch(4), &d), 0);
+    let (actor, average) = (weights(&sac.actor), weights(sac.actor_average.as_ref().unwrap()));
+    assert_ne!(actor, before, "the actor learned");
+    for ((a, b0), m) in actor.iter().flatten().zip(before.iter().flatten()).zip(average.iter().flatten()) {
+        let want = 0.25 * a + 0.75 * b0;
+        assert!((m - want).abs() < 1e-6, "average {m}, expected {want}");
+    }
+    assert_eq!(weights(sac.policy()), average);
+    sac.actor_average = None;
+    assert_eq!(weights(sac.policy()), actor, "without an average the policy is the actor");
 }

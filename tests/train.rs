@@ -208,11 +208,11 @@ fn the_run_policy_is_the_best_evaluated_actor() {
         .unwrap();
     let policy = simtwin::rl::train::load_policy(&dir, &cfg, &env).unwrap();
     let near = |a: f64, b: f64| (a - b).abs() <= 1e-4 * (1.0 + b.abs());
-    let (n, success, opening, ret) = simtwin::rl::train::held_out_eval(&mut env, &policy).unwrap();
+    let (n, success, opening, ret) = simtwin::rl::train::held_out_eval(&mut env, &policy, &policy.actor).unwrap();
     assert_eq!((n, success), (4, best.success_rate));
     assert!(near(opening, best.mean_opening) && near(ret, best.mean_return), "{opening} {ret} vs {best:?}");
     let last = evals.last().unwrap();
-    let (_, _, opening_last, ret_last) = simtwin::rl::train::held_out_eval(&mut env, &run.sac).unwrap();
+    let (_, _, opening_last, ret_last) = simtwin::rl::train::held_out_eval(&mut env, &run.sac, run.sac.policy()).unwrap();
     assert!(near(opening_last, last.mean_opening) && near(ret_last, last.mean_return), "{opening_last} vs {last:?}");
     if !last.best {
         assert_ne!(actor_params(&policy.actor), actor_params(&run.sac.actor), "the last actor was loaded, not the best");

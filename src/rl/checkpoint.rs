@@ -128,6 +128,9 @@ pub fn save(path: &Path, sac: &Sac, replay: &Replay, progress: &Progress) -> any
     if let Some(best) = &sac.best_actor {
         section(&mut out, "best_actor", &record_bytes(best)?);
     }
+    if let Some(average) = &sac.actor_average {
+        section(&mut out, "actor_average", &record_bytes(average)?);
+    }
     let opt = |o: &burn::optim::ModuleOptimizer| -> anyhow::Result<Vec<u8>> {
         Ok(o.into_bytes().map_err(|e| anyhow::anyhow!("{e}"))?.to_vec())
     };
@@ -186,6 +189,9 @@ pub fn load(path: &Path, sac: &mut Sac, replay: &mut Replay) -> anyhow::Result<P
         true => Some(sac.actor.clone().load_record(module_record(path, &sections, "best_actor")?)),
         false => None,
     };
+    if let Some(average) = sac.actor_average.take() {
+        sac.actor_average = Some(average.load_record(module_record(path, &sections, "actor_average")?));
+    }
     let opt = |o: &burn::optim::ModuleOptimizer, name: &str| -> anyhow::Result<burn::optim::ModuleOptimizer> {
         o.clone().from_bytes(Bytes::from_bytes_vec(get(name)?.clone())).map_err(|e| damaged(path, format!("{name}: {e}")))
     };
@@ -198,11 +204,13 @@ pub fn load(path: &Path, sac: &mut Sac, replay: &mut Replay) -> anyhow::Result<P
     Ok(progress)
 }
 
-/// Only the run's policy, into `sac.actor`, for evaluation and deployment: the actor that scored best
-/// in the held-out evaluations, or the last actor of a run trained without them.
+/// Only the run's policy, into `sac.actor` (and no average beside it), for evaluation and deployment:
+/// the actor that scored best in the held-out evaluations, or else the last policy (the average if the
+/// run kept one).
 pub fn load_actor(path: &Path, sac: &mut Sac) -> anyhow::Result<()> {
     let sections = read_sections(path)?;
-    let name = if sections.contains_key("best_actor") { "best_actor" } else { "actor" };
+    let name = ["best_actor", "actor_average", "actor"].into_iter().find(|n| sections.contains_key(*n)).unwrap_or("actor");
     sac.actor = sac.actor.clone().load_record(module_record(path, &sections, name)?);
+    sac.actor_average = None;
     Ok(())
 }

@@ -28,6 +28,12 @@ pub struct SacConfig {
     pub log_std_min: f64,
     pub log_std_max: f64,
     pub demo: DemoReplayConfig,
+    /// With a value in (0, 1], the policy that is evaluated (and kept as the run's) is a Polyak average of
+    /// the actor's parameters, moved by this much toward the actor at each actor update; 0: the actor
+    /// itself. Exploration always uses the actor. The average follows a policy that swings from one
+    /// few thousand updates to the next without taking every swing.
+    #[serde(default)]
+    pub policy_average_tau: f64,
     /// The actor and the temperature learn once every this many critic updates (TD3's delayed policy
     /// updates): the actor then follows a critic that has moved less between its steps.
     #[serde(default = "one")]
@@ -50,10 +56,18 @@ pub struct DemoReplayConfig {
     /// Share of every batch drawn from the demonstration part; `None` (key left out) samples uniformly
     /// over both parts, as the paper does.
     pub batch_fraction: Option<f64>,
-    /// Weight of a behaviour-cloning term on demonstration samples in the actor loss, applied only where
-    /// the critic rates the demonstrated action above the policy's (a Q filter); 0 turns it off and
-    /// leaves the paper's plain SAC.
+    /// Weight of a behaviour-cloning term on demonstration samples in the actor loss (see `q_filter`);
+    /// 0 turns it off and leaves the paper's plain SAC.
     pub bc_weight: f64,
+    /// Clone only where the critic rates the demonstrated action above the policy's (Nair et al.'s Q
+    /// filter). Off, the cloning term holds on every demonstration row: the critic's errors then cannot
+    /// switch it off, which matters where the demonstration is already near the best there is.
+    #[serde(default = "yes")]
+    pub q_filter: bool,
+}
+
+fn yes() -> bool {
+    true
 }
 
 fn one() -> usize {
@@ -157,6 +171,9 @@ impl SacConfig {
         }
         if !(self.reward_scale > 0.0 && self.reward_scale.is_finite()) {
             return Err(format!("sac.reward_scale = {} must be a positive number", self.reward_scale));
+        }
+        if !(0.0..=1.0).contains(&self.policy_average_tau) {
+            return Err(format!("sac.policy_average_tau = {} must lie in [0, 1] (0: off)", self.policy_average_tau));
         }
         if self.policy_delay == 0 {
             return Err("sac.policy_delay must be >= 1 (1: the actor learns at every update)".into());

@@ -126,6 +126,13 @@ impl Actor {
     }
 }
 
+impl Actor {
+    /// Polyak averaging of the actor's parameters toward `online` (see [`Mlp::soft_update`]).
+    pub fn soft_update(self, online: &Actor, tau: f64) -> Actor {
+        Actor { body: self.body.soft_update(&online.body, tau), ..self }
+    }
+}
+
 /// Two independent Q networks on (observation, action); the minimum of the two fights overestimation.
 #[derive(Module, Debug)]
 pub struct TwinCritic {

@@ -75,6 +75,8 @@ pub struct Sac {
     /// The actor that scored best in the run's held-out evaluations so far (kept in the checkpoint);
     /// `None` before the first evaluation or with evaluations off.
     pub best_actor: Option<Actor>,
+    /// The Polyak average of the actor (with `policy_average_tau` > 0): the policy evaluated.
+    pub actor_average: Option<Actor>,
     /// The actor-side losses of the last actor update, reported again on updates that skip the actor
     /// (`policy_delay` > 1): actor, temperature, entropy, cloning.
     actor_losses: Option<[Tensor<1>; 4]>,
@@ -99,6 +101,7 @@ impl Sac {
     /// `device` must be an autodiff device (`Device::ndarray().autodiff()` or a wgpu one).
     pub fn new(cfg: &SacConfig, obs_dim: usize, action_dim: usize, device: &Device, seed: u64) -> Sac {
         let actor = Actor::new(obs_dim, action_dim, &cfg.hidden, (cfg.log_std_min, cfg.log_std_max), device, seed);
+        let actor_average = (cfg.policy_average_tau > 0.0).then(|| actor.clone().no_grad());
         let critic = TwinCritic::new(obs_dim, action_dim, &cfg.hidden, device, seed, 1);
         // The target starts equal to the critic (tau = 1), with its own parameter identities.
         let target = TwinCritic::new(obs_dim, action_dim, &cfg.hidden, device, seed, 3).soft_update(&critic, 1.0).no_grad();
@@ -117,6 +120,7 @@ impl Sac {
             critic_opt: AdamConfig::new().init(),
             alpha_opt: AdamConfig::new().init(),
             best_actor: None,
+            actor_average,
             actor_losses: None,
         }
     }
@@ -140,8 +144,8 @@ impl Sac {
     }
 
     /// The actor loss E[alpha log pi(a|s) - min_i Q_i(s, a)], a ~ pi(.|s) reparameterised, plus, with
-    /// `sac.demo.bc_weight`, a behaviour-cloning term on demonstration rows where the critic prefers the
-    /// demonstrated action to the policy's (a Q filter), weighted by mean |Q|. Also returns log pi of the
+    /// `sac.demo.bc_weight`, a behaviour-cloning term on demonstration rows (with `sac.demo.q_filter`
+    /// only where the critic prefers the demonstrated action to the policy's), weighted by mean |Q|. Also returns log pi of the
     /// sampled actions.
     pub fn actor_loss(&self, b: &Batch, noise: Tensor<2>, q_data: Tensor<2>) -> (Tensor<1>, Tensor<2>, Tensor<1>) {
         let s = self.actor.sample(b.obs.clone(), noise);
@@ -149,7 +153,10 @@ impl Sac {
         let q_pi = q1.min_pair(q2);
         let alpha = self.temperature.alpha().detach();
         let sac = (alpha * s.log_prob.clone() - q_pi.clone()).mean();
-        let keep = b.demo.clone() * q_data.greater(q_pi.clone().detach()).float();
+        let keep = match self.cfg.demo.q_filter {
+            true => b.demo.clone() * q_data.greater(q_pi.clone().detach()).float(),
+            false => b.demo.clone(),
+        };
         let rows = keep.clone().sum().clamp_min(1.0);
         let bc = (keep * (s.mean_action - b.action.clone()).powi_scalar(2).sum_dim(1)).sum() / rows;
         // Scaled by the critic's magnitude (as TD3+BC does), so that the weight means the same whatever
@@ -182,6 +189,9 @@ impl Sac {
             let (actor_loss, log_prob, bc) = self.actor_loss(b, noise, q_data.clone());
             let grads = GradientsParams::from_grads(actor_loss.backward(), &self.actor);
             self.actor = self.actor_opt.step(self.cfg.actor_lr, self.actor.clone(), grads);
+            if let Some(average) = self.actor_average.take() {
+                self.actor_average = Some(average.soft_update(&self.actor, self.cfg.policy_average_tau));
+            }
 
             let alpha_loss = self.alpha_loss(log_prob.clone());
             let grads = GradientsParams::from_grads(alpha_loss.backward(), &self.temperature);
@@ -204,10 +214,20 @@ impl Sac {
     }
 
     /// Actions for `obs` (rows of `obs_dim`), in [-1, 1]: sampled (exploration, numbered `draw`) or the
-    /// squashed mean (evaluation).
+    /// squashed mean (evaluation), of the actor.
     pub fn act(&self, obs: &[f32], deterministic: bool, draw: u64) -> anyhow::Result<Vec<f32>> {
+        self.act_with(&self.actor, obs, deterministic, draw)
+    }
+
+    /// The policy evaluation judges: the actor's average, or the actor itself without one.
+    pub fn policy(&self) -> &Actor {
+        self.actor_average.as_ref().unwrap_or(&self.actor)
+    }
+
+    /// As [`Sac::act`], with another actor of the same shape (the average, the best kept).
+    pub fn act_with(&self, actor: &Actor, obs: &[f32], deterministic: bool, draw: u64) -> anyhow::Result<Vec<f32>> {
         let n = obs.len() / self.obs_dim;
-        let actor = self.actor.valid();
+        let actor = actor.valid();
         let device = actor.body.layers[0].weight.val().device();
         let x = Tensor::from_data(TensorData::new(obs.to_vec(), [n, self.obs_dim]), &device);
         let a = if deterministic {

@@ -5,6 +5,7 @@
 
 use super::checkpoint::{self, EpisodeRow, EvalRow, Progress};
 use super::replay::{NStep, Replay, Transition};
+use super::networks::Actor;
 use super::sac::{Losses, Sac};
 use crate::backend::random::{Draws, Stream};
 use crate::backend::{AdapterKind, BackendKind};
@@ -234,12 +235,12 @@ pub fn train(setup: &TrainSetup, resume: bool, stop: &AtomicBool) -> anyhow::Res
 /// Success rate, mean opening and mean return of the deterministic policy, one episode per environment
 /// of `env`, always its first episodes: every evaluation of a run sees the same held-out episodes, so
 /// two evaluations differ only by the actor.
-pub fn held_out_eval(env: &mut CabinetEnv, sac: &Sac) -> anyhow::Result<(usize, f64, f64, f64)> {
+pub fn held_out_eval(env: &mut CabinetEnv, sac: &Sac, actor: &Actor) -> anyhow::Result<(usize, f64, f64, f64)> {
     let n = env.envs();
     let mut obs: Vec<f32> = env.restart(&vec![0; n])?.iter().flatten().copied().collect();
     let mut first: Vec<Option<crate::task::EpisodeStats>> = vec![None; n];
     for _ in 0..env.task.episode_steps {
-        let out = env.step(&sac.act(&obs, true, 0)?)?;
+        let out = env.step(&sac.act_with(actor, &obs, true, 0)?)?;
         obs = out.obs.iter().flatten().copied().collect();
         for s in out.info.iter().filter_map(|i| i.episode_end) {
             first[s.env].get_or_insert(s);
@@ -255,11 +256,12 @@ pub fn held_out_eval(env: &mut CabinetEnv, sac: &Sac) -> anyhow::Result<(usize, 
     ))
 }
 
-/// Evaluates the current actor on the held-out episodes, logs the result in `progress` and keeps the
-/// actor as `sac.best_actor` if it beats the best so far.
+/// Evaluates the current policy (the actor, or its average) on the held-out episodes, logs the result in
+/// `progress` and keeps it as `sac.best_actor` if it beats the best so far.
 fn evaluate_and_keep(env: &mut CabinetEnv, sac: &mut Sac, progress: &mut Progress, wall: f64) -> anyhow::Result<EvalRow> {
     let t = Instant::now();
-    let (episodes_evaluated, success_rate, mean_opening, mean_return) = held_out_eval(env, sac)?;
+    let policy = sac.policy().clone();
+    let (episodes_evaluated, success_rate, mean_opening, mean_return) = held_out_eval(env, sac, &policy)?;
     let mut row = EvalRow {
         env_steps: progress.env_steps,
         updates: progress.updates,
@@ -273,7 +275,7 @@ fn evaluate_and_keep(env: &mut CabinetEnv, sac: &mut Sac, progress: &mut Progres
     };
     row.best = progress.best_eval().is_none_or(|b| row.beats(b));
     if row.best {
-        sac.best_actor = Some(sac.actor.clone());
+        sac.best_actor = Some(policy);
     }
     progress.evals.push(row.clone());
     progress.eval_time_s += t.elapsed().as_secs_f64();
