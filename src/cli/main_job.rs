@@ -81,7 +81,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         if args.quick {
             "--quick: a smoke-sized run (about a minute); the policy will not have learned the task."
         } else {
-            "On a 2-core CPU this takes about 20 minutes (the default is sized to finish within 30)."
+            "On a 2-core CPU this takes about 11 minutes (measured; the default is sized to finish within 30)."
         }
     );
     println!("run folder: {}", setup.out.display());
