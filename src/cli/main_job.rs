@@ -6,7 +6,7 @@
 use crate::cli::common::DeviceArgs;
 use crate::cli::eval::{evaluate_sac, summarize};
 use crate::cli::train::{run_training, Args as TrainArgs};
-use crate::rl::train::reward_plot;
+use crate::rl::train::{load_policy, training_plot};
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -37,6 +37,13 @@ pub struct Summary {
     pub train_wall_time_s: f64,
     pub sim_share: f64,
     pub learn_share: f64,
+    /// Share of the training's wall time spent in the held-out evaluations that pick the policy.
+    pub eval_share: f64,
+    /// When the evaluated policy was trained (environment steps; the last step without evaluations).
+    pub policy_env_steps: u64,
+    /// Its success rate on the held-out episodes that picked it (not the figure above: those are other
+    /// episodes).
+    pub policy_held_out_success: Option<f64>,
     pub device: String,
     pub learner: String,
     pub envs: usize,
@@ -78,7 +85,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         if args.quick {
             "--quick: a smoke-sized run (about a minute); the policy will not have learned the task."
         } else {
-            "On a 2-core CPU this takes about 20 minutes (the default is sized to finish within 30)."
+            "On a 2-core CPU this takes about 13 minutes (measured: 11 for SAC, 1 to 2 for the Twin-Net; the default is sized to finish within 30)."
         }
     );
     println!("run folder: {}", setup.out.display());
@@ -93,7 +100,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         args.eval_episodes.clamp(1, 256),
         eval_seed,
     )?;
-    let stats = evaluate_sac(&mut env, &trained.sac, args.eval_episodes)?;
+    // The run's policy as `simtwin eval --run` and deployment load it: the best actor of the held-out
+    // evaluations during training.
+    let policy = load_policy(&setup.out, &setup.cfg, &env)?;
+    let stats = evaluate_sac(&mut env, &policy, args.eval_episodes)?;
     let e = summarize("sac", env.describe(), &stats);
 
     // The Twin-Net, on rollouts of the trained policy and of the demonstration, into RUN/twin (where
@@ -105,7 +115,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         (twin_cfg.twin.dataset.envs, twin_cfg.twin.dataset.episodes, twin_cfg.twin.net.epochs) = (32, 2, 5);
     }
     println!("Twin-Net: {} environments x {} episodes, {} epochs", twin_cfg.twin.dataset.envs, twin_cfg.twin.dataset.episodes, twin_cfg.twin.net.epochs);
-    let mut act = |obs: &[f32]| trained.sac.act(obs, true, 0);
+    let mut act = |obs: &[f32]| policy.act(obs, true, 0);
     let twin =
         crate::twin::training::train_twin(&twin_cfg, args.device.backend, args.device.adapter, args.seed, Some(&mut act), &twin_dir)?;
     let p = &trained.progress;
@@ -118,6 +128,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         train_wall_time_s: p.wall_time_s,
         sim_share: p.sim_time_s / p.wall_time_s.max(1e-9),
         learn_share: p.learn_time_s / p.wall_time_s.max(1e-9),
+        eval_share: p.eval_time_s / p.wall_time_s.max(1e-9),
+        policy_env_steps: p.best_eval().map_or(p.env_steps, |b| b.env_steps),
+        policy_held_out_success: p.best_eval().map(|b| b.success_rate),
         device: trained.device.clone(),
         learner: trained.learner.clone(),
         envs: trained.envs,
@@ -132,7 +145,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     crate::io::write_atomic(&setup.out.join("summary.json"), serde_json::to_string_pretty(&summary)?.as_bytes())?;
     crate::io::write_atomic(&setup.out.join("eval.json"), serde_json::to_string_pretty(&e)?.as_bytes())?;
-    reward_plot("SAC from demonstrations: episodic reward", &[("", &p.rows)]).save_png(&setup.out.join("reward.png"))?;
+    training_plot("SAC from demonstrations: episodic reward", p).save_png(&setup.out.join("reward.png"))?;
 
     println!(
         "| device | learner | envs | env steps | wall time | success (>= {} m) | mean opening | min opening |",
@@ -151,6 +164,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         summary.mean_opening,
         summary.min_opening
     );
+    if let Some(b) = p.best_eval() {
+        println!(
+            "policy: the actor of {} environment steps ({:.0}% of {} held-out episodes during training; {} evaluations in all)",
+            b.env_steps,
+            100.0 * b.success_rate,
+            b.episodes_evaluated,
+            p.evals.len()
+        );
+    }
     let acc: Vec<String> = summary.twin_per_class_accuracy.iter().map(|a| format!("{:.1}%", 100.0 * a)).collect();
     println!("Twin-Net held-out accuracy (not grasping / grasping / pulling back): {} ({:.0} s)", acc.join(" / "), summary.twin_wall_time_s);
     println!("run folder: {} (evaluate again: simtwin eval --run {} --seed S)", setup.out.display(), setup.out.display());

@@ -11,6 +11,11 @@ pub struct SacConfig {
     pub actor_lr: f64,
     pub critic_lr: f64,
     pub alpha_lr: f64,
+    /// Rewards are multiplied by this in the replay (episode returns are reported unscaled): the
+    /// shaped rewards here reach several per step, so Q values reach hundreds, and a smaller scale keeps
+    /// the critic's targets in the range its initialisation and step sizes suit.
+    #[serde(default = "unit")]
+    pub reward_scale: f64,
     /// Discount per control step.
     pub gamma: f64,
     /// Soft target update: target <- tau * online + (1 - tau) * target, after every critic update.
@@ -23,6 +28,19 @@ pub struct SacConfig {
     pub log_std_min: f64,
     pub log_std_max: f64,
     pub demo: DemoReplayConfig,
+    /// With a value in (0, 1], the policy that is evaluated (and kept as the run's) is a Polyak average of
+    /// the actor's parameters, moved by this much toward the actor at each actor update; 0: the actor
+    /// itself. Exploration always uses the actor. The average follows a policy that swings from one
+    /// few thousand updates to the next without taking every swing.
+    #[serde(default)]
+    pub policy_average_tau: f64,
+    /// The actor and the temperature learn once every this many critic updates (TD3's delayed policy
+    /// updates): the actor then follows a critic that has moved less between its steps.
+    #[serde(default = "one")]
+    pub policy_delay: usize,
+    /// Deterministic evaluations on held-out episodes during training, which pick the run's policy.
+    #[serde(default)]
+    pub eval: EvalConfig,
     /// `paper` or `large`: which of the regimes below `simtwin train` uses unless `--regime` says.
     pub regime: String,
     pub paper: Regime,
@@ -38,10 +56,46 @@ pub struct DemoReplayConfig {
     /// Share of every batch drawn from the demonstration part; `None` (key left out) samples uniformly
     /// over both parts, as the paper does.
     pub batch_fraction: Option<f64>,
-    /// Weight of a behaviour-cloning term on demonstration samples in the actor loss, applied only where
-    /// the critic rates the demonstrated action above the policy's (a Q filter); 0 turns it off and
-    /// leaves the paper's plain SAC.
+    /// Weight of a behaviour-cloning term on demonstration samples in the actor loss (see `q_filter`);
+    /// 0 turns it off and leaves the paper's plain SAC.
     pub bc_weight: f64,
+    /// Clone only where the critic rates the demonstrated action above the policy's (Nair et al.'s Q
+    /// filter). Off, the cloning term holds on every demonstration row: the critic's errors then cannot
+    /// switch it off, which matters where the demonstration is already near the best there is.
+    #[serde(default = "yes")]
+    pub q_filter: bool,
+}
+
+fn yes() -> bool {
+    true
+}
+
+fn one() -> usize {
+    1
+}
+
+fn unit() -> f64 {
+    1.0
+}
+
+/// Every `every_env_steps` environment steps the deterministic policy runs `episodes` held-out episodes
+/// (their own seed, the training's randomisation); the actor that scores best (success rate, then mean
+/// opening) is kept and is the run's policy. SAC's last actor is not always its best: learning can
+/// lose a skill it had found.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct EvalConfig {
+    /// 0 turns the evaluations off (the last actor is then the policy).
+    pub every_env_steps: usize,
+    /// Episodes per evaluation, one per environment, all stepped together.
+    pub episodes: usize,
+}
+
+impl Default for EvalConfig {
+    /// Off: run folders from before the evaluations existed load as they were trained.
+    fn default() -> EvalConfig {
+        EvalConfig { every_env_steps: 0, episodes: 0 }
+    }
 }
 
 /// How data is collected and how often the networks learn from it.
@@ -114,6 +168,18 @@ impl SacConfig {
         }
         if !(self.demo.bc_weight >= 0.0) {
             return Err(format!("sac.demo.bc_weight = {} must be >= 0", self.demo.bc_weight));
+        }
+        if !(self.reward_scale > 0.0 && self.reward_scale.is_finite()) {
+            return Err(format!("sac.reward_scale = {} must be a positive number", self.reward_scale));
+        }
+        if !(0.0..=1.0).contains(&self.policy_average_tau) {
+            return Err(format!("sac.policy_average_tau = {} must lie in [0, 1] (0: off)", self.policy_average_tau));
+        }
+        if self.policy_delay == 0 {
+            return Err("sac.policy_delay must be >= 1 (1: the actor learns at every update)".into());
+        }
+        if self.eval.every_env_steps > 0 && self.eval.episodes == 0 {
+            return Err("sac.eval.episodes must be >= 1 when sac.eval.every_env_steps is set".into());
         }
         self.regime(&self.regime).map_err(|e| e.to_string())?;
         for (name, r) in [("paper", &self.paper), ("large", &self.large)] {
