@@ -231,3 +231,23 @@ fn full_matrix() {
     }
     assert!(failed.is_empty(), "failed: {failed:?}");
 }
+
+/// One case of the matrix by name, for working on it: `HIDDEN_CASE=bias-small cargo test --release
+/// --test diagnose_hidden one_case -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn one_case() {
+    // Run with the whole matrix's `--ignored`, it has nothing to do.
+    let Ok(name) = std::env::var("HIDDEN_CASE") else {
+        println!("one_case: set HIDDEN_CASE to a case of the matrix");
+        return;
+    };
+    let (i, (case, effects)) = cases().into_iter().enumerate().find(|(_, (c, _))| *c == name).expect("a case of the matrix");
+    let report = diagnose(case, 100 + i as u64, &effects);
+    let bad = check(&report, &effects);
+    println!("{case}: {}\n{:#}", if bad.is_empty() { "ok".to_string() } else { format!("{bad:?}") }, report["effects"]);
+    for r in report["candidates"].as_array().into_iter().flatten() {
+        println!("{r}");
+    }
+    assert!(bad.is_empty(), "{case}: {bad:?}");
+}

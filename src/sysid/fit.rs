@@ -372,8 +372,41 @@ impl<'a> Searcher<'a> {
         }
         let mut sims = self.simulate(&batch).into_iter();
         let n_train = self.held.iter().filter(|h| !**h).count().max(1) as f64;
-        for (w, (opt, curv)) in work.iter().zip(finals) {
+        // The parabola's vertex is a guess from five points: where a replay through contact makes the
+        // minimum sharper than a parabola (a grasp that only holds near the true value), the vertex
+        // lands beside it. It is kept only where it fits the training data at least as well as the
+        // best point simulated; otherwise that point is the estimate.
+        let mut fitted = Vec::new();
+        let mut retry = Vec::new();
+        for (i, (w, (opt, curv))) in work.iter().zip(finals).enumerate() {
             let sim = if w.sensor { Some(base_sim.clone()) } else { sims.next().unwrap() };
+            let mut all = base.effects.clone();
+            all.push(EffectInstance { name: w.effect.name().into(), joint: w.joint.clone(), values: opt.clone() });
+            let score = sim.as_ref().map_or(f64::INFINITY, |sim| {
+                chi2(&self.replay.measured, &through_sensors(self.replay, sim, &all), &self.sigma, &self.held, false)
+            });
+            let best_score = w.scores.iter().copied().fold(f64::INFINITY, f64::min);
+            if best_score < score && opt != w.best {
+                retry.push(i);
+                fitted.push((w.best.clone(), curv, None));
+            } else {
+                fitted.push((opt, curv, sim));
+            }
+        }
+        let mut batch = Vec::new();
+        for &i in &retry {
+            let w = &work[i];
+            if !w.sensor {
+                let mut all = base.effects.clone();
+                all.push(EffectInstance { name: w.effect.name().into(), joint: w.joint.clone(), values: w.best.clone() });
+                batch.push(params_of(self.replay, &self.nominal, &all)?);
+            }
+        }
+        let mut sims = self.simulate(&batch).into_iter();
+        for &i in &retry {
+            fitted[i].2 = if work[i].sensor { Some(base_sim.clone()) } else { sims.next().unwrap() };
+        }
+        for (w, (opt, curv, sim)) in work.iter().zip(fitted) {
             let Some(sim) = sim else { continue };
             let inst = EffectInstance { name: w.effect.name().into(), joint: w.joint.clone(), values: opt };
             let mut all = base.effects.clone();

@@ -1,0 +1,99 @@
+//! How well the replay of the true model reproduces a recording. Where the dynamics are nominal (no
+//! effect, or only a sensor's), replaying the recorded commands from the estimated initial state must
+//! reproduce the recording to within its noise: this guards the replay's fidelity to how the robot
+//! acted on its commands.
+//!
+//! The ignored `floor_by_case` prints, per case of the hidden-effect matrix, the chi-square of the
+//! nominal and the true model and the share of the held-out gap the true model itself removes, the
+//! ceiling of what any fit can reach. Measured: the true model's chi-square sits at or near the noise
+//! in every case (the drawer's sticking friction 1.2-1.4 times it), but at some seeds it removes only
+//! 55-68% of the gap. Most of the rest is one event: when the fingers close on the bar (about 2.5 s) the
+//! wrist (`right_w2`) turns one way or the other at about 0.04 rad/s, and a state differing from the
+//! robot's by less than the sensor noise (1e-5 rad in a noise-free replay) decides which; the wrong way
+//! costs about 9 noise levels of `qd.right_w2` for a second or two.
+
+use simtwin::config::Config;
+use simtwin::sysid::fit::{chi2, FitConfig, Model, Searcher};
+use simtwin::sysid::record::{record_demo, RecordConfig};
+use simtwin::sysid::replay::Replay;
+use simtwin::sysid::report::robust_gap_reduction;
+use simtwin::sysid::Reality;
+use std::sync::Arc;
+
+const NOISE: &str = "[noise]\nposition = 0.0005\nvelocity = 0.005\neffort = 0.05\nwrench = 0.3\ndrawer = 0.0005\n";
+
+/// One recording replayed with the nominal and with the true model: training and held-out chi-square
+/// of each, their expected values from noise alone, and the share of the gap the true model removes.
+struct Floor {
+    nominal: (f64, f64),
+    truth: (f64, f64),
+    expected: (f64, f64),
+    reduction: f64,
+}
+
+fn floor(seed: u64, effect: &str) -> Floor {
+    let cfg = Config::default_embedded();
+    let (scene, nominal) = cfg.build().unwrap();
+    let mut text = format!("seed = {seed}\n{NOISE}");
+    if !effect.is_empty() {
+        text += &format!("\n[[effect]]\n{effect}");
+    }
+    let reality = Reality::from_toml_str(&text, "floor").unwrap();
+    let rec = record_demo(&cfg, &reality, &RecordConfig::default(), &|| {}).unwrap();
+    let replay = Replay::new(Arc::new(scene), cfg.physics.physics_dt(), &rec).unwrap();
+    let mut s = Searcher::new(&replay, nominal, FitConfig::default(), &|_| {});
+    let nom = s.model(&[]).unwrap();
+    let tru = s.model(&reality.effects).unwrap();
+    let train = |m: &Model| chi2(&replay.measured, &m.predicted, &s.sigma, &s.held, false);
+    let held = s.held.iter().filter(|h| **h).count();
+    let per = s.sigma.len();
+    Floor {
+        nominal: (train(&nom), nom.chi2_held),
+        truth: (train(&tru), tru.chi2_held),
+        expected: (((s.held.len() - held) * per) as f64, (held * per) as f64),
+        reduction: robust_gap_reduction(&replay, &nom.predicted, &tru.predicted, &s.held, &s.sigma),
+    }
+}
+
+#[test]
+fn nominal_dynamics_replay_within_the_noise() {
+    // No effect, and a force sensor's bias (which leaves the dynamics nominal).
+    for (seed, effect) in [(100, ""), (121, "name = \"force_sensor_bias\"\nfx = 2.0\nfy = 0.0\nfz = -3.0\n")] {
+        let f = floor(seed, effect);
+        for (what, got, noise) in [("training", f.truth.0, f.expected.0), ("held-out", f.truth.1, f.expected.1)] {
+            assert!(got < 1.1 * noise, "seed {seed}: {what} chi-square of the true model {got:.0}, noise alone {noise:.0}");
+        }
+    }
+}
+
+/// `cargo test --release --test sysid_replay_floor -- --ignored --nocapture`
+#[test]
+#[ignore]
+fn floor_by_case() {
+    let cases: &[(&str, u64, &str)] = &[
+        ("none", 100, ""),
+        ("delay-15ms", 101, "name = \"actuator_delay\"\ndelay = 0.015\n"),
+        ("damping-4", 103, "name = \"joint_viscous_damping\"\njoint = \"right_e1\"\ndamping = 4.0\n"),
+        ("damping-12", 104, "name = \"joint_viscous_damping\"\njoint = \"right_s1\"\ndamping = 12.0\n"),
+        ("payload-0.5", 107, "name = \"payload\"\nmass = 0.5\n"),
+        ("gain-0.6", 113, "name = \"position_gain_error\"\njoint = \"right_e1\"\nscale = 0.6\n"),
+        ("cabinet-small", 115, "name = \"cabinet_offset\"\ndx = 0.02\ndy = -0.015\n"),
+        ("cabinet-large", 116, "name = \"cabinet_offset\"\ndx = -0.04\ndy = 0.03\n"),
+        ("drawer-damping-30", 117, "name = \"drawer_damping\"\ndamping = 30.0\n"),
+        ("drawer-friction-8", 119, "name = \"drawer_friction\"\nfriction = 8.0\n"),
+        ("bias-small", 121, "name = \"force_sensor_bias\"\nfx = 2.0\nfy = 0.0\nfz = -3.0\n"),
+    ];
+    for (case, seed, effect) in cases {
+        let f = floor(*seed, effect);
+        println!(
+            "{case:<18} nominal {:>8.0} {:>8.0} | truth {:>7.0} {:>7.0} | noise {:>6.0} {:>6.0} | truth removes {:>3.0}% of the gap",
+            f.nominal.0,
+            f.nominal.1,
+            f.truth.0,
+            f.truth.1,
+            f.expected.0,
+            f.expected.1,
+            100.0 * f.reduction
+        );
+    }
+}
