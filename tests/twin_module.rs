@@ -101,7 +101,10 @@ fn a_touch_the_twin_does_not_feel_moves_the_cabinet_to_where_it_was_felt() {
     // Into the move toward the grasp: the fingers are near the bar but do not touch it yet.
     twin.advance_to(1.7, &mut demo).unwrap();
     assert_eq!(twin.simulated().abstract_state, AbstractState::NotGrasping);
-    let mut c = CabinetPosition::new(&cfg.twin.module, &twin);
+    // Replanning from the real arm's pose, so that the twin's arm stays where the touch was felt.
+    let mut module = cfg.twin.module.clone();
+    module.replan_from = simtwin::twin::config::ReplanFrom::RealPose;
+    let mut c = CabinetPosition::new(&module, &twin);
     let arm = twin.simulated().q;
     let mismatch = |measured, simulated| Mismatch {
         t: 1.7,

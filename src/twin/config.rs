@@ -105,10 +105,21 @@ pub struct ModuleConfig {
     pub search_step: f64,
     /// Where the real gripper closed on air: how far beyond the current estimate to look next (m).
     pub probe: f64,
+    /// Where the policy plans again from after a correction: `real_pose` (where the real arm is, the
+    /// quickest) or `start_pose` (the episode's start pose, which a learned policy knows best; the arm
+    /// is led back there at the loop's speed limit).
+    pub replan_from: ReplanFrom,
+}
+
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum ReplanFrom {
+    RealPose,
+    StartPose,
 }
 
 impl Default for ModuleConfig {
     fn default() -> ModuleConfig {
-        ModuleConfig { persistence: 2, confidence: 0.9, persistence_missed_touch: 30, settle_steps: 20, max_corrections: 4, max_shift: 0.15, search_step: 0.001, probe: 0.10 }
+        ModuleConfig { persistence: 2, confidence: 0.9, persistence_missed_touch: 30, settle_steps: 20, max_corrections: 4, max_shift: 0.15, search_step: 0.001, probe: 0.10, replan_from: ReplanFrom::StartPose }
     }
 }

@@ -12,7 +12,7 @@
 //! the cabinet is moved `probe` away so that the next approach meets the real handle by touch.
 
 use super::condensed::{Condenser, Measured, CONDENSED_DIM, HISTORY};
-use super::config::ModuleConfig;
+use super::config::{ModuleConfig, ReplanFrom};
 use super::net::TwinNet;
 use super::observer::{Observer, Phase, Sample};
 use super::sim::TwinSim;
@@ -128,7 +128,13 @@ impl Correction for CabinetPosition {
         };
         p.cabinet_base[0] = after;
         twin.set_params(&p)?;
-        twin.replan(Some(&m.measured_q))?;
+        match self.cfg.replan_from {
+            ReplanFrom::RealPose => twin.replan(Some(&m.measured_q))?,
+            ReplanFrom::StartPose => {
+                let start = twin.start_pose();
+                twin.replan(Some(&start))?
+            }
+        }
         Ok(Some(Change { parameter: "cabinet_base.x".into(), before: before as f64, after: after as f64, how }))
     }
 }

@@ -36,6 +36,8 @@ pub struct TwinSim {
     steps: usize,
     /// The step at which the current plan began (0, or the step of the latest correction).
     episode_start: usize,
+    /// The task's start pose of the arm (rad, arm order).
+    start: Vec<f64>,
     max_steps: usize,
     obs: [f32; OBS_DIM],
     prev: State<f32>,
@@ -52,11 +54,13 @@ impl TwinSim {
         let obs = env.reset_all()?[0];
         let state = env.engine.read_state()?.get(0);
         let arm_names = env.scene.arm_dofs.iter().map(|&d| env.scene.tree.dofs[d].name.clone()).collect();
+        let start = env.scene.arm_dofs.iter().map(|&d| state.q[d] as f64).collect();
         Ok(TwinSim {
             arm_names,
             dt: cfg.physics.control_dt,
             steps: 0,
             episode_start: 0,
+            start,
             // Stop one step short of the episode's end so the environment does not reset itself.
             max_steps: cfg.task.episode_steps.saturating_sub(1),
             obs,
@@ -73,7 +77,7 @@ impl TwinSim {
 
     /// The arm's joint positions the episode starts from (rad).
     pub fn start_pose(&self) -> Vec<f64> {
-        self.arm(&self.state.q)
+        self.start.clone()
     }
 
     /// The policy has used up its episode (counted from its latest replan); the simulator holds its last
