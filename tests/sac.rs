@@ -183,7 +183,10 @@ fn the_three_losses_match_a_hand_computation_with(q_filter: bool) {
     // The hand computation must exercise both branches of the Q filter for the check to mean something.
     let demo_rows = h.demo.iter().filter(|d| **d > 0.0).count() as f64;
     match q_filter {
-        true => assert!(bc_rows >= 1.0 && bc_rows < demo_rows, "{bc_rows} of {demo_rows} demonstration rows passed the Q filter; choose another batch"),
+        true => assert!(
+            bc_rows >= 1.0 && bc_rows < demo_rows,
+            "{bc_rows} of {demo_rows} demonstration rows passed the Q filter; choose another batch"
+        ),
         false => assert_eq!(bc_rows, demo_rows),
     }
 }

@@ -208,8 +208,14 @@ fn the_run_policy_is_the_best_evaluated_actor() {
     // episodes what the best evaluation logged, so it is that actor; the last actor scores what the
     // last evaluation logged.
     let cfg = simtwin::rl::train::run_config(&dir).unwrap();
-    let mut env = simtwin::task::CabinetEnv::new(&cfg, BackendKind::Cpu, AdapterKind::Hardware, 4, 3 + simtwin::rl::train::EVAL_SEED_OFFSET)
-        .unwrap();
+    let mut env = simtwin::task::CabinetEnv::new(
+        &cfg,
+        BackendKind::Cpu,
+        AdapterKind::Hardware,
+        4,
+        3 + simtwin::rl::train::EVAL_SEED_OFFSET,
+    )
+    .unwrap();
     let policy = simtwin::rl::train::load_policy(&dir, &cfg, &env).unwrap();
     let near = |a: f64, b: f64| (a - b).abs() <= 1e-4 * (1.0 + b.abs());
     let (n, success, opening, ret) = simtwin::rl::train::held_out_eval(&mut env, &policy, &policy.actor).unwrap();

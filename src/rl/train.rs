@@ -4,8 +4,8 @@
 //! reward curve as PNG.
 
 use super::checkpoint::{self, EpisodeRow, EvalRow, Progress};
-use super::replay::{NStep, Replay, Transition};
 use super::networks::Actor;
+use super::replay::{NStep, Replay, Transition};
 use super::sac::{Losses, Sac};
 use crate::backend::random::{Draws, Stream};
 use crate::backend::{AdapterKind, BackendKind};
@@ -99,7 +99,14 @@ pub fn train(setup: &TrainSetup, resume: bool, stop: &AtomicBool) -> anyhow::Res
         };
         obs = env.reset_all()?;
         if !setup.no_demo && cfg.sac.demo.episodes > 0 {
-            let (demo, next_obs) = collect_demonstrations(&mut env, &mut nstep, obs, cfg.sac.demo.episodes, cfg.sac.reward_scale as f32, setup.progress_bar)?;
+            let (demo, next_obs) = collect_demonstrations(
+                &mut env,
+                &mut nstep,
+                obs,
+                cfg.sac.demo.episodes,
+                cfg.sac.reward_scale as f32,
+                setup.progress_bar,
+            )?;
             replay.set_demonstrations(&demo);
             obs = next_obs;
         }
@@ -220,7 +227,9 @@ pub fn train(setup: &TrainSetup, resume: bool, stop: &AtomicBool) -> anyhow::Res
         }
     }
     // The last actor competes too, unless the step it was evaluated at was the last.
-    if let Some(eval_env) = eval_env.as_mut().filter(|_| finished && progress.evals.last().map(|e| e.env_steps) != Some(progress.env_steps)) {
+    if let Some(eval_env) =
+        eval_env.as_mut().filter(|_| finished && progress.evals.last().map(|e| e.env_steps) != Some(progress.env_steps))
+    {
         let row = evaluate_and_keep(eval_env, &mut sac, &mut progress, wall_before + started.elapsed().as_secs_f64())?;
         say(&bar, setup.progress_bar, eval_line(&row));
     }
@@ -330,7 +339,14 @@ pub fn collect_demonstrations(
         let actions = env.demo_actions()?;
         let step = env.step(&actions)?;
         for e in 0..n {
-            out.extend(nstep.step(e, &obs[e], &actions[e * k..(e + 1) * k], reward_scale * step.reward[e], &step.obs[e], step.done[e]));
+            out.extend(nstep.step(
+                e,
+                &obs[e],
+                &actions[e * k..(e + 1) * k],
+                reward_scale * step.reward[e],
+                &step.obs[e],
+                step.done[e],
+            ));
         }
         obs = step.obs;
         bar.inc(1);
@@ -367,11 +383,20 @@ pub fn write_metrics(out: &Path, progress: &Progress) -> anyhow::Result<()> {
         );
     }
     crate::io::write_atomic(&out.join("metrics.csv"), csv.as_bytes())?;
-    let mut csv = String::from("env_steps,updates,episodes,wall_time_s,episodes_evaluated,success_rate,mean_opening,mean_return,best\n");
+    let mut csv =
+        String::from("env_steps,updates,episodes,wall_time_s,episodes_evaluated,success_rate,mean_opening,mean_return,best\n");
     for e in &progress.evals {
         csv += &format!(
             "{},{},{},{:.3},{},{},{},{},{}\n",
-            e.env_steps, e.updates, e.episodes, e.wall_time_s, e.episodes_evaluated, e.success_rate, e.mean_opening, e.mean_return, e.best
+            e.env_steps,
+            e.updates,
+            e.episodes,
+            e.wall_time_s,
+            e.episodes_evaluated,
+            e.success_rate,
+            e.mean_opening,
+            e.mean_return,
+            e.best
         );
     }
     crate::io::write_atomic(&out.join("evals.csv"), csv.as_bytes())?;
@@ -388,7 +413,12 @@ pub fn training_plot(title: &str, progress: &Progress) -> crate::io::plot::LineP
     if !progress.evals.is_empty() {
         let points = progress.evals.iter().map(|e| (e.episodes as f64, e.mean_return)).collect();
         let color = crate::io::plot::palette(3);
-        plot.series.push(crate::io::plot::Series { label: "held-out evaluation (deterministic)".into(), points, color, markers: true });
+        plot.series.push(crate::io::plot::Series {
+            label: "held-out evaluation (deterministic)".into(),
+            points,
+            color,
+            markers: true,
+        });
     }
     plot
 }
