@@ -10,7 +10,11 @@ use std::time::Duration;
 
 /// Runs emulate and deploy against one master; returns (deploy report, emulate summary, deploy stderr,
 /// whether deploy exited successfully: it fails when a safety stop ended the session).
-fn session(name: &str, reality: Option<&str>, deploy_args: &[&str]) -> Option<(serde_json::Value, serde_json::Value, String, bool)> {
+fn session(
+    name: &str,
+    reality: Option<&str>,
+    deploy_args: &[&str],
+) -> Option<(serde_json::Value, serde_json::Value, String, bool)> {
     let m = master(name)?;
     let dir = temp_dir(name);
     let mut emulate = m.simtwin();
@@ -59,7 +63,21 @@ fn twin_net() -> std::path::PathBuf {
     NET.get_or_init(|| {
         let dir = temp_dir("ros_deploy_twin_net");
         let out = std::process::Command::new(env!("CARGO_BIN_EXE_simtwin"))
-            .args(["twin", "train", "--backend", "cpu", "--envs", "128", "--episodes", "4", "--epochs", "20", "--seed", "3", "--out"])
+            .args([
+                "twin",
+                "train",
+                "--backend",
+                "cpu",
+                "--envs",
+                "128",
+                "--episodes",
+                "4",
+                "--epochs",
+                "20",
+                "--seed",
+                "3",
+                "--out",
+            ])
             .arg(&dir)
             .output()
             .unwrap();

@@ -78,7 +78,11 @@ fn the_twin_opens_the_drawer_at_offsets_where_the_loop_without_it_fails() {
             with.estimated_offset
         );
         assert!(!without.success, "without the module the drawer opened {:.3} m at {offset:+.2} m", without.opening);
-        assert!(with.success, "with the module: {:.3} m, stop {:?}, corrections {:#?}", with.opening, with.stop, with.corrections);
+        assert!(
+            with.success,
+            "with the module: {:.3} m, stop {:?}, corrections {:#?}",
+            with.opening, with.stop, with.corrections
+        );
         // The module's estimate of where the cabinet stands is the hidden offset, to a centimetre.
         assert!((with.estimated_offset - offset).abs() < 0.01, "estimate {:+.3} m for {offset:+.2} m", with.estimated_offset);
     }
@@ -131,10 +135,7 @@ fn a_touch_the_twin_does_not_feel_moves_the_cabinet_to_where_it_was_felt() {
     let q = twin.state().q;
     let p = twin.params();
     let scene = &twin.env.scene;
-    let roots = [
-        simtwin::physics::step::base_transform(&p.robot_base),
-        simtwin::physics::step::base_transform(&p.cabinet_base),
-    ];
+    let roots = [simtwin::physics::step::base_transform(&p.robot_base), simtwin::physics::step::base_transform(&p.cabinet_base)];
     let mut kin = simtwin::physics::kinematics::Kinematics::default();
     simtwin::physics::kinematics::forward_kinematics(&scene.tree, &roots, &q, &mut kin);
     let gap = (0..scene.slots.len())

@@ -336,11 +336,21 @@ fn print_report(r: &DeployReport, out: &Path) {
         eprintln!("emulated drawer    {o:.3} m (largest {:.3} m)", r.emulated_max_opening.unwrap_or(0.0));
     }
     if r.twin_module {
-        eprintln!("twin corrections   {} (the twin's cabinet now {:+.3} m along x)", r.corrections.len(), r.twin_cabinet_offset_m);
+        eprintln!(
+            "twin corrections   {} (the twin's cabinet now {:+.3} m along x)",
+            r.corrections.len(),
+            r.twin_cabinet_offset_m
+        );
         for c in &r.corrections {
             eprintln!(
                 "  t = {:.2} s  measured {:?}, twin {:?}: {} {:.4} -> {:.4} ({})",
-                c.mismatch.t, c.mismatch.measured, c.mismatch.simulated, c.change.parameter, c.change.before, c.change.after, c.change.how
+                c.mismatch.t,
+                c.mismatch.measured,
+                c.mismatch.simulated,
+                c.change.parameter,
+                c.change.before,
+                c.change.after,
+                c.change.how
             );
         }
     } else {

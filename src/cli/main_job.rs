@@ -114,10 +114,19 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if args.quick {
         (twin_cfg.twin.dataset.envs, twin_cfg.twin.dataset.episodes, twin_cfg.twin.net.epochs) = (32, 2, 5);
     }
-    println!("Twin-Net: {} environments x {} episodes, {} epochs", twin_cfg.twin.dataset.envs, twin_cfg.twin.dataset.episodes, twin_cfg.twin.net.epochs);
+    println!(
+        "Twin-Net: {} environments x {} episodes, {} epochs",
+        twin_cfg.twin.dataset.envs, twin_cfg.twin.dataset.episodes, twin_cfg.twin.net.epochs
+    );
     let mut act = |obs: &[f32]| policy.act(obs, true, 0);
-    let twin =
-        crate::twin::training::train_twin(&twin_cfg, args.device.backend, args.device.adapter, args.seed, Some(&mut act), &twin_dir)?;
+    let twin = crate::twin::training::train_twin(
+        &twin_cfg,
+        args.device.backend,
+        args.device.adapter,
+        args.seed,
+        Some(&mut act),
+        &twin_dir,
+    )?;
     let p = &trained.progress;
     let summary = Summary {
         success_rate: e.success_rate,
@@ -174,7 +183,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         );
     }
     let acc: Vec<String> = summary.twin_per_class_accuracy.iter().map(|a| format!("{:.1}%", 100.0 * a)).collect();
-    println!("Twin-Net held-out accuracy (not grasping / grasping / pulling back): {} ({:.0} s)", acc.join(" / "), summary.twin_wall_time_s);
+    println!(
+        "Twin-Net held-out accuracy (not grasping / grasping / pulling back): {} ({:.0} s)",
+        acc.join(" / "),
+        summary.twin_wall_time_s
+    );
     println!("run folder: {} (evaluate again: simtwin eval --run {} --seed S)", setup.out.display(), setup.out.display());
     Ok(())
 }

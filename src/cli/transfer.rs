@@ -85,7 +85,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let file = find_net(&a.twin)?;
     crate::twin::net::load(&file, &crate::rl::device::cpu_device())?;
     let net_file = file.clone();
-    let make_net = move || -> anyhow::Result<TwinNet> { Ok(crate::twin::net::load(&net_file, &crate::rl::device::cpu_device())?.0) };
+    let make_net =
+        move || -> anyhow::Result<TwinNet> { Ok(crate::twin::net::load(&net_file, &crate::rl::device::cpu_device())?.0) };
     let run = a.run.clone();
     let make_policy = move |twin: &TwinSim| -> anyhow::Result<Box<dyn Policy>> {
         Ok(match &run {
@@ -114,7 +115,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         episodes: t.episodes,
         success_with_twin: with.clone(),
         success_without_twin: without.clone(),
-        mean_corrections_with_twin: twin_cases.iter().map(|r| r.corrections.len() as f64).sum::<f64>() / twin_cases.len().max(1) as f64,
+        mean_corrections_with_twin: twin_cases.iter().map(|r| r.corrections.len() as f64).sum::<f64>()
+            / twin_cases.len().max(1) as f64,
         wall_time_s: t0.elapsed().as_secs_f64(),
     };
 
@@ -154,7 +156,11 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         Some([lo, hi]) => format!("{:+.0} .. {:+.0} cm", 100.0 * lo, 100.0 * hi),
         None => "none (the nominal position fails)".into(),
     };
-    eprintln!("tolerable range (>= 90% success): with the Twin module {}, without {}", range(summary.tolerable_with_twin_m), range(summary.tolerable_without_twin_m));
+    eprintln!(
+        "tolerable range (>= 90% success): with the Twin module {}, without {}",
+        range(summary.tolerable_with_twin_m),
+        range(summary.tolerable_without_twin_m)
+    );
     println!("{}", out.display());
     Ok(())
 }

@@ -400,7 +400,12 @@ impl CabinetEnv {
         let mut all = self.engine.read_state()?;
         let mut s = all.get(e);
         if let Some(q) = arm {
-            anyhow::ensure!(q.len() == self.scene.arm_dofs.len(), "replan: {} arm angles for {} joints", q.len(), self.scene.arm_dofs.len());
+            anyhow::ensure!(
+                q.len() == self.scene.arm_dofs.len(),
+                "replan: {} arm angles for {} joints",
+                q.len(),
+                self.scene.arm_dofs.len()
+            );
             for (i, &d) in self.scene.arm_dofs.iter().enumerate() {
                 s.q[d] = q[i];
                 s.qd[d] = 0.0;
@@ -469,7 +474,12 @@ impl CabinetEnv {
     /// (world frame, m) from where it truly is: its waypoints move, the world does not. The Twin-Net's
     /// dataset uses it to show what touching the cabinet early, or closing on air, feels like.
     pub fn demo_actions_believing(&mut self, handle_error: &[Vec3<f32>]) -> anyhow::Result<Vec<f32>> {
-        anyhow::ensure!(handle_error.len() == self.envs, "demo: {} handle errors for {} environments", handle_error.len(), self.envs);
+        anyhow::ensure!(
+            handle_error.len() == self.envs,
+            "demo: {} handle errors for {} environments",
+            handle_error.len(),
+            self.envs
+        );
         self.refresh_mirrors()?;
         let k = self.action_dim();
         let mut out = vec![0.0f32; self.envs * k];

@@ -120,6 +120,16 @@ pub enum ReplanFrom {
 
 impl Default for ModuleConfig {
     fn default() -> ModuleConfig {
-        ModuleConfig { persistence: 2, confidence: 0.9, persistence_missed_touch: 30, settle_steps: 20, max_corrections: 4, max_shift: 0.15, search_step: 0.001, probe: 0.10, replan_from: ReplanFrom::StartPose }
+        ModuleConfig {
+            persistence: 2,
+            confidence: 0.9,
+            persistence_missed_touch: 30,
+            settle_steps: 20,
+            max_corrections: 4,
+            max_shift: 0.15,
+            search_step: 0.001,
+            probe: 0.10,
+            replan_from: ReplanFrom::StartPose,
+        }
     }
 }

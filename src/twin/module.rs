@@ -115,7 +115,9 @@ impl Correction for CabinetPosition {
                 }
                 None => return Ok(None),
             },
-            (false, true) if self.placed_by_touch => (before, "the grasp slipped where the cabinet was felt: grasp again".to_string()),
+            (false, true) if self.placed_by_touch => {
+                (before, "the grasp slipped where the cabinet was felt: grasp again".to_string())
+            }
             (false, true) => {
                 let after = (before - self.cfg.probe as f32).max(lo);
                 if after >= before {
@@ -181,7 +183,12 @@ impl TwinModule {
         TwinModule::with_corrections(net, cfg, twin, vec![Box::new(correction)])
     }
 
-    pub fn with_corrections(net: TwinNet, cfg: &ModuleConfig, twin: &TwinSim, corrections: Vec<Box<dyn Correction>>) -> TwinModule {
+    pub fn with_corrections(
+        net: TwinNet,
+        cfg: &ModuleConfig,
+        twin: &TwinSim,
+        corrections: Vec<Box<dyn Correction>>,
+    ) -> TwinModule {
         let scene = twin.env.scene.clone();
         let gripper_joint = scene.tree.dofs[scene.gripper_dof].name.clone();
         TwinModule {
@@ -214,7 +221,11 @@ impl TwinModule {
     /// pulling back), with a mark at each correction.
     pub fn readings_plot(&self) -> crate::io::plot::LinePlot {
         use crate::io::plot::{palette, LinePlot, Series};
-        let mut p = LinePlot::new("Abstract states: robot (Twin-Net) and twin", "time (s)", "state (0 not grasping, 1 grasping, 2 pulling)");
+        let mut p = LinePlot::new(
+            "Abstract states: robot (Twin-Net) and twin",
+            "time (s)",
+            "state (0 not grasping, 1 grasping, 2 pulling)",
+        );
         let measured = self.readings.iter().map(|r| (r.t, r.measured.index() as f64 + 0.05)).collect();
         let simulated = self.readings.iter().map(|r| (r.t, r.simulated.index() as f64 - 0.05)).collect();
         p.series.push(Series::new("robot (Twin-Net)", measured, palette(0)));
@@ -295,8 +306,14 @@ impl Observer for TwinModule {
         {
             return Ok(());
         }
-        let mismatch =
-            Mismatch { t: sample.t, sim_step: sim.step, measured, simulated, probabilities, measured_q: sample.measured_q.to_vec() };
+        let mismatch = Mismatch {
+            t: sample.t,
+            sim_step: sim.step,
+            measured,
+            simulated,
+            probabilities,
+            measured_q: sample.measured_q.to_vec(),
+        };
         for c in self.corrections.iter_mut() {
             if let Some(change) = c.correct(&mismatch, twin)? {
                 self.log.push(CorrectionRecord { mismatch: mismatch.clone(), correction: c.name().into(), change });

@@ -41,8 +41,10 @@ impl TwinNet {
         let net = self.valid();
         let device = net.body.layers[0].weight.val().device();
         let x = Tensor::from_data(TensorData::new(windows.to_vec(), [n, INPUT]), &device);
-        let p: Vec<f32> =
-            softmax(net.body.forward(x), 1).into_data().try_into_vec().map_err(|e| anyhow::anyhow!("reading the Twin-Net: {e:?}"))?;
+        let p: Vec<f32> = softmax(net.body.forward(x), 1)
+            .into_data()
+            .try_into_vec()
+            .map_err(|e| anyhow::anyhow!("reading the Twin-Net: {e:?}"))?;
         Ok(p.chunks(CLASSES).map(|c| [c[0], c[1], c[2]]).collect())
     }
 
@@ -176,7 +178,11 @@ pub fn confusion(net: &TwinNet, episodes: &[Episode]) -> anyhow::Result<Confusio
         .enumerate()
         .map(|(c, row)| {
             let total: usize = row.iter().sum();
-            if total == 0 { f64::NAN } else { row[c] as f64 / total as f64 }
+            if total == 0 {
+                f64::NAN
+            } else {
+                row[c] as f64 / total as f64
+            }
         })
         .collect();
     let diagonal: usize = (0..CLASSES).map(|c| counts[c][c]).sum();
@@ -239,9 +245,12 @@ pub fn save(path: &Path, net: &TwinNet, info: &TwinNetInfo) -> anyhow::Result<()
 
 /// Loads a Twin-Net for inference on `device`. Errors name the file and what to do.
 pub fn load(path: &Path, device: &Device) -> anyhow::Result<(TwinNet, TwinNetInfo)> {
-    let data = std::fs::read(path)
-        .map_err(|e| anyhow::anyhow!("{}: cannot read the Twin-Net ({e}); train one with `simtwin twin train`", path.display()))?;
-    let bad = |what: &str| anyhow::anyhow!("{}: {what}; not a Twin-Net file of this version (retrain with `simtwin twin train`)", path.display());
+    let data = std::fs::read(path).map_err(|e| {
+        anyhow::anyhow!("{}: cannot read the Twin-Net ({e}); train one with `simtwin twin train`", path.display())
+    })?;
+    let bad = |what: &str| {
+        anyhow::anyhow!("{}: {what}; not a Twin-Net file of this version (retrain with `simtwin twin train`)", path.display())
+    };
     let rest = data.strip_prefix(MAGIC).ok_or_else(|| bad("wrong magic"))?;
     let len = u64::from_le_bytes(rest.get(..8).ok_or_else(|| bad("truncated"))?.try_into().unwrap()) as usize;
     let header = rest.get(8..8 + len).ok_or_else(|| bad("truncated header"))?;
@@ -253,7 +262,8 @@ pub fn load(path: &Path, device: &Device) -> anyhow::Result<(TwinNet, TwinNetInf
         info.history,
         info.condensed_dim
     );
-    let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(rest[8 + len..].to_vec())).map_err(|e| bad(&format!("weights: {e}")))?;
+    let record =
+        ModuleRecord::from_bytes(Bytes::from_bytes_vec(rest[8 + len..].to_vec())).map_err(|e| bad(&format!("weights: {e}")))?;
     let net = TwinNet::new(&info.config, device, info.seed).load_record(record);
     Ok((net, info))
 }

@@ -61,7 +61,8 @@ pub fn train_twin(
     let c = &cfg.twin.dataset;
     let (train_set, env) = dataset(cfg, backend, adapter, c.episodes, seed, policy.as_deref_mut(), "twin dataset")?;
     let heldout_episodes = c.episodes.div_ceil(4);
-    let (heldout, _) = dataset(cfg, backend, adapter, heldout_episodes, seed.wrapping_add(1_000_003), policy, "held-out episodes")?;
+    let (heldout, _) =
+        dataset(cfg, backend, adapter, heldout_episodes, seed.wrapping_add(1_000_003), policy, "held-out episodes")?;
     let (device, device_name) = crate::rl::device::learner_device(&env)?;
     let bar = ProgressBar::new(cfg.twin.net.epochs as u64);
     bar.set_style(ProgressStyle::with_template("twin-net {bar:40} {pos}/{len} epochs, {msg}").unwrap());

@@ -117,7 +117,8 @@ pub fn run_case(
     if let Some(m) = twin_module.as_mut() {
         observers.push(m);
     }
-    let report = run_loop(&mut robot, &mut twin, policy.as_mut(), &mut observers, &LoopConfig::default(), &AtomicBool::new(false))?;
+    let report =
+        run_loop(&mut robot, &mut twin, policy.as_mut(), &mut observers, &LoopConfig::default(), &AtomicBool::new(false))?;
     let opening = robot.emulator.opening();
     Ok(CaseResult {
         offset,
