@@ -103,7 +103,7 @@ pub struct DeployReport {
 }
 
 /// The Twin module of a deploy (and where its net came from), unless `--no-twin`.
-fn twin_module(args: &Args, cfg: &Config, twin: &TwinSim) -> anyhow::Result<Option<(PathBuf, crate::twin::module::TwinModule)>> {
+fn twin_module(args: &Args, cfg: &Config, twin: &TwinSim) -> anyhow::Result<Option<crate::twin::module::TwinModule>> {
     if args.no_twin {
         return Ok(None);
     }
@@ -117,7 +117,8 @@ fn twin_module(args: &Args, cfg: &Config, twin: &TwinSim) -> anyhow::Result<Opti
     };
     let file = crate::twin::training::find_net(&source)?;
     let (net, _) = crate::twin::net::load(&file, &crate::rl::device::cpu_device())?;
-    Ok(Some((file, crate::twin::module::TwinModule::new(net, &cfg.twin.module, twin))))
+    eprintln!("deploy: the Twin module corrects the cabinet's position from force ({})", file.display());
+    Ok(Some(crate::twin::module::TwinModule::new(net, &cfg.twin.module, twin)))
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -138,10 +139,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let interrupt = Arc::new(AtomicBool::new(false));
     let mut log = SessionLog::default();
     let mut module = twin_module(&args, &cfg, &twin)?;
-    if let Some(m) = &module {
-        eprintln!("deploy: the Twin module corrects the cabinet's position from force ({})", m.0.display());
-    }
-    let mut module = module.take().map(|m| m.1);
     let mut observers: Vec<&mut dyn crate::twin::observer::Observer> = vec![&mut log];
     if let Some(m) = module.as_mut() {
         observers.push(m);

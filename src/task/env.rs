@@ -433,11 +433,6 @@ impl CabinetEnv {
         Ok(self.observation(e, &s, &f))
     }
 
-    /// The drives' current position targets of environment `e`.
-    pub fn targets_of(&self, e: usize) -> Vec<f32> {
-        (0..MAX_DOFS).map(|d| self.targets[d * self.envs + e]).collect()
-    }
-
     /// Integrates one environment's action onto its position targets (the released code's mapping).
     fn apply(&mut self, e: usize, a: &[f32]) {
         let (n, scale) = (self.envs, self.dt * self.task.action_speed as f32);

@@ -22,9 +22,6 @@ pub struct TaskFrames {
     pub handle_body: usize,
     pub handle_local: Transform<f32>,
     pub drawer_body: usize,
-    /// Contact slots of each finger pad against the handle.
-    pub left_pad_slot: usize,
-    pub right_pad_slot: usize,
     /// Arm DOFs the paper preset drives (all but e0, which it holds at its reset angle).
     pub paper_dofs: Vec<usize>,
 }
@@ -36,13 +33,6 @@ impl TaskFrames {
         };
         let h =
             scene.handle_collider.ok_or_else(|| anyhow::anyhow!("task: the scene has no handle (a capsule on the cabinet)"))?;
-        let slot = |pad: &str| {
-            scene
-                .slots
-                .iter()
-                .position(|s| scene.colliders[s.a].name == pad && s.b == h)
-                .ok_or_else(|| anyhow::anyhow!("task: scene.contact_pairs needs [\"{pad}\", handle]"))
-        };
         let right_finger = link("right_gripper_r_finger")?;
         let e0 = scene.tree.dof_index("right_e0");
         Ok(TaskFrames {
@@ -53,8 +43,6 @@ impl TaskFrames {
             handle_body: scene.colliders[h].body,
             handle_local: scene.colliders[h].pose,
             drawer_body: scene.tree.dofs[scene.drawer_dof].body,
-            left_pad_slot: slot("l_finger_pad")?,
-            right_pad_slot: slot("r_finger_pad")?,
             paper_dofs: scene.arm_dofs.iter().copied().filter(|d| Some(*d) != e0).collect(),
         })
     }

@@ -164,10 +164,3 @@ impl TwinSim {
         self.env.engine.set_params(&self.env.params)
     }
 }
-
-impl TwinSim {
-    /// The length of the policy's episode (s).
-    pub fn max_policy_seconds(&self) -> f64 {
-        self.max_steps as f64 * self.dt
-    }
-}
