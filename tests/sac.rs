@@ -1,6 +1,7 @@
 //! SAC's pieces against independent computations: the three losses of one update recomputed by hand
 //! (plain f64 code from the networks' weights), the soft target update, the direction of the
-//! temperature update, the permanent demonstration part of the replay and the n-step folding.
+//! temperature update, the permanent demonstration part of the replay and the n-step folding. The hand
+//! computation normalises a hidden layer itself where the network says it is layer-normed.
 
 use burn::tensor::{Device, Tensor, TensorData};
 use simtwin::backend::random::{Draws, Stream};
@@ -46,7 +47,7 @@ fn layers(m: &Mlp) -> Vec<(Vec<Vec<f64>>, Vec<f64>)> {
         .collect()
 }
 
-fn forward(ls: &[(Vec<Vec<f64>>, Vec<f64>)], x: &[f64]) -> Vec<f64> {
+fn forward(ls: &[(Vec<Vec<f64>>, Vec<f64>)], x: &[f64], layer_norm: bool) -> Vec<f64> {
     let mut h = x.to_vec();
     for (i, (w, b)) in ls.iter().enumerate() {
         let mut y = b.clone();
@@ -56,6 +57,11 @@ fn forward(ls: &[(Vec<Vec<f64>>, Vec<f64>)], x: &[f64]) -> Vec<f64> {
             }
         }
         if i + 1 < ls.len() {
+            if layer_norm {
+                let mean = y.iter().sum::<f64>() / y.len() as f64;
+                let var = y.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / y.len() as f64;
+                y.iter_mut().for_each(|v| *v = (*v - mean) / (var + 1e-5).sqrt());
+            }
             y.iter_mut().for_each(|v| *v = v.max(0.0));
         }
         h = y;
@@ -65,7 +71,7 @@ fn forward(ls: &[(Vec<Vec<f64>>, Vec<f64>)], x: &[f64]) -> Vec<f64> {
 
 /// (action, log pi, tanh(mean)) of the actor for one observation and one noise vector, by hand.
 fn actor_by_hand(sac: &Sac, obs: &[f64], noise: &[f64]) -> (Vec<f64>, f64, Vec<f64>) {
-    let out = forward(&layers(&sac.actor.body), obs);
+    let out = forward(&layers(&sac.actor.body), obs, sac.actor.body.layer_norm);
     let (lo, hi) = (sac.cfg.log_std_min, sac.cfg.log_std_max);
     let mut action = vec![0.0; ACT];
     let mut log_prob = 0.0;
@@ -81,7 +87,7 @@ fn actor_by_hand(sac: &Sac, obs: &[f64], noise: &[f64]) -> (Vec<f64>, f64, Vec<f
 
 fn q_by_hand(m: &Mlp, obs: &[f64], act: &[f64]) -> f64 {
     let x: Vec<f64> = obs.iter().chain(act).copied().collect();
-    forward(&layers(m), &x)[0]
+    forward(&layers(m), &x, m.layer_norm)[0]
 }
 
 struct HostBatch {
@@ -117,9 +123,10 @@ fn device_batch(h: &HostBatch, d: &Device) -> Batch {
     }
 }
 
-fn tiny_sac(bc_weight: f64) -> Sac {
+fn tiny_sac(bc_weight: f64, critic_layer_norm: bool) -> Sac {
     let mut cfg = Config::default_embedded().sac;
     cfg.hidden = vec![4, 3];
+    cfg.critic_layer_norm = critic_layer_norm;
     cfg.initial_alpha = 0.3;
     cfg.demo.bc_weight = bc_weight;
     Sac::new(&cfg, OBS, ACT, &device(), 7)
@@ -131,14 +138,15 @@ fn normals(n: usize, seed: u64) -> Vec<f64> {
 
 #[test]
 fn the_three_losses_match_a_hand_computation() {
-    for q_filter in [true, false] {
-        the_three_losses_match_a_hand_computation_with(q_filter);
+    for (q_filter, layer_norm) in [(true, false), (false, false), (true, true)] {
+        the_three_losses_match_a_hand_computation_with(q_filter, layer_norm);
     }
 }
 
-fn the_three_losses_match_a_hand_computation_with(q_filter: bool) {
-    let mut sac = tiny_sac(0.5);
+fn the_three_losses_match_a_hand_computation_with(q_filter: bool, layer_norm: bool) {
+    let mut sac = tiny_sac(0.5, layer_norm);
     sac.cfg.demo.q_filter = q_filter;
+    assert_eq!(sac.critic.q1.layer_norm, layer_norm);
     let d = sac.device.clone();
     let h = random_batch(1);
     let b = device_batch(&h, &d);
@@ -175,7 +183,8 @@ fn the_three_losses_match_a_hand_computation_with(q_filter: bool) {
     let close = |name: &str, got: f64, want: f64| {
         assert!((got - want).abs() <= 1e-4 * (1.0 + want.abs()), "{name}: burn {got}, by hand {want}");
     };
-    let close = |name: &str, got: f64, want: f64| close(&format!("{name} (q_filter {q_filter})"), got, want);
+    let close =
+        |name: &str, got: f64, want: f64| close(&format!("{name} (q_filter {q_filter}, layer norm {layer_norm})"), got, want);
     close("critic loss", host1(critic_loss), c_ref);
     close("behaviour cloning term", host1(bc), bc_ref);
     close("actor loss", host1(actor_loss), a_ref);
@@ -193,7 +202,7 @@ fn the_three_losses_match_a_hand_computation_with(q_filter: bool) {
 
 #[test]
 fn the_target_moves_toward_the_critic_by_tau() {
-    let mut sac = tiny_sac(0.0);
+    let mut sac = tiny_sac(0.0, true);
     let d = sac.device.clone();
     let tau = sac.cfg.tau;
     let before: Vec<Vec<f32>> = sac.target.q1.layers.iter().map(|l| host(l.weight.val())).collect();
@@ -207,14 +216,15 @@ fn the_target_moves_toward_the_critic_by_tau() {
             assert!((a - want).abs() < 1e-6, "layer {i}: target {a}, expected {want}");
         }
     }
-    // And it is not simply the critic (tau < 1 keeps most of the old target).
+    // And it is not simply the critic (tau < 1 keeps most of the old target), and it stays layer-normed.
     assert!(tau < 1.0 && before[0] != host(sac.critic.q1.layers[0].weight.val()));
+    assert!(sac.target.q1.layer_norm && sac.target.q2.layer_norm);
 }
 
 #[test]
 fn the_temperature_rises_when_entropy_is_below_target_and_falls_above() {
     for (target_entropy, should_rise) in [(50.0, true), (-50.0, false)] {
-        let mut sac = tiny_sac(0.0);
+        let mut sac = tiny_sac(0.0, false);
         sac.target_entropy = target_entropy;
         let d = sac.device.clone();
         let b = device_batch(&random_batch(3), &d);
@@ -295,7 +305,7 @@ fn n_step_returns_fold_rewards_and_stop_at_episode_ends() {
 
 #[test]
 fn with_a_policy_delay_the_actor_and_temperature_learn_on_every_second_update_only() {
-    let mut sac = tiny_sac(1.0);
+    let mut sac = tiny_sac(1.0, false);
     sac.cfg.policy_delay = 2;
     let d = sac.device.clone();
     let actor = |s: &Sac| s.actor.body.layers.iter().map(|l| host(l.weight.val())).collect::<Vec<_>>();
@@ -313,7 +323,7 @@ fn with_a_policy_delay_the_actor_and_temperature_learn_on_every_second_update_on
 
 #[test]
 fn the_policy_average_moves_toward_the_actor_by_its_tau_and_is_what_evaluation_uses() {
-    let mut sac = tiny_sac(1.0);
+    let mut sac = tiny_sac(1.0, false);
     sac.cfg.policy_average_tau = 0.25;
     sac.actor_average = Some(sac.actor.clone());
     let d = sac.device.clone();

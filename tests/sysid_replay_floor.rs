@@ -7,10 +7,14 @@
 //! nominal and the true model and the share of the held-out gap the true model itself removes, the
 //! ceiling of what any fit can reach. Measured: the true model's chi-square sits at or near the noise
 //! in every case (the drawer's sticking friction 1.2-1.4 times it), but at some seeds it removes only
-//! 55-68% of the gap. Most of the rest is one event: when the fingers close on the bar (about 2.5 s) the
-//! wrist (`right_w2`) turns one way or the other at about 0.04 rad/s, and a state differing from the
-//! robot's by less than the sensor noise (1e-5 rad in a noise-free replay) decides which; the wrong way
-//! costs about 9 noise levels of `qd.right_w2` for a second or two.
+//! 55-68% of the gap. Most of the rest is `qd.right_w2` (and `tau.right_w2`) from the grasp to early in
+//! the pull (about 2.5-4.5 s): while both pads hold the bar (about 20 N each, neither slipping) the wrist
+//! chatters at the physics rate, its velocity alternating between about 0.05 and 0.15 rad/s from one
+//! 600 Hz step to the next. Sampled at 100 Hz the chatter's phase decides each sample, and a state
+//! differing from the robot's by less than the sensor noise shifts that phase. Ruled out as causes, by
+//! changing each and seeing the chatter unchanged: the slip friction (an implicit slip damper) and the
+//! box-capsule witness jumping along the pad (a witness held at the middle); the w2 drive is far from
+//! its effort limit, so it stays implicit.
 
 use simtwin::config::Config;
 use simtwin::sysid::fit::{chi2, FitConfig, Model, Searcher};

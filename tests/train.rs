@@ -153,12 +153,14 @@ fn a_short_run_learns_to_reach_the_handle() {
         r.bonus.clear();
         cfg.task.action_speed = 1.5;
         cfg.sac.hidden = vec![32, 32];
-        // Plain SAC as the paper has it (entropy target -dim(A), unscaled rewards): the default's lower
-        // entropy target, log-std bound and reward scale are fitted to the drawer with a demonstration;
-        // on this reach without one they made the policy worse on average (5.3 -> -2.9 over these seeds).
+        // Plain SAC as the paper has it (entropy target -dim(A), unscaled rewards, one-step targets): the
+        // default's lower entropy target, log-std bound and reward scale are fitted to the drawer with a
+        // demonstration; on this reach without one they made the policy worse on average (5.3 -> -2.9
+        // over these seeds).
         (cfg.sac.reward_scale, cfg.sac.initial_alpha, cfg.sac.target_entropy, cfg.sac.log_std_max) = (1.0, 0.1, None, 2.0);
         cfg.sac.paper.batch_size = 64;
         cfg.sac.paper.updates_per_env_step = 1.0;
+        cfg.sac.paper.n_step = 1;
         let dir = std::env::temp_dir().join(format!("simtwin-reach-{}-{seed}", std::process::id()));
         let mut s = setup(cfg.clone(), dir.clone(), seed);
         s.no_demo = true;

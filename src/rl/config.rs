@@ -8,6 +8,10 @@ use serde::{Deserialize, Serialize};
 pub struct SacConfig {
     /// Hidden layer widths of the actor and of each critic (ReLU).
     pub hidden: Vec<usize>,
+    /// Normalise the critics' hidden layers (layer norm without learned scale); left out: off, as the
+    /// runs trained before it existed.
+    #[serde(default)]
+    pub critic_layer_norm: bool,
     pub actor_lr: f64,
     pub critic_lr: f64,
     pub alpha_lr: f64,

@@ -6,10 +6,12 @@ use burn::nn::Linear;
 use burn::tensor::activation::{relu, softplus, tanh};
 use burn::tensor::{Device, Tensor, TensorData};
 
-/// Linear layers with ReLU between them (none after the last).
+/// Linear layers with ReLU between them (none after the last), optionally each hidden layer normalised
+/// (zero mean, unit variance over its units, no learned scale) before its ReLU.
 #[derive(Module, Debug)]
 pub struct Mlp {
     pub layers: Vec<Linear>,
+    pub layer_norm: bool,
 }
 
 impl Mlp {
@@ -33,7 +35,12 @@ impl Mlp {
                 Linear { weight: Param::from_tensor(weight), bias: Some(Param::from_tensor(bias)) }
             })
             .collect();
-        Mlp { layers }
+        Mlp { layers, layer_norm: false }
+    }
+
+    /// The same network with its hidden layers normalised (see [`Mlp`]).
+    pub fn with_layer_norm(self, on: bool) -> Mlp {
+        Mlp { layer_norm: on, ..self }
     }
 
     pub fn forward(&self, mut x: Tensor<2>) -> Tensor<2> {
@@ -41,6 +48,11 @@ impl Mlp {
         for (i, layer) in self.layers.iter().enumerate() {
             x = layer.forward(x);
             if i < last {
+                if self.layer_norm {
+                    let centred = x.clone() - x.mean_dim(1);
+                    let var = centred.clone().powi_scalar(2).mean_dim(1);
+                    x = centred / (var + 1e-5).sqrt();
+                }
                 x = relu(x);
             }
         }
@@ -68,7 +80,7 @@ impl Mlp {
                 },
             })
             .collect();
-        Mlp { layers }
+        Mlp { layers, layer_norm: self.layer_norm }
     }
 }
 
@@ -134,6 +146,8 @@ impl Actor {
 }
 
 /// Two independent Q networks on (observation, action); the minimum of the two fights overestimation.
+/// With `layer_norm` their hidden layers are normalised, which bounds how far Q can extrapolate to
+/// actions the data never showed (Ball et al. 2023, RLPD, for learning beside demonstration data).
 #[derive(Module, Debug)]
 pub struct TwinCritic {
     pub q1: Mlp,
@@ -142,10 +156,18 @@ pub struct TwinCritic {
 
 impl TwinCritic {
     /// `network` numbers this pair's first network for the initialisation draws.
-    pub fn new(obs_dim: usize, action_dim: usize, hidden: &[usize], device: &Device, seed: u64, network: u32) -> TwinCritic {
+    pub fn new(
+        obs_dim: usize,
+        action_dim: usize,
+        hidden: &[usize],
+        layer_norm: bool,
+        device: &Device,
+        seed: u64,
+        network: u32,
+    ) -> TwinCritic {
         TwinCritic {
-            q1: Mlp::new(obs_dim + action_dim, hidden, 1, device, seed, network),
-            q2: Mlp::new(obs_dim + action_dim, hidden, 1, device, seed, network + 1),
+            q1: Mlp::new(obs_dim + action_dim, hidden, 1, device, seed, network).with_layer_norm(layer_norm),
+            q2: Mlp::new(obs_dim + action_dim, hidden, 1, device, seed, network + 1).with_layer_norm(layer_norm),
         }
     }
 

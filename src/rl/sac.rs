@@ -102,9 +102,11 @@ impl Sac {
     pub fn new(cfg: &SacConfig, obs_dim: usize, action_dim: usize, device: &Device, seed: u64) -> Sac {
         let actor = Actor::new(obs_dim, action_dim, &cfg.hidden, (cfg.log_std_min, cfg.log_std_max), device, seed);
         let actor_average = (cfg.policy_average_tau > 0.0).then(|| actor.clone().no_grad());
-        let critic = TwinCritic::new(obs_dim, action_dim, &cfg.hidden, device, seed, 1);
+        let critic = TwinCritic::new(obs_dim, action_dim, &cfg.hidden, cfg.critic_layer_norm, device, seed, 1);
         // The target starts equal to the critic (tau = 1), with its own parameter identities.
-        let target = TwinCritic::new(obs_dim, action_dim, &cfg.hidden, device, seed, 3).soft_update(&critic, 1.0).no_grad();
+        let target = TwinCritic::new(obs_dim, action_dim, &cfg.hidden, cfg.critic_layer_norm, device, seed, 3)
+            .soft_update(&critic, 1.0)
+            .no_grad();
         Sac {
             cfg: cfg.clone(),
             device: device.clone(),
