@@ -54,7 +54,15 @@ fn demo_opens_the_emulated_drawer_over_ros() {
     assert_eq!(emu["commands_refused"].as_u64(), Some(0), "{emu:#}");
     // Baxter's defaults restored by deploy on exit, the session's values seen while it ran.
     assert_eq!((emu["speed_ratio"].as_f64(), emu["command_timeout"].as_f64()), (Some(0.3), Some(0.2)), "{emu:#}");
-    assert!(report["timing"]["commands"].as_u64().unwrap() > 800, "{report:#}");
+    // 100 Hz for the whole session: the approach, then the policy until the drawer is fully open in the
+    // twin and the arm has held still (the task's end).
+    assert!(!report["task_done_at"].is_null(), "{report:#}");
+    let seconds = report["approach_seconds"].as_f64().unwrap() + report["policy_seconds"].as_f64().unwrap();
+    let commands = report["timing"]["commands"].as_u64().unwrap() as f64;
+    assert!(
+        seconds > 4.0 && (commands - 100.0 * seconds).abs() < 0.05 * 100.0 * seconds,
+        "{commands} commands in {seconds:.2} s\n{report:#}"
+    );
 }
 
 /// A Twin-Net trained by the CLI on half the default dataset, once for this file.

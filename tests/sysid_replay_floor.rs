@@ -11,10 +11,11 @@
 //! the pull (about 2.5-4.5 s): while both pads hold the bar (about 20 N each, neither slipping) the wrist
 //! chatters at the physics rate, its velocity alternating between about 0.05 and 0.15 rad/s from one
 //! 600 Hz step to the next. Sampled at 100 Hz the chatter's phase decides each sample, and a state
-//! differing from the robot's by less than the sensor noise shifts that phase. Ruled out as causes, by
-//! changing each and seeing the chatter unchanged: the slip friction (an implicit slip damper) and the
-//! box-capsule witness jumping along the pad (a witness held at the middle); the w2 drive is far from
-//! its effort limit, so it stays implicit.
+//! differing from the robot's by less than the sensor noise shifts that phase. The cause is where the
+//! pad's force acts: at the closest point of the bar, which jumps from one edge of the pad to the
+//! other as the wrist rolls through level, so the roll torque is bang-bang. Acting at the centroid of
+//! the penetration instead removes the chatter and lifts these floors above 70% (measured on the
+//! `contact-patch` branch), but the learned policy grasped worse on it, so it is not in yet.
 
 use simtwin::config::Config;
 use simtwin::sysid::fit::{chi2, FitConfig, Model, Searcher};

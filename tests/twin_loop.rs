@@ -4,6 +4,7 @@
 use simtwin::config::Config;
 use simtwin::sysid::reality::Reality;
 use simtwin::twin::emulator::{BaxterEmulator, EmulatedRobot, EmulatorConfig, Faults};
+use simtwin::twin::looper::DONE_HOLD;
 use simtwin::twin::observer::{Phase, SessionLog};
 use simtwin::twin::policy::DemoPolicy;
 use simtwin::twin::safety::Stop;
@@ -54,7 +55,15 @@ fn demonstration_opens_the_emulated_drawer_through_the_loop() {
     let policy_ticks = log.ticks.iter().filter(|t| t.phase == Phase::Policy).count();
     let expected = (report.policy_seconds * 100.0).round() as usize;
     assert!(policy_ticks.abs_diff(expected) <= 2, "{policy_ticks} policy ticks in {:.2} s", report.policy_seconds);
-    assert_eq!(report.sim_steps, cfg.task.episode_steps - 1);
+    // The demonstration pulls the drawer to its stop, so the task ends there and the arm holds still
+    // for DONE_HOLD before the loop ends, short of the policy's episode.
+    let done = report.task_done_at.expect("the demonstration opens the twin's drawer fully");
+    assert!(
+        (report.policy_seconds - done - DONE_HOLD).abs() < 0.05,
+        "done at {done:.2} s, ended at {:.2} s",
+        report.policy_seconds
+    );
+    assert!(report.sim_steps < cfg.task.episode_steps - 1, "{} steps", report.sim_steps);
     assert_eq!((report.joint_states.dropped, report.joint_states.reordered), (0, 0));
     assert!(robot.refusals.is_empty(), "{:?}", robot.refusals);
     // Baxter's defaults are back after the run.
@@ -126,4 +135,38 @@ fn no_feedback_at_all_is_a_start_stop() {
     let (stop, robot, report) = stop_of(Faults { silent_after: Some(0.0), ..Faults::default() });
     assert!(matches!(&stop, Stop::Start { detail } if detail.contains("no feedback")), "{stop}");
     assert_eq!((report.commands, robot.emulator.accepted), (0, 0));
+}
+
+/// A policy that pulls on once the drawer is at its stop (the demonstration told to pull 0.8 m; the
+/// drawer travels 0.4 m), as the learned one does. With the hold the loop ends without a stop, the
+/// drawer open; without it the same policy loads the stop with a larger force.
+#[test]
+fn a_policy_that_pulls_on_against_the_stop_is_held_still() {
+    let mut cfg = Config::default_embedded();
+    cfg.task.demo.waypoints[2] = 0.8;
+    let mut outcome = Vec::new();
+    for hold_when_done in [true, false] {
+        let mut robot = emulated(&cfg, Faults::default());
+        let mut twin = TwinSim::new(&cfg).unwrap();
+        let loop_cfg = LoopConfig { hold_when_done, ..LoopConfig::default() };
+        let report = run_loop(&mut robot, &mut twin, &mut DemoPolicy, &mut [], &loop_cfg, &AtomicBool::new(false)).unwrap();
+        eprintln!(
+            "hold {hold_when_done}: stop {:?}, done at {:?}, max force {:.1} N, drawer {:.3} m",
+            report.stop.as_ref().map(|s| s.to_string()),
+            report.task_done_at,
+            report.max_measured_force,
+            robot.emulator.opening()
+        );
+        outcome.push((report, robot.emulator.opening()));
+    }
+    let ((held, held_opening), (free, _)) = (&outcome[0], &outcome[1]);
+    assert_eq!(held.stop, None, "{held:#?}");
+    assert!(held.task_done_at.is_some() && *held_opening >= 0.3, "drawer {held_opening:.3} m");
+    assert!(free.task_done_at.is_none());
+    assert!(
+        free.stop.is_some() || free.max_measured_force > held.max_measured_force + 10.0,
+        "pulling on should load the stop: largest force {:.1} N held, {:.1} N not held",
+        held.max_measured_force,
+        free.max_measured_force
+    );
 }

@@ -329,6 +329,9 @@ fn print_report(r: &DeployReport, out: &Path) {
     );
     eprintln!("clamped            {} to limits, {} to speed", l.clamped_to_limits, l.clamped_to_speed);
     eprintln!("twin drawer        {:.3} m after {} steps", l.sim_opening, l.sim_steps);
+    if let Some(t) = l.task_done_at {
+        eprintln!("task done          at {t:.2} s of the policy: the twin's drawer fully open, the arm held still");
+    }
     if let Some(o) = r.emulated_opening {
         eprintln!("emulated drawer    {o:.3} m (largest {:.3} m)", r.emulated_max_opening.unwrap_or(0.0));
     }

@@ -3,7 +3,8 @@
 //! observers. Before the policy starts, the arm is moved slowly to the simulator's start pose: the
 //! policy was trained from that pose, and resetting the simulator to wherever the arm happens to be
 //! would start it outside what it learned. Every command passes the safety clamps and every sample the
-//! safety checks; a failed check ends the loop at once, with nothing more sent.
+//! safety checks; a failed check ends the loop at once, with nothing more sent. The task ends when the
+//! twin's drawer is fully open: the arm then holds still rather than pull against the drawer's stop.
 
 use super::metrics::{Timing, TimingReport};
 use super::observer::{Observer, Phase, Sample};
@@ -12,6 +13,9 @@ use super::robot::{Feedback, JointFeedback, Robot, RobotSettings, WrenchFeedback
 use super::safety::{arm_state, check_wrench, CommandLimiter, SafetyConfig, SequenceTracker, Stop};
 use super::sim::TwinSim;
 use std::sync::atomic::{AtomicBool, Ordering};
+
+/// How long the arm holds still (s) after the task is done, so the robot settles on the last command.
+pub const DONE_HOLD: f64 = 0.5;
 
 #[derive(Clone, Debug)]
 pub struct LoopConfig {
@@ -25,6 +29,9 @@ pub struct LoopConfig {
     pub duration: Option<f64>,
     /// How long to wait for the first joint state and wrench (s).
     pub first_feedback_timeout: f64,
+    /// Hold the arm still once the twin's drawer is fully open (see [`DONE_HOLD`]); false: the policy
+    /// runs on to the end of its episode.
+    pub hold_when_done: bool,
 }
 
 impl Default for LoopConfig {
@@ -35,6 +42,7 @@ impl Default for LoopConfig {
             safety: SafetyConfig::default(),
             duration: None,
             first_feedback_timeout: 5.0,
+            hold_when_done: true,
         }
     }
 }
@@ -56,6 +64,9 @@ pub struct LoopReport {
     pub endpoint_states: SequenceTracker,
     /// Largest measured end-effector force (N).
     pub max_measured_force: f64,
+    /// When the twin's drawer was first fully open (s into the policy phase): from then on the arm
+    /// held still.
+    pub task_done_at: Option<f64>,
     pub timing: TimingReport,
 }
 
@@ -155,6 +166,7 @@ fn run_inner(
         commands: 0,
         sim_steps: 0,
         sim_opening: 0.0,
+        task_done_at: None,
         clamped_to_limits: 0,
         clamped_to_speed: 0,
         joint_states: SequenceTracker::default(),
@@ -236,13 +248,22 @@ fn run_inner(
             }
             Phase::Policy => {
                 let tp = now - policy_start;
+                // Once the twin's drawer is fully open the policy stops and the arm holds where the
+                // task ended: for `DONE_HOLD` seconds, then the loop ends (with a set duration, until
+                // it runs out).
+                if cfg.hold_when_done && report.task_done_at.is_none() && twin.drawer_fully_open() {
+                    report.task_done_at = Some(tp);
+                }
+                let held_long_enough = report.task_done_at.is_some_and(|t| tp - t >= DONE_HOLD);
                 // Without a set duration, the policy's episode ends the loop; a replan after a
                 // correction gives it a new one.
-                if cfg.duration.map_or(twin.finished(), |d| tp >= d) {
+                if cfg.duration.map_or(twin.finished() || held_long_enough, |d| tp >= d) {
                     report.policy_seconds = tp;
                     break;
                 }
-                twin.advance_to(tp, policy)?;
+                if report.task_done_at.is_none() {
+                    twin.advance_to(tp, policy)?;
+                }
                 twin.arm_positions_at(tp)
             }
         };
