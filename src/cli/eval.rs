@@ -3,8 +3,8 @@
 //! actions: the squashed mean).
 
 use crate::config::Config;
+use crate::task::evaluation::{evaluate, means};
 use crate::task::{CabinetEnv, EpisodeStats};
-use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
 
 #[derive(clap::Args, Debug)]
@@ -64,56 +64,28 @@ pub struct Evaluation {
     pub solver_failures: usize,
 }
 
-/// Runs `episodes` episodes with `policy` (observations in, actions out, all environments at once) and
-/// returns every episode's statistics, in (episode, environment) order.
-pub fn evaluate(
-    env: &mut CabinetEnv,
-    episodes: usize,
-    policy: &mut dyn FnMut(&mut CabinetEnv, &[f32]) -> anyhow::Result<Vec<f32>>,
-) -> anyhow::Result<Vec<EpisodeStats>> {
-    let mut done: Vec<EpisodeStats> = Vec::new();
-    let rounds = episodes.div_ceil(env.envs());
-    let steps = rounds * env.task.episode_steps;
-    let bar = ProgressBar::new(steps as u64);
-    bar.set_style(ProgressStyle::with_template("eval {bar:40} {pos}/{len} steps, {msg}").unwrap());
-    let mut obs: Vec<f32> = env.reset_all()?.iter().flatten().copied().collect();
-    for _ in 0..steps {
-        let actions = policy(env, &obs)?;
-        let out = env.step(&actions)?;
-        obs = out.obs.iter().flatten().copied().collect();
-        done.extend(out.info.iter().filter_map(|i| i.episode_end));
-        let ok = done.iter().filter(|s| s.success).count();
-        bar.set_message(format!("{} episodes, {ok} opened", done.len()));
-        bar.inc(1);
-    }
-    bar.finish_and_clear();
-    done.sort_by_key(|s| (s.episode, s.env));
-    done.truncate(episodes);
-    Ok(done)
-}
-
 /// The scripted demonstration over `episodes` episodes.
 pub fn evaluate_demo(env: &mut CabinetEnv, episodes: usize) -> anyhow::Result<Vec<EpisodeStats>> {
-    evaluate(env, episodes, &mut |env, _| env.demo_actions())
+    evaluate(env, episodes, &mut |env, _| env.demo_actions(), true)
 }
 
 /// A trained policy, deterministic, over `episodes` episodes.
 pub fn evaluate_sac(env: &mut CabinetEnv, sac: &crate::rl::Sac, episodes: usize) -> anyhow::Result<Vec<EpisodeStats>> {
-    evaluate(env, episodes, &mut |_, obs| sac.act(obs, true, 0))
+    evaluate(env, episodes, &mut |_, obs| sac.act(obs, true, 0), true)
 }
 
 pub fn summarize(policy: &str, device: String, stats: &[EpisodeStats]) -> Evaluation {
-    let n = stats.len().max(1) as f64;
+    let m = means(stats);
     Evaluation {
         policy: policy.to_string(),
         device,
         wall_time_s: 0.0,
-        episodes: stats.len(),
-        success_rate: stats.iter().filter(|s| s.success).count() as f64 / n,
-        mean_opening: stats.iter().map(|s| s.opening as f64).sum::<f64>() / n,
-        min_opening: stats.iter().map(|s| s.opening as f64).fold(f64::INFINITY, f64::min),
-        mean_return: stats.iter().map(|s| s.episode_return as f64).sum::<f64>() / n,
-        solver_failures: stats.iter().filter(|s| s.solver_failure).count(),
+        episodes: m.episodes,
+        success_rate: m.success_rate,
+        mean_opening: m.mean_opening,
+        min_opening: m.min_opening,
+        mean_return: m.mean_return,
+        solver_failures: m.solver_failures,
     }
 }
 

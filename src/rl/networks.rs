@@ -136,9 +136,7 @@ impl Actor {
         let log_prob = (gauss - jacobian).sum_dim(1);
         ActorSample { action, log_prob, mean_action: tanh(mean) }
     }
-}
 
-impl Actor {
     /// Polyak averaging of the actor's parameters toward `online` (see [`Mlp::soft_update`]).
     pub fn soft_update(self, online: &Actor, tau: f64) -> Actor {
         Actor { body: self.body.soft_update(&online.body, tau), ..self }

@@ -147,8 +147,8 @@ impl Sac {
 
     /// The actor loss E[alpha log pi(a|s) - min_i Q_i(s, a)], a ~ pi(.|s) reparameterised, plus, with
     /// `sac.demo.bc_weight`, a behaviour-cloning term on demonstration rows (with `sac.demo.q_filter`
-    /// only where the critic prefers the demonstrated action to the policy's), weighted by mean |Q|. Also returns log pi of the
-    /// sampled actions.
+    /// only where the critic prefers the demonstrated action to the policy's), weighted by mean |Q|.
+    /// Also returns log pi of the sampled actions.
     pub fn actor_loss(&self, b: &Batch, noise: Tensor<2>, q_data: Tensor<2>) -> (Tensor<1>, Tensor<2>, Tensor<1>) {
         let s = self.actor.sample(b.obs.clone(), noise);
         let (q1, q2) = self.critic.forward(b.obs.clone(), s.action.clone());

@@ -246,23 +246,9 @@ pub fn train(setup: &TrainSetup, resume: bool, stop: &AtomicBool) -> anyhow::Res
 /// two evaluations differ only by the actor.
 pub fn held_out_eval(env: &mut CabinetEnv, sac: &Sac, actor: &Actor) -> anyhow::Result<(usize, f64, f64, f64)> {
     let n = env.envs();
-    let mut obs: Vec<f32> = env.restart(&vec![0; n])?.iter().flatten().copied().collect();
-    let mut first: Vec<Option<crate::task::EpisodeStats>> = vec![None; n];
-    for _ in 0..env.task.episode_steps {
-        let out = env.step(&sac.act_with(actor, &obs, true, 0)?)?;
-        obs = out.obs.iter().flatten().copied().collect();
-        for s in out.info.iter().filter_map(|i| i.episode_end) {
-            first[s.env].get_or_insert(s);
-        }
-    }
-    let stats: Vec<_> = first.into_iter().flatten().collect();
-    let m = stats.len().max(1) as f64;
-    Ok((
-        stats.len(),
-        stats.iter().filter(|s| s.success).count() as f64 / m,
-        stats.iter().map(|s| s.opening as f64).sum::<f64>() / m,
-        stats.iter().map(|s| s.episode_return as f64).sum::<f64>() / m,
-    ))
+    let stats = crate::task::evaluation::evaluate(env, n, &mut |_, obs| sac.act_with(actor, obs, true, 0), false)?;
+    let m = crate::task::evaluation::means(&stats);
+    Ok((m.episodes, m.success_rate, m.mean_opening, m.mean_return))
 }
 
 /// Evaluates the current policy (the actor, or its average) on the held-out episodes, logs the result in

@@ -188,6 +188,15 @@ struct Work {
     step: Vec<f64>,
 }
 
+impl Work {
+    /// The model `base` plus this candidate at `values`.
+    fn with(&self, base: &[EffectInstance], values: &[f64]) -> Vec<EffectInstance> {
+        let mut all = base.to_vec();
+        all.push(EffectInstance { name: self.effect.name().into(), joint: self.joint.clone(), values: values.to_vec() });
+        all
+    }
+}
+
 fn linspace(lo: f64, hi: f64, n: usize) -> Vec<f64> {
     if n <= 1 {
         return vec![0.5 * (lo + hi)];
@@ -227,6 +236,22 @@ impl<'a> Searcher<'a> {
     fn simulate(&mut self, params: &[Params<f32>]) -> Vec<Option<Signals>> {
         self.rollouts += params.len();
         self.replay.run(params)
+    }
+
+    /// The replay of each candidate at its values on top of `base`, in one batch; a sensor-only
+    /// effect leaves the dynamics as they are, so it gets the base's simulation.
+    fn simulate_each(
+        &mut self,
+        items: &[(&Work, &[f64])],
+        base: &[EffectInstance],
+        base_sim: &Signals,
+    ) -> anyhow::Result<Vec<Option<Signals>>> {
+        let mut batch = Vec::new();
+        for (w, values) in items.iter().filter(|(w, _)| !w.sensor) {
+            batch.push(params_of(self.replay, &self.nominal, &w.with(base, values))?);
+        }
+        let mut sims = self.simulate(&batch).into_iter();
+        Ok(items.iter().map(|(w, _)| if w.sensor { Some(base_sim.clone()) } else { sims.next().unwrap() }).collect())
     }
 
     fn criterion(&self, chi2_held: f64, k: usize) -> f64 {
@@ -361,16 +386,8 @@ impl<'a> Searcher<'a> {
             finals.push((opt, curv));
         }
         let mut out = Vec::new();
-        let mut batch = Vec::new();
-        for (w, (opt, _)) in work.iter().zip(&finals) {
-            if !w.sensor {
-                let inst = EffectInstance { name: w.effect.name().into(), joint: w.joint.clone(), values: opt.clone() };
-                let mut all = base.effects.clone();
-                all.push(inst);
-                batch.push(params_of(self.replay, &self.nominal, &all)?);
-            }
-        }
-        let mut sims = self.simulate(&batch).into_iter();
+        let at_vertex: Vec<(&Work, &[f64])> = work.iter().zip(&finals).map(|(w, (opt, _))| (w, opt.as_slice())).collect();
+        let mut sims = self.simulate_each(&at_vertex, &base.effects, &base_sim)?.into_iter();
         let n_train = self.held.iter().filter(|h| !**h).count().max(1) as f64;
         // The parabola's vertex is a guess from five points: where a replay through contact makes the
         // minimum sharper than a parabola (a grasp that only holds near the true value), the vertex
@@ -379,9 +396,8 @@ impl<'a> Searcher<'a> {
         let mut fitted = Vec::new();
         let mut retry = Vec::new();
         for (i, (w, (opt, curv))) in work.iter().zip(finals).enumerate() {
-            let sim = if w.sensor { Some(base_sim.clone()) } else { sims.next().unwrap() };
-            let mut all = base.effects.clone();
-            all.push(EffectInstance { name: w.effect.name().into(), joint: w.joint.clone(), values: opt.clone() });
+            let sim = sims.next().unwrap();
+            let all = w.with(&base.effects, &opt);
             let score = sim.as_ref().map_or(f64::INFINITY, |sim| {
                 chi2(&self.replay.measured, &through_sensors(self.replay, sim, &all), &self.sigma, &self.held, false)
             });
@@ -393,24 +409,14 @@ impl<'a> Searcher<'a> {
                 fitted.push((opt, curv, sim));
             }
         }
-        let mut batch = Vec::new();
-        for &i in &retry {
-            let w = &work[i];
-            if !w.sensor {
-                let mut all = base.effects.clone();
-                all.push(EffectInstance { name: w.effect.name().into(), joint: w.joint.clone(), values: w.best.clone() });
-                batch.push(params_of(self.replay, &self.nominal, &all)?);
-            }
-        }
-        let mut sims = self.simulate(&batch).into_iter();
-        for &i in &retry {
-            fitted[i].2 = if work[i].sensor { Some(base_sim.clone()) } else { sims.next().unwrap() };
+        let at_best: Vec<(&Work, &[f64])> = retry.iter().map(|&i| (&work[i], work[i].best.as_slice())).collect();
+        for (&i, sim) in retry.iter().zip(self.simulate_each(&at_best, &base.effects, &base_sim)?) {
+            fitted[i].2 = sim;
         }
         for (w, (opt, curv, sim)) in work.iter().zip(fitted) {
             let Some(sim) = sim else { continue };
-            let inst = EffectInstance { name: w.effect.name().into(), joint: w.joint.clone(), values: opt };
-            let mut all = base.effects.clone();
-            all.push(inst.clone());
+            let all = w.with(&base.effects, &opt);
+            let inst = all.last().unwrap().clone();
             let predicted = through_sensors(self.replay, &sim, &all);
             let chi2_train = chi2(&self.replay.measured, &predicted, &self.sigma, &self.held, false);
             let chi2_held = chi2(&self.replay.measured, &predicted, &self.sigma, &self.held, true);
@@ -519,9 +525,7 @@ impl<'a> Searcher<'a> {
                 let score = match sim {
                     None => f64::INFINITY,
                     Some(sim) => {
-                        let mut all = base.to_vec();
-                        all.push(EffectInstance { name: w.effect.name().into(), joint: w.joint.clone(), values: point.clone() });
-                        let pred = through_sensors(self.replay, &sim, &all);
+                        let pred = through_sensors(self.replay, &sim, &w.with(base, point));
                         chi2(&self.replay.measured, &pred, &self.sigma, &self.held, false)
                     }
                 };

@@ -5,6 +5,7 @@ pub mod abstract_state;
 pub mod config;
 pub mod demo;
 pub mod env;
+pub mod evaluation;
 pub mod gpu;
 pub mod observation;
 pub mod randomization;
