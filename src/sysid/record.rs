@@ -3,6 +3,12 @@
 //! its targets go out as position commands at the recording rate (100 Hz) and the drives follow the last
 //! command received, physics step by physics step, so a replay that holds the recorded commands sees
 //! exactly what the robot saw.
+//!
+//!
+//! The recorded pull ends short of the drawer's stop, by [`DRAWER_DONE_MARGIN`]: the demonstration's
+//! own last waypoint lies beyond the stop (for learning, a drawer pulled as far as it goes), and a
+//! position-controlled arm pulling on against a stop measures only how stiff the grasp and the arm
+//! are, the part of any model, and of any other simulator, least worth fitting effects to.
 
 use super::effect::Sample;
 use super::reality::Reality;
@@ -14,6 +20,7 @@ use crate::physics::{control_step, State};
 use crate::task::config::Preset;
 use crate::task::demo::demo_action;
 use crate::task::observation::{features, TaskFrames};
+use crate::task::DRAWER_DONE_MARGIN;
 
 /// `rollout --bag` settings.
 #[derive(Clone, Debug)]
@@ -24,11 +31,14 @@ pub struct RecordConfig {
     pub rate: f64,
     /// Time of the first sample (s): a robot's clock does not start at zero.
     pub start: f64,
+    /// End the pull [`DRAWER_DONE_MARGIN`] short of the drawer's stop instead of at the demonstration's
+    /// last waypoint.
+    pub short_of_stop: bool,
 }
 
 impl Default for RecordConfig {
     fn default() -> RecordConfig {
-        RecordConfig { duration: 10.0, rate: 100.0, start: 1000.0 }
+        RecordConfig { duration: 10.0, rate: 100.0, start: 1000.0, short_of_stop: true }
     }
 }
 
@@ -76,12 +86,18 @@ pub fn record_demo(cfg: &Config, reality: &Reality, rc: &RecordConfig, tick: &dy
     let mut last_grip = f64::NAN;
     let mut kin = Kinematics::default();
     let mut a = [0.0f32; 8];
+    let mut task = cfg.task.clone();
+    if rc.short_of_stop {
+        // The pull moves the gripper from the grasp waypoint; the drawer follows it by as much.
+        let travel = scene.tree.dofs[scene.drawer_dof].upper as f64;
+        task.demo.waypoints[2] = task.demo.waypoints[1] + travel - DRAWER_DONE_MARGIN;
+    }
     for j in 0..=steps {
         let t = j as f64 * h;
         if j % cfg.physics.substeps == 0 {
             let f = features(&scene, &frames, &p, &s);
             let k = j / cfg.physics.substeps;
-            demo_action(&scene, &cfg.task, &roots, &plan, &f, handle_start, k, dt, &mut a);
+            demo_action(&scene, &task, &roots, &plan, &f, handle_start, k, dt, &mut a);
             for (i, &d) in scene.arm_dofs.iter().enumerate() {
                 let dof = &scene.tree.dofs[d];
                 plan[d] = (plan[d] + scale * a[i].clamp(-1.0, 1.0)).clamp(dof.lower, dof.upper);

@@ -29,9 +29,6 @@ pub struct Simulated {
     pub estimated_wrench: [f64; 6],
 }
 
-/// How close to its end stop (m) the twin's drawer counts as fully open.
-pub const DRAWER_DONE_MARGIN: f64 = 0.01;
-
 pub struct TwinSim {
     pub env: CabinetEnv,
     pub arm_names: Vec<String>,
@@ -89,12 +86,11 @@ impl TwinSim {
         self.steps - self.episode_start >= self.max_steps
     }
 
-    /// The twin's drawer is open to within [`DRAWER_DONE_MARGIN`] of its travel: the task is done. A
+    /// The twin's drawer is fully open ([`crate::task::drawer_fully_open`]): the task is done. A
     /// policy that pulls on only loads the drawer's end stop: the learned one, trained to pull as far
     /// as the drawer goes, then takes the wrench past Baxter's 100 N limit.
     pub fn drawer_fully_open(&self) -> bool {
-        let drawer = &self.env.scene.tree.dofs[self.env.scene.drawer_dof];
-        (self.state.q[self.env.scene.drawer_dof] as f64) >= drawer.upper as f64 - DRAWER_DONE_MARGIN
+        crate::task::drawer_fully_open(&self.env.scene, &self.state.q)
     }
 
     /// The latest control step's full simulator state.
