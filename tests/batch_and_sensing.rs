@@ -109,3 +109,25 @@ fn estimated_wrench_agrees_with_the_contact_wrench_at_rest() {
         assert!((c[i] - e[i]).abs() < 0.01, "torque axis {i}: contact {:?} vs estimate {:?}", &c[3..], &e[3..]);
     }
 }
+
+#[test]
+fn a_payload_in_the_gripper_reads_as_its_weight_at_the_end_effector() {
+    // A point mass the robot's gravity model does not know of, held in free space: at rest Baxter's
+    // estimate must read exactly its weight, straight down, with no torque about the end-effector point
+    // (the mass sits at that point; the base is only yawed, so "down" is -z in the base frame too).
+    let w = World::new();
+    let mut p = w.params;
+    let mass = 1.5f32;
+    p.payload_mass = mass;
+    let mut s = State::at_rest(&w.scene.reset_configuration());
+    w.steps(&p, &mut s, w.seconds(3.0));
+    let e = s.estimated_wrench;
+    let weight = mass * 9.81;
+    eprintln!("estimated wrench {e:?}, weight {weight} N");
+    assert!(s.contact_wrench.iter().all(|c| *c == 0.0), "the arm must hang free: {:?}", s.contact_wrench);
+    assert!((e[2] + weight).abs() < 0.01 * weight, "fz {} against -{weight} N", e[2]);
+    assert!(e[0].abs() < 0.01 * weight && e[1].abs() < 0.01 * weight, "horizontal force {:?}", &e[..2]);
+    for (i, t) in e[3..].iter().enumerate() {
+        assert!(t.abs() < 0.005, "torque axis {i} about the end effector: {t} N m");
+    }
+}

@@ -163,7 +163,8 @@ impl<T: Real> Params<T> {
             inertia_scale: [T::ONE; MAX_BODIES],
             gravity_comp: T::of(cfg.gravity_comp),
             payload_mass: T::ZERO,
-            payload_com: [T::ZERO; 3],
+            // A payload is held in the gripper: at the end-effector point, not at its body's origin.
+            payload_com: [scene.endpoint_local.x, scene.endpoint_local.y, scene.endpoint_local.z],
             delay: T::ZERO,
             robot_base: base4(scene.spec.robot_base, scene.spec.robot_yaw),
             cabinet_base: base4(scene.spec.cabinet_base, scene.spec.cabinet_yaw),
