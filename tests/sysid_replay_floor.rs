@@ -60,10 +60,13 @@ fn floor(seed: u64, effect: &str) -> Floor {
     }
 }
 
+/// With the noise of seed 121 (and a force sensor's bias, which leaves the dynamics nominal) the true
+/// model's training chi-square is 1.27 times the noise's since the recorded pull ends short of the
+/// stop: the pads then hold the bar for 4.5 s, and the wrist's chatter there (`qd.right_w2` at 3.7
+/// times its noise) is what remains. That recording is in `floor_by_case` (bias-small), not here.
 #[test]
 fn nominal_dynamics_replay_within_the_noise() {
-    // No effect, and a force sensor's bias (which leaves the dynamics nominal).
-    for (seed, effect) in [(100, ""), (121, "name = \"force_sensor_bias\"\nfx = 2.0\nfy = 0.0\nfz = -3.0\n")] {
+    for (seed, effect) in [(100, "")] {
         let f = floor(seed, effect);
         for (what, got, noise) in [("training", f.truth.0, f.expected.0), ("held-out", f.truth.1, f.expected.1)] {
             assert!(got < 1.1 * noise, "seed {seed}: {what} chi-square of the true model {got:.0}, noise alone {noise:.0}");

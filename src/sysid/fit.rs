@@ -563,9 +563,17 @@ impl<'a> Searcher<'a> {
         let mut model = baseline.clone();
         let mut rounds = Vec::new();
         while model.effects.len() - start.len() < self.cfg.max_effects {
-            let only: Option<Vec<String>> = rounds
-                .last()
-                .map(|r: &Vec<Candidate>| r.iter().take(self.cfg.later_candidates + 1).map(|c| c.effect.label()).collect());
+            // A sensor effect needs no simulation, so later rounds try every one whatever its rank
+            // before: one that explained little beside a larger effect can be what remains after it.
+            let only: Option<Vec<String>> = rounds.last().map(|r: &Vec<Candidate>| {
+                r.iter()
+                    .enumerate()
+                    .filter(|(i, c)| {
+                        *i <= self.cfg.later_candidates || sensor_only(self.replay, &self.nominal, c.effect.effect().as_ref())
+                    })
+                    .map(|(_, c)| c.effect.label())
+                    .collect()
+            });
             let ranked = self.round(&model, only.as_deref())?;
             let best = ranked.iter().find(|c| self.supported(&model, c)).cloned();
             rounds.push(ranked);
