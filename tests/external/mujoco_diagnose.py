@@ -12,6 +12,9 @@ changed.
     cargo build --release
     venv/bin/python tests/external/mujoco_diagnose.py                   # every case below
     venv/bin/python tests/external/mujoco_diagnose.py damping-s1 none   # some of them
+    CUT=250 venv/bin/python tests/external/mujoco_diagnose.py           # the first 2.5 s only
+
+NOSLIP, SOLREF and SOLIMP override the no-slip iterations and the pads' contact impedance.
 
 What is measured by MuJoCo and how it maps to the bag:
 - joint positions and velocities: MuJoCo's qpos/qvel (with an encoder offset hidden, the drive closes
