@@ -61,16 +61,15 @@ fn floor(seed: u64, effect: &str) -> Floor {
 }
 
 /// With the noise of seed 121 (and a force sensor's bias, which leaves the dynamics nominal) the true
-/// model's training chi-square is 1.27 times the noise's since the recorded pull ends short of the
-/// stop: the pads then hold the bar for 4.5 s, and the wrist's chatter there (`qd.right_w2` at 3.7
-/// times its noise) is what remains. That recording is in `floor_by_case` (bias-small), not here.
+/// model's training chi-square is 1.27 times the noise's since the recorded pull changed (it ends
+/// short of the stop, and the hand lets go): what remains is the wrist's chatter while the pads hold
+/// the bar (`qd.right_w2` at 3.7 times its noise, in the grasp phase). That recording is in
+/// `floor_by_case` (bias-small), not here.
 #[test]
 fn nominal_dynamics_replay_within_the_noise() {
-    for (seed, effect) in [(100, "")] {
-        let f = floor(seed, effect);
-        for (what, got, noise) in [("training", f.truth.0, f.expected.0), ("held-out", f.truth.1, f.expected.1)] {
-            assert!(got < 1.1 * noise, "seed {seed}: {what} chi-square of the true model {got:.0}, noise alone {noise:.0}");
-        }
+    let f = floor(100, "");
+    for (what, got, noise) in [("training", f.truth.0, f.expected.0), ("held-out", f.truth.1, f.expected.1)] {
+        assert!(got < 1.1 * noise, "seed 100: {what} chi-square of the true model {got:.0}, noise alone {noise:.0}");
     }
 }
 

@@ -4,11 +4,18 @@
 //! command received, physics step by physics step, so a replay that holds the recorded commands sees
 //! exactly what the robot saw.
 //!
-//!
-//! The recorded pull ends short of the drawer's stop, by [`DRAWER_DONE_MARGIN`]: the demonstration's
-//! own last waypoint lies beyond the stop (for learning, a drawer pulled as far as it goes), and a
-//! position-controlled arm pulling on against a stop measures only how stiff the grasp and the arm
-//! are, the part of any model, and of any other simulator, least worth fitting effects to.
+//! Two things differ from the demonstration that SAC learns from, both to keep the recording where a
+//! model can be trusted:
+//! - the pull ends short of the drawer's stop, by [`DRAWER_DONE_MARGIN`] (the demonstration's own last
+//!   waypoint lies beyond the stop: for learning, a drawer pulled as far as it goes). A
+//!   position-controlled arm pulling on against a stop measures only how stiff the grasp and the arm
+//!   are;
+//! - after the pull the gripper lets go of the bar and the arm holds still where it is, the bar between
+//!   the open fingers (see [`Protocol`]). A hand left closed on the bar holds it with a static load that
+//!   depends on the contact's compliance, the part of any model, and of any other simulator, least
+//!   worth fitting effects to; the arm at rest in free space shows its weight, its gravity
+//!   compensation and its encoders instead. (It does not back away: the pull leaves the shoulder's s0
+//!   at its upper limit, where the hand cannot follow a line out past the bar.)
 
 use super::effect::Sample;
 use super::reality::Reality;
@@ -32,8 +39,16 @@ pub struct RecordConfig {
     /// Time of the first sample (s): a robot's clock does not start at zero.
     pub start: f64,
     /// End the pull [`DRAWER_DONE_MARGIN`] short of the drawer's stop instead of at the demonstration's
-    /// last waypoint.
+    /// last waypoint, then let go ([`Protocol`]); `false`: the demonstration as SAC has it.
     pub short_of_stop: bool,
+}
+
+/// After the pull: the arm holds the bar for `SETTLE` control steps while the drawer comes to rest, then
+/// the gripper opens and the arm holds where it is for the rest of the recording.
+pub struct Protocol;
+
+impl Protocol {
+    pub const SETTLE: usize = 20;
 }
 
 impl Default for RecordConfig {
@@ -92,12 +107,27 @@ pub fn record_demo(cfg: &Config, reality: &Reality, rc: &RecordConfig, tick: &dy
         let travel = scene.tree.dofs[scene.drawer_dof].upper as f64;
         task.demo.waypoints[2] = task.demo.waypoints[1] + travel - DRAWER_DONE_MARGIN;
     }
+    let pull_end = task.demo.phase_steps.iter().sum::<usize>() + task.demo.close_steps;
+    let mut released = false;
     for j in 0..=steps {
         let t = j as f64 * h;
         if j % cfg.physics.substeps == 0 {
             let f = features(&scene, &frames, &p, &s);
             let k = j / cfg.physics.substeps;
-            demo_action(&scene, &task, &roots, &plan, &f, handle_start, k, dt, &mut a);
+            if !rc.short_of_stop || k < pull_end + Protocol::SETTLE {
+                demo_action(&scene, &task, &roots, &plan, &f, handle_start, k, dt, &mut a);
+            } else {
+                if !released {
+                    // Let go where the arm is, not where the pull told it to be: the bar holds the hand
+                    // off its command, and a released hand would spring against the bar.
+                    released = true;
+                    for &d in &scene.arm_dofs {
+                        plan[d] = s.q[d] + p.q_offset[d];
+                    }
+                }
+                a = [0.0; 8];
+                a[7] = 1.0;
+            }
             for (i, &d) in scene.arm_dofs.iter().enumerate() {
                 let dof = &scene.tree.dofs[d];
                 plan[d] = (plan[d] + scale * a[i].clamp(-1.0, 1.0)).clamp(dof.lower, dof.upper);
