@@ -47,25 +47,6 @@ pub fn demo_action(
         let to = handle_at_start + pull * c.waypoints[2] as f32;
         (from + (to - from) * t, true)
     };
-    reach(scene, task, roots, q_target, features, waypoint, closed, dt, action);
-}
-
-/// The action that moves the end effector toward `waypoint` in the demonstration's grasp orientation,
-/// the gripper closed or open.
-#[allow(clippy::too_many_arguments)]
-pub fn reach(
-    scene: &Scene<f32>,
-    task: &TaskConfig,
-    roots: &[Transform<f32>; 2],
-    q_target: &[f32],
-    features: &Features,
-    waypoint: Vec3<f32>,
-    closed: bool,
-    dt: f32,
-    action: &mut [f32],
-) {
-    let c: &DemoConfig = &task.demo;
-    let pull = features.drawer_x;
     // Gripper: approach axis into the cabinet (against the pull), fingers above and below the bar.
     let z = -pull;
     let y = features.drawer_z;

@@ -12,6 +12,8 @@ pub mod randomization;
 pub mod reward;
 
 pub use config::TaskConfig;
+pub use env::{CabinetEnv, EpisodeStats, Info, StepOutput};
+pub use observation::OBS_DIM;
 
 use crate::physics::Scene;
 
@@ -24,5 +26,3 @@ pub const DRAWER_DONE_MARGIN: f64 = 0.01;
 pub fn drawer_fully_open(scene: &Scene<f32>, q: &[f32]) -> bool {
     (q[scene.drawer_dof] as f64) >= scene.tree.dofs[scene.drawer_dof].upper as f64 - DRAWER_DONE_MARGIN
 }
-pub use env::{CabinetEnv, EpisodeStats, Info, StepOutput};
-pub use observation::OBS_DIM;
