@@ -118,3 +118,15 @@ fn every_effect_writes_into_a_config_that_loads() {
         back.build().unwrap();
     }
 }
+
+#[test]
+fn fits_at_the_end_of_their_range_are_flagged() {
+    use simtwin::sysid::report::at_bounds;
+    use simtwin::sysid::EffectInstance;
+    let at = |name: &str, values: Vec<f64>| at_bounds(&EffectInstance { name: name.into(), joint: None, values });
+    // cabinet_offset searches dx, dy in [-0.08, 0.08] m; zero is "no effect", never flagged.
+    assert_eq!(at("cabinet_offset", vec![-0.08, 0.08]), vec![("dx", "lower"), ("dy", "upper")]);
+    assert_eq!(at("cabinet_offset", vec![0.02, 0.0]), vec![]);
+    assert_eq!(at("payload", vec![3.0]), vec![("mass", "upper")]);
+    assert_eq!(at("payload", vec![0.0]), vec![]);
+}

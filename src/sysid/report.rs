@@ -147,6 +147,31 @@ fn float_sig(x: f64) -> f64 {
     (x * f).round() / f
 }
 
+/// Parameters of a fitted effect that sit at an end of their search range (other than at "no
+/// effect"), with the end: the data ask for more than the effect can give, a sign that the model misses
+/// something else (on another simulator's data, a gripper that missed the bar was best fitted by a
+/// cabinet moved to both ends of its range).
+pub fn at_bounds(e: &super::EffectInstance) -> Vec<(&'static str, &'static str)> {
+    let effect = e.effect();
+    effect
+        .params()
+        .iter()
+        .zip(&e.values)
+        .zip(effect.null())
+        .filter(|((_, v), n)| (**v - n).abs() > 1e-12)
+        .filter_map(|((p, v), _)| {
+            let near = 0.01 * (p.upper - p.lower);
+            if *v >= p.upper - near {
+                Some((p.name, "upper"))
+            } else if *v <= p.lower + near {
+                Some((p.name, "lower"))
+            } else {
+                None
+            }
+        })
+        .collect()
+}
+
 fn effect_json(c: &Candidate, base_criterion: f64, next: Option<f64>) -> Value {
     let e = &c.effect;
     let specs = e.effect().params();
@@ -157,6 +182,7 @@ fn effect_json(c: &Candidate, base_criterion: f64, next: Option<f64>) -> Value {
         "uncertainty": specs.iter().zip(&c.uncertainty).map(|(p, u)| (p.name.to_string(), rounded(*u))).collect::<Map<_, _>>(),
         "identified": specs.iter().zip(super::fit::unidentified(c)).map(|(p, u)| (p.name.to_string(), json!(!u))).collect::<Map<_, _>>(),
         "units": specs.iter().map(|p| (p.name.to_string(), json!(p.unit))).collect::<Map<_, _>>(),
+        "at_bound": at_bounds(e).into_iter().map(|(p, end)| (p.to_string(), json!(end))).collect::<Map<_, _>>(),
         "criterion": {
             "value": rounded(c.criterion),
             "previous_model": rounded(base_criterion),
@@ -311,6 +337,12 @@ pub fn write(
             .map(|((p, v), u)| format!("{}={:.4}+-{:.2} {}", p.name, v, u, p.unit))
             .collect();
         table += &format!("{:<40} {:>28} {:>14.1}\n", e.label(), params.join(", "), prev - round.criterion);
+        for (p, end) in at_bounds(e) {
+            table += &format!(
+                "  {p} is at the {end} end of its range: the data ask for more than {} can give; suspect something else\n",
+                e.name
+            );
+        }
         prev = round.criterion;
     }
     table += &format!("\n{:<18} {:>12} {:>12} {:>10}\n", "channel (held out)", "RMS before", "RMS after", "noise");
