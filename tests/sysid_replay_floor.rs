@@ -104,3 +104,28 @@ fn floor_by_case() {
         );
     }
 }
+
+/// A robot reports its efforts and wrench from the first sample on (its gravity compensation alone is
+/// tens of N m at s1); the simulator senses them in a step and has none for the initial state, so the
+/// first sample's efforts and wrench are left out of every comparison rather than met with zeros.
+#[test]
+fn the_first_samples_efforts_are_not_compared() {
+    let cfg = Config::default_embedded();
+    let reality = Reality::from_toml_str("seed = 3\n", "first").unwrap();
+    let rc = RecordConfig { duration: 1.0, ..Default::default() };
+    let mut rec = record_demo(&cfg, &reality, &rc, &|| {}).unwrap();
+    let score = |rec: &simtwin::io::recording::Recording| {
+        let (scene, nominal) = cfg.build().unwrap();
+        let replay = Replay::new(Arc::new(scene), cfg.physics.physics_dt(), rec).unwrap();
+        let mut s = Searcher::new(&replay, nominal, FitConfig::default(), &|_| {});
+        let m = s.model(&[]).unwrap();
+        let all = vec![false; replay.samples()];
+        chi2(&replay.measured, &m.predicted, &s.sigma, &all, false)
+    };
+    let as_recorded = score(&rec);
+    for v in rec.effort.values[0].iter_mut() {
+        *v += 40.0;
+    }
+    rec.wrench.values[0][2] += 50.0;
+    assert_eq!(score(&rec), as_recorded);
+}

@@ -118,6 +118,16 @@ impl Replay {
             };
             measured.push(layout.flatten(&s));
         }
+        // The simulator senses efforts and the wrench in a step, so it has none for the initial state;
+        // a robot does (its gravity compensation alone is tens of N m), and comparing it with nothing
+        // would put one huge residual at the start of every recording.
+        if let Some(first) = measured.first_mut() {
+            for (c, g) in layout.group.iter().enumerate() {
+                if *g == 2 || *g == 3 {
+                    first[c] = f64::NAN;
+                }
+            }
+        }
         // The initial state: measured joints (the gripper where measured) and the drawer, each from a
         // line through the first samples evaluated at the start, so that one sample's noise does not
         // become an offset of the whole replay.
