@@ -9,7 +9,7 @@
 //! little off its centre: no recorded signal changes. Diagnose must report it as not identified (and
 //! leave it at zero in the corrected model) rather than invent a value.
 //!
-//! CI runs the whole matrix, every effect of the library at two magnitudes (about 7 minutes on two
+//! CI runs the whole matrix, every effect of the library at two magnitudes (about 6 minutes on two
 //! cores): `cargo test --release --test diagnose_hidden -- --nocapture` prints one line per case.
 //!
 //! One case falls short of one requirement, and the matrix says so rather than leave it out: in

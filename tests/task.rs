@@ -147,7 +147,7 @@ fn the_demonstration_opens_the_drawer_in_95_percent_of_randomised_episodes() {
     let episodes = 400;
     let mut env = CabinetEnv::new(&c, BackendKind::Cpu, AdapterKind::Hardware, 200, 3).unwrap();
     let stats = simtwin::cli::eval::evaluate_demo(&mut env, episodes).unwrap();
-    let e = simtwin::cli::eval::summarize("demo", env.describe(), &stats);
+    let e = simtwin::cli::eval::summarize("demo", env.describe(), &stats).means;
     eprintln!(
         "demonstration: {:.1}% of {} randomised episodes, mean opening {:.3} m",
         100.0 * e.success_rate,

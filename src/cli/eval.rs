@@ -3,7 +3,7 @@
 //! actions: the squashed mean).
 
 use crate::config::Config;
-use crate::task::evaluation::{evaluate, means};
+use crate::task::evaluation::{evaluate, means, Means};
 use crate::task::{CabinetEnv, EpisodeStats};
 use std::path::PathBuf;
 
@@ -56,12 +56,9 @@ pub struct Evaluation {
     pub policy: String,
     pub device: String,
     pub wall_time_s: f64,
-    pub episodes: usize,
-    pub success_rate: f64,
-    pub mean_opening: f64,
-    pub min_opening: f64,
-    pub mean_return: f64,
-    pub solver_failures: usize,
+    /// Flattened: the JSON has the averages beside `policy`, as it always had.
+    #[serde(flatten)]
+    pub means: Means,
 }
 
 /// The scripted demonstration over `episodes` episodes.
@@ -75,18 +72,7 @@ pub fn evaluate_sac(env: &mut CabinetEnv, sac: &crate::rl::Sac, episodes: usize)
 }
 
 pub fn summarize(policy: &str, device: String, stats: &[EpisodeStats]) -> Evaluation {
-    let m = means(stats);
-    Evaluation {
-        policy: policy.to_string(),
-        device,
-        wall_time_s: 0.0,
-        episodes: m.episodes,
-        success_rate: m.success_rate,
-        mean_opening: m.mean_opening,
-        min_opening: m.min_opening,
-        mean_return: m.mean_return,
-        solver_failures: m.solver_failures,
-    }
+    Evaluation { policy: policy.to_string(), device, wall_time_s: 0.0, means: means(stats) }
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -127,12 +113,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "| {} | {} | {envs} | {} | {:.1} s | {:.1}% | {:.3} m | {:.3} m | {:.1} |",
             e.policy,
             e.device,
-            e.episodes,
+            e.means.episodes,
             e.wall_time_s,
-            100.0 * e.success_rate,
-            e.mean_opening,
-            e.min_opening,
-            e.mean_return
+            100.0 * e.means.success_rate,
+            e.means.mean_opening,
+            e.means.min_opening,
+            e.means.mean_return
         );
         println!("run folder: {}", out.display());
     }

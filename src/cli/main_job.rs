@@ -104,7 +104,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     // evaluations during training.
     let policy = load_policy(&setup.out, &setup.cfg, &env)?;
     let stats = evaluate_sac(&mut env, &policy, args.eval_episodes)?;
-    let e = summarize("sac", env.describe(), &stats);
+    let e = summarize("sac", env.describe(), &stats).means;
 
     // The Twin-Net, on rollouts of the trained policy and of the demonstration, into RUN/twin (where
     // `simtwin deploy --run RUN` finds it).

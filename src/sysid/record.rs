@@ -11,7 +11,7 @@
 //!   position-controlled arm pulling on against a stop measures only how stiff the grasp and the arm
 //!   are;
 //! - after the pull the gripper lets go of the bar and the arm holds still where it is, the bar between
-//!   the open fingers (see [`Protocol`]). A hand left closed on the bar holds it with a static load that
+//!   the open fingers (see [`HOLD_AFTER_PULL`]). A hand left closed on the bar holds it with a static load that
 //!   depends on the contact's compliance, the part of any model, and of any other simulator, least
 //!   worth fitting effects to; the arm at rest in free space shows its weight, its gravity
 //!   compensation and its encoders instead. (It does not back away: the pull leaves the shoulder's s0
@@ -39,17 +39,13 @@ pub struct RecordConfig {
     /// Time of the first sample (s): a robot's clock does not start at zero.
     pub start: f64,
     /// End the pull [`DRAWER_DONE_MARGIN`] short of the drawer's stop instead of at the demonstration's
-    /// last waypoint, then let go ([`Protocol`]); `false`: the demonstration as SAC has it.
+    /// last waypoint, then let go ([`HOLD_AFTER_PULL`]); `false`: the demonstration as SAC has it.
     pub short_of_stop: bool,
 }
 
-/// After the pull: the arm holds the bar for `SETTLE` control steps while the drawer comes to rest, then
-/// the gripper opens and the arm holds where it is for the rest of the recording.
-pub struct Protocol;
-
-impl Protocol {
-    pub const SETTLE: usize = 20;
-}
+/// Control steps the hand holds the bar after the pull, while the drawer comes to rest; then the
+/// gripper opens and the arm holds where it is for the rest of the recording.
+pub const HOLD_AFTER_PULL: usize = 20;
 
 impl Default for RecordConfig {
     fn default() -> RecordConfig {
@@ -114,7 +110,7 @@ pub fn record_demo(cfg: &Config, reality: &Reality, rc: &RecordConfig, tick: &dy
         if j % cfg.physics.substeps == 0 {
             let f = features(&scene, &frames, &p, &s);
             let k = j / cfg.physics.substeps;
-            if !rc.short_of_stop || k < pull_end + Protocol::SETTLE {
+            if !rc.short_of_stop || k < pull_end + HOLD_AFTER_PULL {
                 demo_action(&scene, &task, &roots, &plan, &f, handle_start, k, dt, &mut a);
             } else {
                 if !released {

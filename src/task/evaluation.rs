@@ -4,13 +4,16 @@
 use super::env::{CabinetEnv, EpisodeStats};
 use indicatif::{ProgressBar, ProgressStyle};
 
+/// A policy on all environments at once: observations in, actions out.
+pub type BatchPolicy<'a> = dyn FnMut(&mut CabinetEnv, &[f32]) -> anyhow::Result<Vec<f32>> + 'a;
+
 /// Runs `episodes` episodes with `policy` (observations in, actions out, all environments at once) from
 /// the environments' first episodes, and returns every episode's statistics in (episode, environment)
 /// order. The same `env` and `episodes` always give the same episodes.
 pub fn evaluate(
     env: &mut CabinetEnv,
     episodes: usize,
-    policy: &mut dyn FnMut(&mut CabinetEnv, &[f32]) -> anyhow::Result<Vec<f32>>,
+    policy: &mut BatchPolicy,
     progress_bar: bool,
 ) -> anyhow::Result<Vec<EpisodeStats>> {
     let mut done: Vec<EpisodeStats> = Vec::new();
@@ -37,7 +40,7 @@ pub fn evaluate(
 }
 
 /// What a set of episodes adds up to.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct Means {
     pub episodes: usize,
     pub success_rate: f64,

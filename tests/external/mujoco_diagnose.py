@@ -27,7 +27,6 @@ What is measured by MuJoCo and how it maps to the bag:
 """
 
 import json
-import math
 import os
 import subprocess
 import sys
