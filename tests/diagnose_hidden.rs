@@ -12,22 +12,24 @@
 //! CI runs the whole matrix, every effect of the library at two magnitudes (about 6 minutes on two
 //! cores): `cargo test --release --test diagnose_hidden -- --nocapture` prints one line per case.
 //!
-//! One case falls short of one requirement, and the matrix says so rather than leave it out: in
-//! `cabinet-small` diagnose names the effect first, fits dx within 15% and removes the gap, but reports
-//! dy as identified (0.04 m for a hidden -0.015). No contact depends on dy (the pads grasp the straight
-//! bar 1.5 or 4 cm from its centre alike); what moves with it is the floating-point path of a replay
-//! that is chaotic while the pads hold the bar (the wrist rolls bang-bang at the physics rate, because
-//! a pad's force acts at the bar's closest point, which jumps from one edge of the pad to the other),
-//! and the best of the grid's points finds a lower chi-square by chance. Its dy is printed and not
-//! asserted.
+//! The replay is chaotic while the pads hold the bar (the wrist rolls bang-bang at the physics rate,
+//! because a pad's force acts at the bar's closest point, which jumps from one edge of the pad to the
+//! other), so at some seeds even the true model leaves much of the gap: the recording's chatter and
+//! the replay's fall differently. Each case's ceiling, the share of the gap the hidden effects
+//! themselves remove when replayed, is measured beside it, and where it lies below 70% the fit must
+//! reach 90% of it instead (drawer-damping-30 and bias-small, whose true models remove 56% and 54%).
 
 use serde_json::Value;
 use simtwin::config::Config;
 use simtwin::io::bag::Compression;
-use simtwin::sysid::fit::FitConfig;
+use simtwin::io::recording::{Channels, Recording};
+use simtwin::sysid::fit::{FitConfig, Searcher};
 use simtwin::sysid::record::{record_demo, RecordConfig};
+use simtwin::sysid::replay::Replay;
+use simtwin::sysid::report::robust_gap_reduction;
 use simtwin::sysid::Reality;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 const NOISE: &str = "[noise]\nposition = 0.0005\nvelocity = 0.005\neffort = 0.05\nwrench = 0.3\ndrawer = 0.0005\n";
 
@@ -65,8 +67,25 @@ fn dir(name: &str) -> PathBuf {
     d
 }
 
-/// Records the demonstration with the hidden effects, writes a bag, diagnoses it; returns report.json.
-fn diagnose(case: &str, seed: u64, effects: &[Hidden]) -> Value {
+/// The share of the held-out gap above the noise that the hidden effects themselves remove, replayed on
+/// the bag as diagnose replays it: what a perfect fit would reach.
+fn ceiling(cfg: &Config, bag: &Path, reality: &Reality) -> f64 {
+    let (scene, nominal) = cfg.build().unwrap();
+    let channels = Channels {
+        arm_joints: cfg.scene.arm_joints.clone(),
+        gripper_joint: cfg.scene.gripper_joint.clone(),
+        drawer_joint: cfg.scene.drawer_joint.clone(),
+    };
+    let rec = Recording::read(bag, &channels).unwrap();
+    let replay = Replay::new(Arc::new(scene), cfg.physics.physics_dt(), &rec).unwrap();
+    let mut s = Searcher::new(&replay, nominal, FitConfig::default(), &|_| {});
+    let (nominal, truth) = (s.model(&[]).unwrap(), s.model(&reality.effects).unwrap());
+    robust_gap_reduction(&replay, &nominal.predicted, &truth.predicted, &s.held, &s.sigma)
+}
+
+/// Records the demonstration with the hidden effects, writes a bag, diagnoses it; returns report.json
+/// and the case's ceiling.
+fn diagnose(case: &str, seed: u64, effects: &[Hidden]) -> (Value, f64) {
     let cfg = Config::default_embedded();
     let reality = Reality::from_toml_str(&reality_toml(seed, effects), case).unwrap();
     let rec = record_demo(&cfg, &reality, &RecordConfig::default(), &|| {}).unwrap();
@@ -80,11 +99,11 @@ fn diagnose(case: &str, seed: u64, effects: &[Hidden]) -> Value {
     let model = out.join(written.json["model"].as_str().unwrap());
     Config::load(Some(&model)).unwrap().build().unwrap();
     assert!(out.join("signals.png").exists());
-    written.json
+    (written.json, ceiling(&cfg, &bag, &reality))
 }
 
 /// Problems with a report against what was hidden (empty when it passes).
-fn check(case: &str, report: &Value, effects: &[Hidden]) -> Vec<String> {
+fn check(report: &Value, effects: &[Hidden], ceiling: f64) -> Vec<String> {
     let mut bad = Vec::new();
     let found = report["effects"].as_array().unwrap();
     if effects.is_empty() {
@@ -106,7 +125,7 @@ fn check(case: &str, report: &Value, effects: &[Hidden]) -> Vec<String> {
         let norm = h.params.iter().map(|(_, v)| v * v).sum::<f64>().sqrt();
         for (p, truth) in &h.params {
             if UNOBSERVABLE.contains(&(h.name, *p)) {
-                if f["identified"][*p] != Value::Bool(false) && !DY_BY_CHANCE.contains(&case) {
+                if f["identified"][*p] != Value::Bool(false) {
                     bad.push(format!(
                         "{}.{p} cannot be observed here but was reported as identified: {}",
                         h.name, f["params"][*p]
@@ -123,14 +142,16 @@ fn check(case: &str, report: &Value, effects: &[Hidden]) -> Vec<String> {
         }
     }
     let reduction = report["gap_reduction"].as_f64().unwrap();
-    if reduction < 0.7 {
-        bad.push(format!("the held-out gap above the noise shrank by {:.0}% only", 100.0 * reduction));
+    let required = if ceiling < 0.7 { 0.9 * ceiling } else { 0.7 };
+    if reduction < required {
+        bad.push(format!(
+            "the held-out gap above the noise shrank by {:.0}% only (the hidden effects themselves: {:.0}%)",
+            100.0 * reduction,
+            100.0 * ceiling
+        ));
     }
     bad
 }
-
-/// Cases whose unobservable parameter is printed but not asserted (see the module comment).
-const DY_BY_CHANCE: [&str; 1] = ["cabinet-small"];
 
 /// Every effect at two magnitudes, no effect, and two at once; the seed of each case's noise is 100 plus
 /// its place in this list.
@@ -179,9 +200,8 @@ fn full_matrix() {
     let cases = cases();
     let mut failed = Vec::new();
     for (i, (case, effects)) in cases.iter().enumerate() {
-        let started = std::time::Instant::now();
-        let report = diagnose(case, 100 + i as u64, effects);
-        let bad = check(case, &report, effects);
+        let (report, ceiling) = diagnose(case, 100 + i as u64, effects);
+        let bad = check(&report, effects, ceiling);
         let found: Vec<String> = report["effects"]
             .as_array()
             .unwrap()
@@ -196,11 +216,11 @@ fn full_matrix() {
             })
             .collect();
         println!(
-            "{case:<20} {:<4} found [{}] gap reduction {:.2} in {:.1} s {}",
+            "{case:<20} {:<4} found [{}] gap reduction {:.2} (hidden effects: {ceiling:.2}) in {:.1} s {}",
             if bad.is_empty() { "ok" } else { "FAIL" },
             found.join("; "),
             report["gap_reduction"].as_f64().unwrap(),
-            started.elapsed().as_secs_f64(),
+            report["seconds"].as_f64().unwrap(),
             if bad.is_empty() { String::new() } else { format!("{bad:?}") }
         );
         if !bad.is_empty() {
@@ -221,8 +241,9 @@ fn one_case() {
         return;
     };
     let (i, (case, effects)) = cases().into_iter().enumerate().find(|(_, (c, _))| *c == name).expect("a case of the matrix");
-    let report = diagnose(case, 100 + i as u64, &effects);
-    let bad = check(case, &report, &effects);
+    let (report, ceiling) = diagnose(case, 100 + i as u64, &effects);
+    let bad = check(&report, &effects, ceiling);
+    println!("the hidden effects themselves remove {:.0}% of the gap", 100.0 * ceiling);
     println!("{case}: {}\n{:#}", if bad.is_empty() { "ok".to_string() } else { format!("{bad:?}") }, report["effects"]);
     for r in report["candidates"].as_array().into_iter().flatten() {
         println!("{r}");
@@ -245,13 +266,13 @@ fn the_recorded_pull_ends_short_of_the_stop() {
     let margin = simtwin::task::DRAWER_DONE_MARGIN;
     assert!(most < travel - 0.5 * margin, "the drawer reached {most:.4} m of its {travel} m travel");
     assert!(last > travel - 3.0 * margin, "the pull opened the drawer {last:.4} m only");
-    // Positions, not velocities: at rest against its upper limit (where this pull leaves it), s0
-    // reports the limit's small push-back velocity.
     let n = rec.position.len();
     let moved = (0..rec.position.values[0].len())
         .map(|c| (rec.position.values[n - 1][c] - rec.position.values[n - 101][c]).abs())
         .fold(0.0f64, f64::max);
     assert!(moved < 1e-4, "the arm still moves in the last second: {moved} rad");
+    let speed = rec.velocity.values[n - 101..].iter().flat_map(|v| v.iter().map(|x| x.abs())).fold(0.0f64, f64::max);
+    assert!(speed < 1e-3, "a joint reports {speed} rad/s in the last second");
     // ... having let go of the bar: no force at the end effector, the fingers open.
     let wrench = rec.wrench.values.last().unwrap();
     assert!(wrench[..3].iter().all(|f| f.abs() < 0.1), "the hand still holds the bar: {wrench:?}");

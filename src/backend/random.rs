@@ -53,6 +53,8 @@ pub enum Stream {
     Init = 7,
     /// The Twin-Net: its dataset's beliefs and sensor noise, its minibatches.
     Twin = 8,
+    /// Diagnose: the replays that measure how sensitive a replay is to its own initial state.
+    Diagnose = 9,
     Test = 0xFFFF,
 }
 

@@ -8,7 +8,8 @@
 use super::effect::{library, Ctx, Effect, Sample, Scope};
 use super::reality::{joint_dof, EffectInstance};
 use super::replay::{Replay, Signals};
-use crate::physics::Params;
+use crate::backend::random::{Draws, Stream};
+use crate::physics::{Params, State};
 
 /// The search's settings.
 #[derive(Clone, Debug)]
@@ -41,6 +42,15 @@ pub struct FitConfig {
     pub significance: f64,
     /// Held-out segments: the recording is cut into segments of this length (s) and every third is held out.
     pub segment: f64,
+    /// Replays of the current model from initial states moved within their own uncertainty; their
+    /// spread is the prediction's own uncertainty ([`Searcher::ensemble`]). Fewer than 2 turn it off.
+    pub spread_replays: usize,
+    /// ... and a supported effect gains this many standard
+    /// deviations of the replays' held-out chi-square on top of `margin`. A candidate is the best of
+    /// about a hundred hypotheses, each with that chance variation: the best lies about 2.5 of them
+    /// below the typical one, the model it is compared with can lie 1 above, and 3 more ask for
+    /// significance as `significance` does for the parameters.
+    pub chance: f64,
 }
 
 impl Default for FitConfig {
@@ -58,6 +68,8 @@ impl Default for FitConfig {
             resolution: 0.02,
             significance: 3.0,
             segment: 1.0,
+            spread_replays: 8,
+            chance: 6.0,
         }
     }
 }
@@ -88,6 +100,13 @@ pub struct Model {
 pub struct Search {
     /// Noise level per channel, estimated from the measurements.
     pub sigma: Vec<f64>,
+    /// The final model's replay spread per channel (RMS over the samples, in the channel's units).
+    pub spread: Vec<f64>,
+    /// Per round, the criterion's chance variation asked on top of the margin ([`FitConfig::chance`]),
+    /// and the criterion of the model the round started from, weighed as the round weighs (each round
+    /// counts its own model's replay spread as noise, so criteria compare within a round only).
+    pub chance: Vec<f64>,
+    pub start_criterion: Vec<f64>,
     pub held: Vec<bool>,
     pub baseline: Model,
     /// Each round's candidates, best first.
@@ -95,6 +114,15 @@ pub struct Search {
     /// The final model (the baseline where no effect is supported).
     pub model: Model,
     pub rollouts: usize,
+}
+
+/// Replays of one model from starts moved within their uncertainty ([`Searcher::ensemble`]).
+#[derive(Clone, Debug)]
+pub struct Ensemble {
+    /// Their variance `[sample][channel]`.
+    pub var: Signals,
+    /// The standard deviation of their held-out chi-square.
+    pub chi2_sd: f64,
 }
 
 /// Per-channel noise from the measurements: the median absolute second difference (white noise of
@@ -127,13 +155,24 @@ pub const HUBER: f64 = 3.0;
 /// different stretch) which a model parameter cannot and should not explain; the linear tail keeps
 /// them from steering the fit, while a missing effect, which shifts many samples, still dominates.
 pub fn chi2(measured: &Signals, predicted: &Signals, sigma: &[f64], mask: &[bool], want: bool) -> f64 {
+    robust_chi2(measured, predicted, |_, c| sigma[c], mask, want)
+}
+
+/// [`chi2`] with a standard deviation per sample and channel, `sigma(sample, channel)`.
+fn robust_chi2(
+    measured: &Signals,
+    predicted: &Signals,
+    sigma: impl Fn(usize, usize) -> f64,
+    mask: &[bool],
+    want: bool,
+) -> f64 {
     let mut s = 0.0;
     for (i, (m, p)) in measured.iter().zip(predicted).enumerate() {
         if mask[i] != want {
             continue;
         }
-        for c in 0..sigma.len() {
-            let r = ((m[c] - p[c]) / sigma[c]).abs();
+        for c in 0..m.len() {
+            let r = ((m[c] - p[c]) / sigma(i, c)).abs();
             if r.is_finite() {
                 s += if r <= HUBER { r * r } else { 2.0 * HUBER * r - HUBER * HUBER };
             }
@@ -219,6 +258,10 @@ pub struct Searcher<'a> {
     pub sigma: Vec<f64>,
     pub held: Vec<bool>,
     pub rollouts: usize,
+    /// The current model's replay spread `[sample][channel]` (a variance), added to the noise's, and the
+    /// criterion's chance variation ([`FitConfig::chance`] standard deviations).
+    spread: Option<Signals>,
+    chance: f64,
     /// Parameters held at a value while fitting (by effect label), for the nested tests.
     fixed: Vec<(String, Vec<Option<f64>>)>,
     n_held: usize,
@@ -230,7 +273,86 @@ impl<'a> Searcher<'a> {
         let sigma = noise_levels(replay);
         let held = held_out(&replay.t, cfg.segment);
         let n_held = held.iter().filter(|h| **h).count().max(1);
-        Searcher { replay, nominal, cfg, sigma, held, rollouts: 0, fixed: Vec::new(), n_held, progress }
+        Searcher { replay, nominal, cfg, sigma, held, rollouts: 0, spread: None, chance: 0.0, fixed: Vec::new(), n_held, progress }
+    }
+
+    /// The robust chi-square of a prediction on the training (`held == false`) or held-out samples,
+    /// each sample's residual weighed by the noise and the current model's replay spread together.
+    pub fn chi2(&self, predicted: &Signals, held: bool) -> f64 {
+        let sigma = |i: usize, c: usize| match &self.spread {
+            Some(v) => (self.sigma[c] * self.sigma[c] + v[i][c]).sqrt(),
+            None => self.sigma[c],
+        };
+        robust_chi2(&self.replay.measured, predicted, sigma, &self.held, held)
+    }
+
+    /// The model's prediction under its own uncertainty: replays whose initial state is moved by its
+    /// estimate's standard error (arm and drawer positions). While the pads hold the bar the replay is
+    /// chaotic (the wrist's roll torque switches at the physics rate), and a start that differs by less
+    /// than the sensor noise changes the wrist's velocity and effort there by several noise levels;
+    /// elsewhere the replays agree. Their variance counts as noise in every chi-square of the round, so
+    /// that the fit does not choose between hypotheses by where the chatter happens to fall; the spread
+    /// of their held-out chi-square is how much a criterion moves by chance.
+    pub fn ensemble(&mut self, effects: &[EffectInstance]) -> anyhow::Result<Option<Ensemble>> {
+        // The replay starts from a line through the first 10 samples, read at the first: its standard
+        // error is sqrt(1/10 + 4.5^2/82.5) = 0.59 of one sample's noise.
+        const START_SE: f64 = 0.59;
+        let k = self.cfg.spread_replays;
+        if k < 2 {
+            return Ok(None);
+        }
+        let p = params_of(self.replay, &self.nominal, effects)?;
+        let scene = &self.replay.scene;
+        let drawer = self.replay.layout.drawer.then(|| self.replay.layout.len() - 1);
+        let states: Vec<State<f32>> = (0..k)
+            .map(|r| {
+                let mut s = *self.replay.initial();
+                let mut draw = Draws::new(0, r as u32, 0, Stream::Diagnose);
+                for (j, &dof) in scene.arm_dofs.iter().enumerate() {
+                    s.q[dof] += (START_SE * self.sigma[j] * draw.normal() as f64) as f32;
+                }
+                if let Some(c) = drawer {
+                    let d = &scene.tree.dofs[scene.drawer_dof];
+                    let x = s.q[scene.drawer_dof] + (START_SE * self.sigma[c] * draw.normal() as f64) as f32;
+                    s.q[scene.drawer_dof] = x.clamp(d.lower, d.upper);
+                }
+                s
+            })
+            .collect();
+        self.rollouts += k;
+        let sims: Vec<Signals> = self
+            .replay
+            .run_from(&vec![p; k], &states)
+            .into_iter()
+            .flatten()
+            .map(|sim| through_sensors(self.replay, &sim, effects))
+            .collect();
+        if sims.len() < 2 {
+            return Ok(None);
+        }
+        let n = sims.len() as f64;
+        let var: Signals = (0..self.replay.samples())
+            .map(|i| {
+                (0..self.sigma.len())
+                    .map(|c| {
+                        let mu = sims.iter().map(|s| s[i][c]).sum::<f64>() / n;
+                        let v = sims.iter().map(|s| (s[i][c] - mu).powi(2)).sum::<f64>() / (n - 1.0);
+                        if v.is_finite() {
+                            v
+                        } else {
+                            0.0
+                        }
+                    })
+                    .collect()
+            })
+            .collect();
+        // The held-out chi-square of each replay, weighed as the round will weigh it.
+        let prev = std::mem::replace(&mut self.spread, Some(var));
+        let chis: Vec<f64> = sims.iter().map(|sm| self.chi2(sm, true)).collect();
+        let var = std::mem::replace(&mut self.spread, prev).expect("just set");
+        let mu = chis.iter().sum::<f64>() / n;
+        let chi2_sd = (chis.iter().map(|c| (c - mu).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+        Ok(Some(Ensemble { var, chi2_sd }))
     }
 
     fn simulate(&mut self, params: &[Params<f32>]) -> Vec<Option<Signals>> {
@@ -262,7 +384,7 @@ impl<'a> Searcher<'a> {
         let p = params_of(self.replay, &self.nominal, effects)?;
         let sim = self.simulate(&[p]).pop().flatten().ok_or_else(|| anyhow::anyhow!("the solver failed replaying the model"))?;
         let predicted = through_sensors(self.replay, &sim, effects);
-        let chi2_held = chi2(&self.replay.measured, &predicted, &self.sigma, &self.held, true);
+        let chi2_held = self.chi2(&predicted, true);
         let k: usize = effects.iter().map(|e| e.values.len()).sum();
         Ok(Model { effects: effects.to_vec(), predicted, chi2_held, criterion: self.criterion(chi2_held, k) })
     }
@@ -308,8 +430,11 @@ impl<'a> Searcher<'a> {
                     continue;
                 }
                 let specs = e.params();
-                let n = if specs.len() == 1 { self.cfg.grid } else { self.cfg.grid_2d };
                 let fixed = self.fixed_values(&label, specs.len());
+                // The grid's density follows the parameters actually searched (the nested tests hold
+                // some at "no effect").
+                let free = fixed.iter().filter(|f| f.is_none()).count();
+                let n = if free <= 1 { self.cfg.grid } else { self.cfg.grid_2d };
                 let axes: Vec<Vec<f64>> = specs
                     .iter()
                     .zip(&fixed)
@@ -349,6 +474,7 @@ impl<'a> Searcher<'a> {
             for w in work.iter_mut() {
                 let specs = w.effect.params();
                 let r = self.cfg.refine_points;
+                let free = w.step.iter().filter(|s| **s != 0.0).count();
                 let axes: Vec<Vec<f64>> = specs
                     .iter()
                     .enumerate()
@@ -357,7 +483,7 @@ impl<'a> Searcher<'a> {
                         if w.step[k] == 0.0 {
                             return vec![w.best[k]];
                         }
-                        linspace(lo, hi, if specs.len() == 1 { r } else { r.min(5) })
+                        linspace(lo, hi, if free <= 1 { r } else { r.min(5) })
                     })
                     .collect();
                 w.step = axes.iter().map(|a| if a.len() > 1 { a[1] - a[0] } else { 0.0 }).collect();
@@ -398,9 +524,7 @@ impl<'a> Searcher<'a> {
         for (i, (w, (opt, curv))) in work.iter().zip(finals).enumerate() {
             let sim = sims.next().unwrap();
             let all = w.with(&base.effects, &opt);
-            let score = sim.as_ref().map_or(f64::INFINITY, |sim| {
-                chi2(&self.replay.measured, &through_sensors(self.replay, sim, &all), &self.sigma, &self.held, false)
-            });
+            let score = sim.as_ref().map_or(f64::INFINITY, |sim| self.chi2(&through_sensors(self.replay, sim, &all), false));
             let best_score = w.scores.iter().copied().fold(f64::INFINITY, f64::min);
             if best_score < score && opt != w.best {
                 retry.push(i);
@@ -418,8 +542,8 @@ impl<'a> Searcher<'a> {
             let all = w.with(&base.effects, &opt);
             let inst = all.last().unwrap().clone();
             let predicted = through_sensors(self.replay, &sim, &all);
-            let chi2_train = chi2(&self.replay.measured, &predicted, &self.sigma, &self.held, false);
-            let chi2_held = chi2(&self.replay.measured, &predicted, &self.sigma, &self.held, true);
+            let chi2_train = self.chi2(&predicted, false);
+            let chi2_held = self.chi2(&predicted, true);
             // chi2 rises by 1 at one standard deviation when the residuals are white with the assumed
             // noise; scaled up by the reduced chi-square where the model still misses something.
             // Residuals correlated in time carry fewer independent samples: the AR(1) factor
@@ -445,9 +569,12 @@ impl<'a> Searcher<'a> {
         self.fixed.iter().find(|(l, _)| l == label).map(|(_, v)| v.clone()).unwrap_or_else(|| vec![None; n])
     }
 
-    /// Nested tests of a multi-parameter effect: each parameter in turn is held at "no effect" and the
-    /// others refitted; where that costs less than the margin (after the criterion's saving of one
-    /// parameter), the data do not determine the parameter and it stays at "no effect".
+    /// Nested tests of a multi-parameter effect: each parameter in turn is held at "no effect", the
+    /// others either kept at their joint fit or refitted, whichever predicts the held-out data better;
+    /// where that costs less than the margin (after the criterion's saving of one parameter), the data
+    /// do not determine the parameter and it stays at "no effect". Keeping the others matters where the
+    /// training data are rough: a refit from a coarse grid can land beside the joint fit's value and
+    /// make an irrelevant parameter look needed.
     fn prune(&mut self, base: &Model, b: Candidate) -> anyhow::Result<Candidate> {
         let e = b.effect.effect();
         let null = e.null();
@@ -466,7 +593,12 @@ impl<'a> Searcher<'a> {
                 self.fixed = vec![(label.clone(), h)];
                 let r = self.round(base, Some(std::slice::from_ref(&label)));
                 self.fixed.clear();
-                let Some(mut c) = r?.into_iter().next() else { continue };
+                let refit = r?.into_iter().next();
+                let kept = self.kept_at_null(base, &best, k)?;
+                let Some(mut c) = [refit, kept].into_iter().flatten().min_by(|a, b| a.criterion.total_cmp(&b.criterion))
+                else {
+                    continue;
+                };
                 let saved = (self.n_held as f64).ln() * (null.len() - free.len() + 1) as f64;
                 c.criterion -= saved;
                 for (i, u) in c.uncertainty.iter_mut().enumerate() {
@@ -487,6 +619,26 @@ impl<'a> Searcher<'a> {
                 None => return Ok(best),
             }
         }
+    }
+
+    /// `c` with its parameter `k` set to "no effect" and the others as fitted.
+    fn kept_at_null(&mut self, base: &Model, c: &Candidate, k: usize) -> anyhow::Result<Option<Candidate>> {
+        let mut effect = c.effect.clone();
+        effect.values[k] = effect.effect().null()[k];
+        let all = [base.effects.clone(), vec![effect.clone()]].concat();
+        let p = params_of(self.replay, &self.nominal, &all)?;
+        let Some(sim) = self.simulate(&[p]).pop().flatten() else { return Ok(None) };
+        let predicted = through_sensors(self.replay, &sim, &all);
+        let (chi2_train, chi2_held) = (self.chi2(&predicted, false), self.chi2(&predicted, true));
+        let n: usize = all.iter().map(|e| e.values.len()).sum();
+        Ok(Some(Candidate {
+            effect,
+            uncertainty: c.uncertainty.clone(),
+            chi2_train,
+            chi2_held,
+            criterion: self.criterion(chi2_held, n),
+            predicted,
+        }))
     }
 
     fn rounds_done(&self, base: &Model) -> usize {
@@ -526,7 +678,7 @@ impl<'a> Searcher<'a> {
                     None => f64::INFINITY,
                     Some(sim) => {
                         let pred = through_sensors(self.replay, &sim, &w.with(base, point));
-                        chi2(&self.replay.measured, &pred, &self.sigma, &self.held, false)
+                        self.chi2(&pred, false)
                     }
                 };
                 w.scores.push(score);
@@ -537,8 +689,8 @@ impl<'a> Searcher<'a> {
         Ok(())
     }
 
-    /// Whether `c` is supported over `model`: the criterion falls by the margin and by `min_share` of the
-    /// model's excess over the noise.
+    /// Whether `c` is supported over `model`: the criterion falls by the margin and the round's chance
+    /// variation, and by `min_share` of the model's excess over the noise.
     pub fn supported(&self, model: &Model, c: &Candidate) -> bool {
         let expected = (self.n_held * self.sigma.len()) as f64;
         let excess = (model.chi2_held - expected).max(0.0);
@@ -554,15 +706,26 @@ impl<'a> Searcher<'a> {
         // At least one parameter must differ from "no effect" by `significance` standard deviations.
         let significant =
             c.effect.values.iter().zip(e.null()).zip(&c.uncertainty).any(|((v, n), u)| (v - n).abs() > self.cfg.significance * u);
-        gain > self.cfg.margin && gain > self.cfg.min_share * excess && size > self.cfg.resolution && significant
+        gain > self.cfg.margin + self.chance && gain > self.cfg.min_share * excess && size > self.cfg.resolution && significant
     }
 
     /// The whole search: rounds until no candidate is supported or `max_effects` are in.
     pub fn run(&mut self, start: &[EffectInstance]) -> anyhow::Result<Search> {
+        self.weigh_by(start)?;
         let baseline = self.model(start)?;
         let mut model = baseline.clone();
         let mut rounds = Vec::new();
+        let (mut chance, mut start_criterion) = (Vec::new(), Vec::new());
         while model.effects.len() - start.len() < self.cfg.max_effects {
+            // Every criterion a round compares is weighed by the spread of the model it starts from.
+            if !rounds.is_empty() {
+                self.weigh_by(&model.effects)?;
+                model.chi2_held = self.chi2(&model.predicted, true);
+                let k: usize = model.effects.iter().map(|e| e.values.len()).sum();
+                model.criterion = self.criterion(model.chi2_held, k);
+            }
+            chance.push(self.chance);
+            start_criterion.push(model.criterion);
             // A sensor effect needs no simulation, so later rounds try every one whatever its rank
             // before: one that explained little beside a larger effect can be what remains after it.
             let only: Option<Vec<String>> = rounds.last().map(|r: &Vec<Candidate>| {
@@ -577,21 +740,48 @@ impl<'a> Searcher<'a> {
             let ranked = self.round(&model, only.as_deref())?;
             let best = ranked.iter().find(|c| self.supported(&model, c)).cloned();
             rounds.push(ranked);
-            match best {
-                Some(b) if self.supported(&model, &b) => {
-                    let label = b.effect.label();
-                    let b = if b.effect.values.len() > 1 { self.prune(&model, b)? } else { b };
-                    if let Some(c) = rounds.last_mut().and_then(|r| r.iter_mut().find(|c| c.effect.label() == label)) {
-                        *c = b.clone();
-                    }
-                    let mut effects = model.effects.clone();
-                    effects.push(b.effect.clone());
-                    model = Model { effects, predicted: b.predicted, chi2_held: b.chi2_held, criterion: b.criterion };
-                }
-                _ => break,
+            let Some(b) = best else { break };
+            let label = b.effect.label();
+            let b = if b.effect.values.len() > 1 { self.prune(&model, b)? } else { b };
+            // What the nested tests leave must still be supported on its own (a cabinet offset whose
+            // along-the-bar part alone remains is not).
+            if !self.supported(&model, &b) {
+                break;
             }
+            if let Some(c) = rounds.last_mut().and_then(|r| r.iter_mut().find(|c| c.effect.label() == label)) {
+                *c = b.clone();
+            }
+            let mut effects = model.effects.clone();
+            effects.push(b.effect.clone());
+            model = Model { effects, predicted: b.predicted, chi2_held: b.chi2_held, criterion: b.criterion };
         }
-        Ok(Search { sigma: self.sigma.clone(), held: self.held.clone(), baseline, rounds, model, rollouts: self.rollouts })
+        // The replay spread of the final model, for the report (the last round was weighed by it
+        // unless the search stopped at `max_effects`).
+        let last = if rounds.len() == model.effects.len() - start.len() { self.ensemble(&model.effects)? } else { None };
+        let var = last.as_ref().map(|e| &e.var).or(self.spread.as_ref());
+        let spread = match var {
+            Some(v) => (0..self.sigma.len()).map(|c| (v.iter().map(|s| s[c]).sum::<f64>() / v.len().max(1) as f64).sqrt()).collect(),
+            None => vec![0.0; self.sigma.len()],
+        };
+        Ok(Search {
+            sigma: self.sigma.clone(),
+            spread,
+            chance,
+            start_criterion,
+            held: self.held.clone(),
+            baseline,
+            rounds,
+            model,
+            rollouts: self.rollouts,
+        })
+    }
+
+    /// Weighs the coming round by the ensemble of the model `effects`.
+    fn weigh_by(&mut self, effects: &[EffectInstance]) -> anyhow::Result<()> {
+        let e = self.ensemble(effects)?;
+        self.chance = e.as_ref().map_or(0.0, |e| self.cfg.chance * e.chi2_sd);
+        self.spread = e.map(|e| e.var);
+        Ok(())
     }
 }
 

@@ -207,11 +207,25 @@ impl Replay {
 
     /// Simulates every hypothesis; `None` where the solver failed (the hypothesis is not physical).
     pub fn run(&self, params: &[Params<f32>]) -> Vec<Option<Signals>> {
+        self.run_from(params, &vec![self.initial; params.len()])
+    }
+
+    /// The replay's initial state, estimated from the first samples.
+    pub fn initial(&self) -> &State<f32> {
+        &self.initial
+    }
+
+    /// As [`Replay::run`], environment `e` starting from `initial[e]` instead of the estimated state.
+    pub fn run_from(&self, params: &[Params<f32>], initial: &[State<f32>]) -> Vec<Option<Signals>> {
         let envs = params.len();
+        assert_eq!(initial.len(), envs, "one initial state per hypothesis");
         if envs == 0 {
             return Vec::new();
         }
         let mut batch = CpuBatch::new(self.scene.clone(), &params[0], &self.initial, envs, self.h as f32, 1);
+        for (e, s) in initial.iter().enumerate() {
+            batch.set_state(e, s);
+        }
         let mut soa = Soa::new(envs, &params[0]);
         for (e, p) in params.iter().enumerate() {
             soa.set(e, p);

@@ -215,13 +215,12 @@ pub fn write(
 
     // The chosen effects with their round's criterion and margins.
     let mut effects = Vec::new();
-    let mut prev = search.baseline.criterion;
     for (k, e) in search.model.effects.iter().enumerate().skip(search.baseline.effects.len()) {
-        let round = &search.rounds[k - search.baseline.effects.len()];
+        let r = k - search.baseline.effects.len();
+        let round = &search.rounds[r];
         let c = round.iter().find(|c| c.effect == *e).expect("a chosen effect comes from its round");
         let next = round.iter().find(|o| o.effect.label() != e.label()).map(|o| o.criterion);
-        effects.push(effect_json(c, prev, next));
-        prev = c.criterion;
+        effects.push(effect_json(c, search.start_criterion[r], next));
     }
     let no_effect = search.model.effects.len() == search.baseline.effects.len();
 
@@ -291,6 +290,7 @@ pub fn write(
         .map(|(k, round)| {
             json!({
                 "round": k + 1,
+                "chance": search.chance.get(k).map(|c| rounded(*c)),
                 "ranked": round.iter().take(12).map(|c| json!({
                     "effect": c.effect.label(),
                     "params": named_values(&c.effect).into_iter().map(|(k, v)| (k, rounded(v))).collect::<Map<_, _>>(),
@@ -309,6 +309,7 @@ pub fn write(
         "gap_reduction": rounded(reduction),
         "gap_reduction_rms": rounded(reduction_rms),
         "noise": by_name(&search.sigma),
+        "replay_spread": by_name(&search.spread),
         "model": model_name,
         "criterion": { "baseline": rounded(search.baseline.criterion), "final": rounded(search.model.criterion), "held_out_samples": search.held.iter().filter(|h| **h).count() },
         "disagreement_by_phase": by_phase,
@@ -326,9 +327,9 @@ pub fn write(
         table += "no effect supported: the model explains the measurements to within their noise\n";
     }
     table += &format!("{:<40} {:>28} {:>14}\n", "effect", "parameters (+- 1 sigma)", "criterion gain");
-    let mut prev = search.baseline.criterion;
-    for e in &search.model.effects[search.baseline.effects.len()..] {
-        let round = search.rounds.iter().flatten().find(|c| c.effect == *e).unwrap();
+    for (r, e) in search.model.effects[search.baseline.effects.len()..].iter().enumerate() {
+        let round = &search.rounds[r].iter().find(|c| c.effect == *e).expect("a chosen effect comes from its round");
+        let prev = search.start_criterion[r];
         let specs = e.effect().params();
         let params: Vec<String> = specs
             .iter()
@@ -343,7 +344,6 @@ pub fn write(
                 e.name
             );
         }
-        prev = round.criterion;
     }
     table += &format!("\n{:<18} {:>12} {:>12} {:>10}\n", "channel (held out)", "RMS before", "RMS after", "noise");
     for &c in worst.iter().take(8) {
