@@ -2,6 +2,7 @@
 //! reality, with sensor noise, written as a bag and read back); diagnose is not told about it. It must
 //! name the effect first, fit its parameters within 15% and remove at least 70% of the held-out gap
 //! above the noise; data without an effect gives "no effect supported"; data with two effects names both.
+//! No case may name an effect that was not hidden.
 //!
 //! One parameter is not observable in this task, and the tests say so instead of asking for it: the
 //! cabinet's offset along the handle bar (`cabinet_offset.dy`). The demonstration grasps the bar where
@@ -9,7 +10,7 @@
 //! little off its centre: no recorded signal changes. Diagnose must report it as not identified (and
 //! leave it at zero in the corrected model) rather than invent a value.
 //!
-//! CI runs the whole matrix, every effect of the library at two magnitudes (about 6 minutes on two
+//! CI runs the whole matrix, every effect of the library at two magnitudes (about 7 minutes on two
 //! cores): `cargo test --release --test diagnose_hidden -- --nocapture` prints one line per case.
 //!
 //! The replay is chaotic while the pads hold the bar (the wrist rolls bang-bang at the physics rate,
@@ -140,6 +141,9 @@ fn check(report: &Value, effects: &[Hidden], ceiling: f64) -> Vec<String> {
                 bad.push(format!("{}.{p} = {got}, hidden {truth} (more than 15% off)", h.name));
             }
         }
+    }
+    if found.len() > effects.len() {
+        bad.push(format!("{} effects named for {} hidden: {}", found.len(), effects.len(), report["effects"]));
     }
     let reduction = report["gap_reduction"].as_f64().unwrap();
     let required = if ceiling < 0.7 { 0.9 * ceiling } else { 0.7 };

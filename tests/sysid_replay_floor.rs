@@ -129,3 +129,33 @@ fn the_first_samples_efforts_are_not_compared() {
     rec.wrench.values[0][2] += 50.0;
     assert_eq!(score(&rec), as_recorded);
 }
+
+/// Replays from starts moved within their uncertainty agree in free space and part where the pads
+/// hold the bar (the wrist's chatter), which is what `Searcher::ensemble` counts as noise there.
+#[test]
+fn the_replay_spread_sits_where_the_pads_hold_the_bar() {
+    let cfg = Config::default_embedded();
+    let (scene, nominal) = cfg.build().unwrap();
+    let reality = Reality::from_toml_str(&format!("seed = 100\n{NOISE}"), "spread").unwrap();
+    let rec = record_demo(&cfg, &reality, &RecordConfig::default(), &|| {}).unwrap();
+    let replay = Replay::new(Arc::new(scene), cfg.physics.physics_dt(), &rec).unwrap();
+    let mut s = Searcher::new(&replay, nominal, FitConfig::default(), &|_| {});
+    let e = s.ensemble(&[]).unwrap().expect("8 replays");
+    let close = rec.gripper_command.t.iter().zip(&rec.gripper_command.values).find(|(_, v)| v[0] < 50.0).unwrap().0 - rec.start();
+    // Mean variance in units of the channel's noise, over the samples in [from, to).
+    let share = |c: usize, from: f64, to: f64| {
+        let v: Vec<f64> = (0..replay.samples())
+            .filter(|i| replay.t[*i] >= from && replay.t[*i] < to)
+            .map(|i| e.var[i][c] / (s.sigma[c] * s.sigma[c]))
+            .collect();
+        v.iter().sum::<f64>() / v.len() as f64
+    };
+    let names = &replay.layout.names;
+    for c in (0..names.len()).filter(|c| names[*c] != "drawer") {
+        let approach = share(c, 0.5, close - 0.2);
+        assert!(approach < 0.01, "{}: the replays differ by {approach:.3} noise variances before the grasp", names[c]);
+    }
+    let w2 = names.iter().position(|n| n == "qd.right_w2").unwrap();
+    let held = share(w2, close + 0.5, close + 2.0);
+    assert!(held > 1.0, "qd.right_w2 while the pads hold the bar: {held:.3} noise variances");
+}

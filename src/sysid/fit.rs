@@ -45,11 +45,11 @@ pub struct FitConfig {
     /// Replays of the current model from initial states moved within their own uncertainty; their
     /// spread is the prediction's own uncertainty ([`Searcher::ensemble`]). Fewer than 2 turn it off.
     pub spread_replays: usize,
-    /// ... and a supported effect gains this many standard
-    /// deviations of the replays' held-out chi-square on top of `margin`. A candidate is the best of
-    /// about a hundred hypotheses, each with that chance variation: the best lies about 2.5 of them
-    /// below the typical one, the model it is compared with can lie 1 above, and 3 more ask for
-    /// significance as `significance` does for the parameters.
+    /// ... and a supported effect gains this many standard deviations of those replays' held-out
+    /// chi-square on top of `margin`. A candidate is the best of about a hundred hypotheses, each with
+    /// that chance variation: the best lies about 2.5 of them below the typical one, the model it is
+    /// compared with can lie 1 above, and 3 more ask for significance as `significance` does for the
+    /// parameters.
     pub chance: f64,
 }
 
@@ -159,13 +159,7 @@ pub fn chi2(measured: &Signals, predicted: &Signals, sigma: &[f64], mask: &[bool
 }
 
 /// [`chi2`] with a standard deviation per sample and channel, `sigma(sample, channel)`.
-fn robust_chi2(
-    measured: &Signals,
-    predicted: &Signals,
-    sigma: impl Fn(usize, usize) -> f64,
-    mask: &[bool],
-    want: bool,
-) -> f64 {
+fn robust_chi2(measured: &Signals, predicted: &Signals, sigma: impl Fn(usize, usize) -> f64, mask: &[bool], want: bool) -> f64 {
     let mut s = 0.0;
     for (i, (m, p)) in measured.iter().zip(predicted).enumerate() {
         if mask[i] != want {
@@ -273,13 +267,29 @@ impl<'a> Searcher<'a> {
         let sigma = noise_levels(replay);
         let held = held_out(&replay.t, cfg.segment);
         let n_held = held.iter().filter(|h| **h).count().max(1);
-        Searcher { replay, nominal, cfg, sigma, held, rollouts: 0, spread: None, chance: 0.0, fixed: Vec::new(), n_held, progress }
+        Searcher {
+            replay,
+            nominal,
+            cfg,
+            sigma,
+            held,
+            rollouts: 0,
+            spread: None,
+            chance: 0.0,
+            fixed: Vec::new(),
+            n_held,
+            progress,
+        }
     }
 
     /// The robust chi-square of a prediction on the training (`held == false`) or held-out samples,
     /// each sample's residual weighed by the noise and the current model's replay spread together.
     pub fn chi2(&self, predicted: &Signals, held: bool) -> f64 {
-        let sigma = |i: usize, c: usize| match &self.spread {
+        self.chi2_with(predicted, held, self.spread.as_ref())
+    }
+
+    fn chi2_with(&self, predicted: &Signals, held: bool, spread: Option<&Signals>) -> f64 {
+        let sigma = |i: usize, c: usize| match spread {
             Some(v) => (self.sigma[c] * self.sigma[c] + v[i][c]).sqrt(),
             None => self.sigma[c],
         };
@@ -347,9 +357,7 @@ impl<'a> Searcher<'a> {
             })
             .collect();
         // The held-out chi-square of each replay, weighed as the round will weigh it.
-        let prev = std::mem::replace(&mut self.spread, Some(var));
-        let chis: Vec<f64> = sims.iter().map(|sm| self.chi2(sm, true)).collect();
-        let var = std::mem::replace(&mut self.spread, prev).expect("just set");
+        let chis: Vec<f64> = sims.iter().map(|sm| self.chi2_with(sm, true, Some(&var))).collect();
         let mu = chis.iter().sum::<f64>() / n;
         let chi2_sd = (chis.iter().map(|c| (c - mu).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
         Ok(Some(Ensemble { var, chi2_sd }))
@@ -595,8 +603,7 @@ impl<'a> Searcher<'a> {
                 self.fixed.clear();
                 let refit = r?.into_iter().next();
                 let kept = self.kept_at_null(base, &best, k)?;
-                let Some(mut c) = [refit, kept].into_iter().flatten().min_by(|a, b| a.criterion.total_cmp(&b.criterion))
-                else {
+                let Some(mut c) = [refit, kept].into_iter().flatten().min_by(|a, b| a.criterion.total_cmp(&b.criterion)) else {
                     continue;
                 };
                 let saved = (self.n_held as f64).ln() * (null.len() - free.len() + 1) as f64;
@@ -760,7 +767,9 @@ impl<'a> Searcher<'a> {
         let last = if rounds.len() == model.effects.len() - start.len() { self.ensemble(&model.effects)? } else { None };
         let var = last.as_ref().map(|e| &e.var).or(self.spread.as_ref());
         let spread = match var {
-            Some(v) => (0..self.sigma.len()).map(|c| (v.iter().map(|s| s[c]).sum::<f64>() / v.len().max(1) as f64).sqrt()).collect(),
+            Some(v) => {
+                (0..self.sigma.len()).map(|c| (v.iter().map(|s| s[c]).sum::<f64>() / v.len().max(1) as f64).sqrt()).collect()
+            }
             None => vec![0.0; self.sigma.len()],
         };
         Ok(Search {
