@@ -3,7 +3,10 @@
 //! grids around the best, then a parabola through the last grid for the optimum and its uncertainty.
 //! Candidates are compared on held-out time segments (never used in the fit) by an information
 //! criterion, `chi2_held + k ln(n_held)`: a candidate is supported only if it beats the current model by
-//! `margin`. A second effect is looked for by adding the winner to the model and searching again.
+//! `margin` and by the criterion's own chance variation (the replay is chaotic while the pads hold the
+//! bar; [`Searcher::ensemble`]). The best few of a round are fitted again with each of the three folds
+//! of segments held out, and the three criteria together choose. A second effect is looked for by
+//! adding the winner to the model and searching again.
 
 use super::effect::{library, Ctx, Effect, Sample, Scope};
 use super::reality::{joint_dof, EffectInstance};
@@ -51,6 +54,11 @@ pub struct FitConfig {
     /// compared with can lie 1 above, and 3 more ask for significance as `significance` does for the
     /// parameters.
     pub chance: f64,
+    /// The best this many candidates of a round are also fitted with each of the other two thirds of
+    /// the segments held out, and chosen between by the three held-out criteria together (0 keeps
+    /// the one split). One split puts whatever its held-out segments contain (on another simulator's
+    /// data, the pull's contact, which the two simulators model differently) in charge of the choice.
+    pub cross_validated: usize,
 }
 
 impl Default for FitConfig {
@@ -70,6 +78,7 @@ impl Default for FitConfig {
             segment: 1.0,
             spread_replays: 8,
             chance: 6.0,
+            cross_validated: 3,
         }
     }
 }
@@ -85,6 +94,9 @@ pub struct Candidate {
     pub criterion: f64,
     /// Predicted measurements of the model with this candidate.
     pub predicted: Signals,
+    /// Where it was cross-validated ([`FitConfig::cross_validated`]): the gain of the three held-out
+    /// criteria together over the model's.
+    pub cross_validated_gain: Option<f64>,
 }
 
 /// One model: the effects added so far, its prediction and its criterion.
@@ -121,8 +133,10 @@ pub struct Search {
 pub struct Ensemble {
     /// Their variance `[sample][channel]`.
     pub var: Signals,
-    /// The standard deviation of their held-out chi-square.
+    /// The standard deviation of their held-out chi-square, and of their chi-square over all samples
+    /// (the three folds' held-out sets together).
     pub chi2_sd: f64,
+    pub chi2_sd_all: f64,
 }
 
 /// Per-channel noise from the measurements: the median absolute second difference (white noise of
@@ -142,9 +156,13 @@ pub fn noise_levels(replay: &Replay) -> Vec<f64> {
         .collect()
 }
 
-pub fn held_out(t: &[f64], segment: f64) -> Vec<bool> {
-    t.iter().map(|&x| ((x / segment).floor() as i64) % 3 == 2).collect()
+/// The held-out samples: every third segment, starting at segment `fold` (0, 1 or 2).
+pub fn held_out(t: &[f64], segment: f64, fold: i64) -> Vec<bool> {
+    t.iter().map(|&x| ((x / segment).floor() as i64) % 3 == fold).collect()
 }
+
+/// The fold whose held-out segments every fit and criterion uses unless cross-validating.
+pub const MAIN_FOLD: i64 = 2;
 
 /// Residuals (in noise units) beyond this count linearly, not quadratically (Huber's loss).
 pub const HUBER: f64 = 3.0;
@@ -256,8 +274,12 @@ pub struct Searcher<'a> {
     /// criterion's chance variation ([`FitConfig::chance`] standard deviations).
     spread: Option<Signals>,
     chance: f64,
+    chance_all: f64,
     /// Parameters held at a value while fitting (by effect label), for the nested tests.
     fixed: Vec<(String, Vec<Option<f64>>)>,
+    /// The round's replays by the hypothesis's parameters: the cross-validation's fits start from the
+    /// round's own grids, and a well-determined parameter refines them to the same points.
+    memo: std::collections::HashMap<Vec<u8>, Option<Signals>>,
     n_held: usize,
     progress: &'a dyn Fn(&str),
 }
@@ -265,7 +287,7 @@ pub struct Searcher<'a> {
 impl<'a> Searcher<'a> {
     pub fn new(replay: &'a Replay, nominal: Params<f32>, cfg: FitConfig, progress: &'a dyn Fn(&str)) -> Searcher<'a> {
         let sigma = noise_levels(replay);
-        let held = held_out(&replay.t, cfg.segment);
+        let held = held_out(&replay.t, cfg.segment, MAIN_FOLD);
         let n_held = held.iter().filter(|h| **h).count().max(1);
         Searcher {
             replay,
@@ -276,7 +298,9 @@ impl<'a> Searcher<'a> {
             rollouts: 0,
             spread: None,
             chance: 0.0,
+            chance_all: 0.0,
             fixed: Vec::new(),
+            memo: Default::default(),
             n_held,
             progress,
         }
@@ -285,15 +309,15 @@ impl<'a> Searcher<'a> {
     /// The robust chi-square of a prediction on the training (`held == false`) or held-out samples,
     /// each sample's residual weighed by the noise and the current model's replay spread together.
     pub fn chi2(&self, predicted: &Signals, held: bool) -> f64 {
-        self.chi2_with(predicted, held, self.spread.as_ref())
+        self.chi2_with(predicted, &self.held, held, self.spread.as_ref())
     }
 
-    fn chi2_with(&self, predicted: &Signals, held: bool, spread: Option<&Signals>) -> f64 {
+    fn chi2_with(&self, predicted: &Signals, mask: &[bool], want: bool, spread: Option<&Signals>) -> f64 {
         let sigma = |i: usize, c: usize| match spread {
             Some(v) => (self.sigma[c] * self.sigma[c] + v[i][c]).sqrt(),
             None => self.sigma[c],
         };
-        robust_chi2(&self.replay.measured, predicted, sigma, &self.held, held)
+        robust_chi2(&self.replay.measured, predicted, sigma, mask, want)
     }
 
     /// The model's prediction under its own uncertainty: replays whose initial state is moved by its
@@ -357,15 +381,32 @@ impl<'a> Searcher<'a> {
             })
             .collect();
         // The held-out chi-square of each replay, weighed as the round will weigh it.
-        let chis: Vec<f64> = sims.iter().map(|sm| self.chi2_with(sm, true, Some(&var))).collect();
-        let mu = chis.iter().sum::<f64>() / n;
-        let chi2_sd = (chis.iter().map(|c| (c - mu).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
-        Ok(Some(Ensemble { var, chi2_sd }))
+        let sd = |chis: Vec<f64>| {
+            let mu = chis.iter().sum::<f64>() / n;
+            (chis.iter().map(|c| (c - mu).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
+        };
+        let all = vec![true; self.replay.samples()];
+        let chi2_sd = sd(sims.iter().map(|sm| self.chi2_with(sm, &self.held, true, Some(&var))).collect());
+        let chi2_sd_all = sd(sims.iter().map(|sm| self.chi2_with(sm, &all, true, Some(&var))).collect());
+        Ok(Some(Ensemble { var, chi2_sd, chi2_sd_all }))
     }
 
+    /// Replays of every hypothesis, each run once per round (see `memo`).
     fn simulate(&mut self, params: &[Params<f32>]) -> Vec<Option<Signals>> {
-        self.rollouts += params.len();
-        self.replay.run(params)
+        let keys: Vec<Vec<u8>> = params.iter().map(|p| bytemuck::bytes_of(p).to_vec()).collect();
+        let mut new = std::collections::HashSet::new();
+        let todo: Vec<(Vec<u8>, Params<f32>)> = keys
+            .iter()
+            .zip(params)
+            .filter(|(k, _)| !self.memo.contains_key(*k) && new.insert((*k).clone()))
+            .map(|(k, p)| (k.clone(), *p))
+            .collect();
+        self.rollouts += todo.len();
+        let batch: Vec<Params<f32>> = todo.iter().map(|(_, p)| *p).collect();
+        for ((k, _), sim) in todo.into_iter().zip(self.replay.run(&batch)) {
+            self.memo.insert(k, sim);
+        }
+        keys.iter().map(|k| self.memo[k].clone()).collect()
     }
 
     /// The replay of each candidate at its values on top of `base`, in one batch; a sensor-only
@@ -425,9 +466,11 @@ impl<'a> Searcher<'a> {
         let joints = self.worst_joints(base);
         let mut work = Vec::new();
         for e in library().into_iter().filter(|e| e.searched()) {
+            // A round told which candidates to fit takes their joints from their labels.
+            let per_joint = if only.is_some() { joints.len() } else { self.cfg.joints_per_effect };
             let targets: Vec<Option<String>> = match e.scope() {
                 Scope::Global => vec![None],
-                Scope::ArmJoint => joints.iter().take(self.cfg.joints_per_effect).map(|j| Some(j.clone())).collect(),
+                Scope::ArmJoint => joints.iter().take(per_joint).map(|j| Some(j.clone())).collect(),
             };
             for joint in targets {
                 if base.effects.iter().any(|b| b.name == e.name() && b.joint == joint) {
@@ -567,6 +610,7 @@ impl<'a> Searcher<'a> {
                 chi2_held,
                 criterion: self.criterion(chi2_held, k),
                 predicted,
+                cross_validated_gain: None,
             });
         }
         out.sort_by(|a, b| a.criterion.total_cmp(&b.criterion));
@@ -645,6 +689,7 @@ impl<'a> Searcher<'a> {
             chi2_held,
             criterion: self.criterion(chi2_held, n),
             predicted,
+            cross_validated_gain: None,
         }))
     }
 
@@ -699,9 +744,19 @@ impl<'a> Searcher<'a> {
     /// Whether `c` is supported over `model`: the criterion falls by the margin and the round's chance
     /// variation, and by `min_share` of the model's excess over the noise.
     pub fn supported(&self, model: &Model, c: &Candidate) -> bool {
-        let expected = (self.n_held * self.sigma.len()) as f64;
-        let excess = (model.chi2_held - expected).max(0.0);
         let gain = model.criterion - c.criterion;
+        self.supported_by(c, gain, self.excess(model), self.chance)
+    }
+
+    /// The model's held-out chi-square above what the noise alone gives.
+    fn excess(&self, model: &Model) -> f64 {
+        let expected = (self.n_held * self.sigma.len()) as f64;
+        (model.chi2_held - expected).max(0.0)
+    }
+
+    /// [`Searcher::supported`] from a criterion `gain` over the model, the model's `excess` and the
+    /// chance variation of the criterion, on whichever held-out samples they were measured.
+    fn supported_by(&self, c: &Candidate, gain: f64, excess: f64, chance: f64) -> bool {
         let e = c.effect.effect();
         let size = e
             .params()
@@ -713,7 +768,50 @@ impl<'a> Searcher<'a> {
         // At least one parameter must differ from "no effect" by `significance` standard deviations.
         let significant =
             c.effect.values.iter().zip(e.null()).zip(&c.uncertainty).any(|((v, n), u)| (v - n).abs() > self.cfg.significance * u);
-        gain > self.cfg.margin + self.chance && gain > self.cfg.min_share * excess && size > self.cfg.resolution && significant
+        gain > self.cfg.margin + chance && gain > self.cfg.min_share * excess && size > self.cfg.resolution && significant
+    }
+
+    /// Sets the held-out samples to fold `fold`.
+    fn hold_out(&mut self, fold: i64) {
+        self.held = held_out(&self.replay.t, self.cfg.segment, fold);
+        self.n_held = self.held.iter().filter(|h| **h).count().max(1);
+    }
+
+    /// The round's choice by cross-validation: the best `cross_validated` candidates of `ranked` are
+    /// fitted again with each other fold held out; their three held-out criteria together, against
+    /// the model's, decide. Returns the best supported one; records every gain in `ranked`.
+    fn cross_validate(&mut self, model: &Model, ranked: &mut [Candidate]) -> anyhow::Result<Option<Candidate>> {
+        let top = self.cfg.cross_validated.min(ranked.len());
+        let labels: Vec<String> = ranked[..top].iter().map(|c| c.effect.label()).collect();
+        let mut total: Vec<f64> = ranked[..top].iter().map(|c| c.criterion).collect();
+        let (mut base, mut excess) = (model.criterion, self.excess(model));
+        for fold in (0..3).filter(|f| *f != MAIN_FOLD) {
+            self.hold_out(fold);
+            let mut m = model.clone();
+            m.chi2_held = self.chi2(&m.predicted, true);
+            let k: usize = m.effects.iter().map(|e| e.values.len()).sum();
+            m.criterion = self.criterion(m.chi2_held, k);
+            base += m.criterion;
+            excess += self.excess(&m);
+            let r = self.round(&m, Some(&labels));
+            if r.is_err() {
+                self.hold_out(MAIN_FOLD);
+            }
+            let r = r?;
+            for (t, label) in total.iter_mut().zip(&labels) {
+                *t += r.iter().find(|c| c.effect.label() == *label).map_or(f64::INFINITY, |c| c.criterion);
+            }
+        }
+        self.hold_out(MAIN_FOLD);
+        for (c, t) in ranked.iter_mut().zip(&total) {
+            c.cross_validated_gain = Some(base - t);
+        }
+        let mut order: Vec<usize> = (0..top).collect();
+        order.sort_by(|a, b| total[*a].total_cmp(&total[*b]));
+        Ok(order
+            .into_iter()
+            .find(|i| self.supported_by(&ranked[*i], base - total[*i], excess, self.chance_all))
+            .map(|i| ranked[i].clone()))
     }
 
     /// The whole search: rounds until no candidate is supported or `max_effects` are in.
@@ -724,6 +822,8 @@ impl<'a> Searcher<'a> {
         let mut rounds = Vec::new();
         let (mut chance, mut start_criterion) = (Vec::new(), Vec::new());
         while model.effects.len() - start.len() < self.cfg.max_effects {
+            // A new model: none of the last round's hypotheses comes again.
+            self.memo.clear();
             // Every criterion a round compares is weighed by the spread of the model it starts from.
             if !rounds.is_empty() {
                 self.weigh_by(&model.effects)?;
@@ -744,17 +844,22 @@ impl<'a> Searcher<'a> {
                     .map(|(_, c)| c.effect.label())
                     .collect()
             });
-            let ranked = self.round(&model, only.as_deref())?;
-            let best = ranked.iter().find(|c| self.supported(&model, c)).cloned();
+            let mut ranked = self.round(&model, only.as_deref())?;
+            let best = if self.cfg.cross_validated > 1 {
+                self.cross_validate(&model, &mut ranked)?
+            } else {
+                ranked.iter().find(|c| self.supported(&model, c)).cloned()
+            };
             rounds.push(ranked);
             let Some(b) = best else { break };
             let label = b.effect.label();
-            let b = if b.effect.values.len() > 1 { self.prune(&model, b)? } else { b };
+            let pruned = if b.effect.values.len() > 1 { self.prune(&model, b.clone())? } else { b.clone() };
             // What the nested tests leave must still be supported on its own (a cabinet offset whose
             // along-the-bar part alone remains is not).
-            if !self.supported(&model, &b) {
+            if pruned.effect.values != b.effect.values && !self.supported(&model, &pruned) {
                 break;
             }
+            let b = Candidate { cross_validated_gain: b.cross_validated_gain, ..pruned };
             if let Some(c) = rounds.last_mut().and_then(|r| r.iter_mut().find(|c| c.effect.label() == label)) {
                 *c = b.clone();
             }
@@ -789,6 +894,7 @@ impl<'a> Searcher<'a> {
     fn weigh_by(&mut self, effects: &[EffectInstance]) -> anyhow::Result<()> {
         let e = self.ensemble(effects)?;
         self.chance = e.as_ref().map_or(0.0, |e| self.cfg.chance * e.chi2_sd);
+        self.chance_all = e.as_ref().map_or(0.0, |e| self.cfg.chance * e.chi2_sd_all);
         self.spread = e.map(|e| e.var);
         Ok(())
     }

@@ -188,6 +188,7 @@ fn effect_json(c: &Candidate, base_criterion: f64, next: Option<f64>) -> Value {
             "previous_model": rounded(base_criterion),
             "margin_over_previous_model": rounded(base_criterion - c.criterion),
             "margin_over_runner_up": next.map(|n| rounded(n - c.criterion)),
+            "cross_validated_gain": c.cross_validated_gain.map(rounded),
         },
     })
 }
@@ -295,6 +296,7 @@ pub fn write(
                     "effect": c.effect.label(),
                     "params": named_values(&c.effect).into_iter().map(|(k, v)| (k, rounded(v))).collect::<Map<_, _>>(),
                     "criterion": rounded(c.criterion),
+                    "cross_validated_gain": c.cross_validated_gain.map(rounded),
                 })).collect::<Vec<_>>(),
             })
         })
