@@ -845,7 +845,7 @@ impl<'a> Searcher<'a> {
                     .collect()
             });
             let mut ranked = self.round(&model, only.as_deref())?;
-            let best = if self.cfg.cross_validated > 1 {
+            let best = if self.cfg.cross_validated > 0 {
                 self.cross_validate(&model, &mut ranked)?
             } else {
                 ranked.iter().find(|c| self.supported(&model, c)).cloned()
