@@ -10,7 +10,7 @@
 //! little off its centre: no recorded signal changes. Diagnose must report it as not identified (and
 //! leave it at zero in the corrected model) rather than invent a value.
 //!
-//! CI runs the whole matrix, every effect of the library at two magnitudes (about 7 minutes on two
+//! CI runs the whole matrix, every effect of the library at two magnitudes (about 5 minutes on two
 //! cores): `cargo test --release --test diagnose_hidden -- --nocapture` prints one line per case.
 //!
 //! The replay is chaotic while the pads hold the bar (the wrist rolls bang-bang at the physics rate,

@@ -22,7 +22,7 @@ use simtwin::sysid::fit::{chi2, FitConfig, Model, Searcher};
 use simtwin::sysid::record::{record_demo, RecordConfig};
 use simtwin::sysid::replay::Replay;
 use simtwin::sysid::report::robust_gap_reduction;
-use simtwin::sysid::Reality;
+use simtwin::sysid::{EffectInstance, Reality};
 use std::sync::Arc;
 
 const NOISE: &str = "[noise]\nposition = 0.0005\nvelocity = 0.005\neffort = 0.05\nwrench = 0.3\ndrawer = 0.0005\n";
@@ -158,4 +158,26 @@ fn the_replay_spread_sits_where_the_pads_hold_the_bar() {
     let w2 = names.iter().position(|n| n == "qd.right_w2").unwrap();
     let held = share(w2, close + 0.5, close + 2.0);
     assert!(held > 1.0, "qd.right_w2 while the pads hold the bar: {held:.3} noise variances");
+}
+
+/// The search replays each hypothesis once: asking for the same parameters again reuses the replay,
+/// and different parameters get their own.
+#[test]
+fn a_hypothesis_is_replayed_once() {
+    let cfg = Config::default_embedded();
+    let (scene, nominal) = cfg.build().unwrap();
+    let reality = Reality::from_toml_str("seed = 5\n", "memo").unwrap();
+    let rc = RecordConfig { duration: 2.0, ..Default::default() };
+    let rec = record_demo(&cfg, &reality, &rc, &|| {}).unwrap();
+    let replay = Replay::new(Arc::new(scene), cfg.physics.physics_dt(), &rec).unwrap();
+    let mut s = Searcher::new(&replay, nominal, FitConfig::default(), &|_| {});
+    let first = s.model(&[]).unwrap();
+    let n = s.rollouts;
+    let again = s.model(&[]).unwrap();
+    assert_eq!(s.rollouts, n, "the same model was replayed again");
+    assert_eq!(first.predicted, again.predicted);
+    let payload = EffectInstance { name: "payload".into(), joint: None, values: vec![0.5] };
+    let other = s.model(&[payload]).unwrap();
+    assert_eq!(s.rollouts, n + 1);
+    assert_ne!(first.predicted, other.predicted);
 }
