@@ -172,7 +172,9 @@ pub fn at_bounds(e: &super::EffectInstance) -> Vec<(&'static str, &'static str)>
         .collect()
 }
 
-fn effect_json(c: &Candidate, base_criterion: f64, next: Option<f64>) -> Value {
+/// `next`: the runner-up's criterion on the main split; `next_cv`: the best cross-validated gain of
+/// the others (the choice's own measure where the round was cross-validated).
+fn effect_json(c: &Candidate, base_criterion: f64, next: Option<f64>, next_cv: Option<f64>) -> Value {
     let e = &c.effect;
     let specs = e.effect().params();
     json!({
@@ -189,6 +191,7 @@ fn effect_json(c: &Candidate, base_criterion: f64, next: Option<f64>) -> Value {
             "margin_over_previous_model": rounded(base_criterion - c.criterion),
             "margin_over_runner_up": next.map(|n| rounded(n - c.criterion)),
             "cross_validated_gain": c.cross_validated_gain.map(rounded),
+            "cross_validated_margin_over_runner_up": c.cross_validated_gain.zip(next_cv).map(|(g, n)| rounded(g - n)),
         },
     })
 }
@@ -220,8 +223,10 @@ pub fn write(
         let r = k - search.baseline.effects.len();
         let round = &search.rounds[r];
         let c = round.iter().find(|c| c.effect == *e).expect("a chosen effect comes from its round");
-        let next = round.iter().find(|o| o.effect.label() != e.label()).map(|o| o.criterion);
-        effects.push(effect_json(c, search.start_criterion[r], next));
+        let others = || round.iter().filter(|o| o.effect.label() != e.label());
+        let next = others().next().map(|o| o.criterion);
+        let next_cv = others().filter_map(|o| o.cross_validated_gain).reduce(f64::max);
+        effects.push(effect_json(c, search.start_criterion[r], next, next_cv));
     }
     let no_effect = search.model.effects.len() == search.baseline.effects.len();
 
@@ -339,7 +344,12 @@ pub fn write(
             .zip(&round.uncertainty)
             .map(|((p, v), u)| format!("{}={:.4}+-{:.2} {}", p.name, v, u, p.unit))
             .collect();
-        table += &format!("{:<40} {:>28} {:>14.1}\n", e.label(), params.join(", "), prev - round.criterion);
+        // The gain that chose it: over the three folds where the round was cross-validated.
+        let gain = match round.cross_validated_gain {
+            Some(g) => format!("{g:.1} (3 folds)"),
+            None => format!("{:.1}", prev - round.criterion),
+        };
+        table += &format!("{:<40} {:>28} {:>14}\n", e.label(), params.join(", "), gain);
         for (p, end) in at_bounds(e) {
             table += &format!(
                 "  {p} is at the {end} end of its range: the data ask for more than {} can give; suspect something else\n",
