@@ -23,7 +23,7 @@
 use serde_json::Value;
 use simtwin::config::Config;
 use simtwin::io::bag::Compression;
-use simtwin::io::recording::{Channels, Recording};
+use simtwin::io::recording::Recording;
 use simtwin::sysid::fit::{FitConfig, Searcher};
 use simtwin::sysid::record::{record_demo, RecordConfig};
 use simtwin::sysid::replay::Replay;
@@ -72,12 +72,7 @@ fn dir(name: &str) -> PathBuf {
 /// the bag as diagnose replays it: what a perfect fit would reach.
 fn ceiling(cfg: &Config, bag: &Path, reality: &Reality) -> f64 {
     let (scene, nominal) = cfg.build().unwrap();
-    let channels = Channels {
-        arm_joints: cfg.scene.arm_joints.clone(),
-        gripper_joint: cfg.scene.gripper_joint.clone(),
-        drawer_joint: cfg.scene.drawer_joint.clone(),
-    };
-    let rec = Recording::read(bag, &channels).unwrap();
+    let rec = Recording::read(bag, &simtwin::sysid::channels(cfg)).unwrap();
     let replay = Replay::new(Arc::new(scene), cfg.physics.physics_dt(), &rec).unwrap();
     let mut s = Searcher::new(&replay, nominal, FitConfig::default(), &|_| {});
     let (nominal, truth) = (s.model(&[]).unwrap(), s.model(&reality.effects).unwrap());

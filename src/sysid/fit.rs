@@ -128,6 +128,17 @@ pub struct Search {
     pub rollouts: usize,
 }
 
+impl Search {
+    /// The effects the search added, each with the round that chose it (its index) and its fit there.
+    pub fn chosen(&self) -> Vec<(usize, &Candidate)> {
+        self.model.effects[self.baseline.effects.len()..]
+            .iter()
+            .enumerate()
+            .map(|(r, e)| (r, self.rounds[r].iter().find(|c| c.effect == *e).expect("a chosen effect comes from its round")))
+            .collect()
+    }
+}
+
 /// Replays of one model from starts moved within their uncertainty ([`Searcher::ensemble`]).
 #[derive(Clone, Debug)]
 pub struct Ensemble {
@@ -286,24 +297,23 @@ pub struct Searcher<'a> {
 
 impl<'a> Searcher<'a> {
     pub fn new(replay: &'a Replay, nominal: Params<f32>, cfg: FitConfig, progress: &'a dyn Fn(&str)) -> Searcher<'a> {
-        let sigma = noise_levels(replay);
-        let held = held_out(&replay.t, cfg.segment, MAIN_FOLD);
-        let n_held = held.iter().filter(|h| **h).count().max(1);
-        Searcher {
+        let mut s = Searcher {
             replay,
             nominal,
             cfg,
-            sigma,
-            held,
+            sigma: noise_levels(replay),
+            held: Vec::new(),
             rollouts: 0,
             spread: None,
             chance: 0.0,
             chance_all: 0.0,
             fixed: Vec::new(),
             memo: Default::default(),
-            n_held,
+            n_held: 0,
             progress,
-        }
+        };
+        s.hold_out(MAIN_FOLD);
+        s
     }
 
     /// The robust chi-square of a prediction on the training (`held == false`) or held-out samples,
@@ -320,7 +330,7 @@ impl<'a> Searcher<'a> {
         robust_chi2(&self.replay.measured, predicted, sigma, mask, want)
     }
 
-    /// The model's prediction under its own uncertainty: replays whose initial state is moved by its
+    /// How uncertain the model's own prediction is: replays whose initial state is moved by its
     /// estimate's standard error (arm and drawer positions). While the pads hold the bar the replay is
     /// chaotic (the wrist's roll torque switches at the physics rate), and a start that differs by less
     /// than the sensor noise changes the wrist's velocity and effort there by several noise levels;
@@ -394,16 +404,16 @@ impl<'a> Searcher<'a> {
     /// Replays of every hypothesis, each run once per round (see `memo`).
     fn simulate(&mut self, params: &[Params<f32>]) -> Vec<Option<Signals>> {
         let keys: Vec<Vec<u8>> = params.iter().map(|p| bytemuck::bytes_of(p).to_vec()).collect();
-        let mut new = std::collections::HashSet::new();
-        let todo: Vec<(Vec<u8>, Params<f32>)> = keys
-            .iter()
-            .zip(params)
-            .filter(|(k, _)| !self.memo.contains_key(*k) && new.insert((*k).clone()))
-            .map(|(k, p)| (k.clone(), *p))
-            .collect();
-        self.rollouts += todo.len();
-        let batch: Vec<Params<f32>> = todo.iter().map(|(_, p)| *p).collect();
-        for ((k, _), sim) in todo.into_iter().zip(self.replay.run(&batch)) {
+        let (mut new, mut batch) = (Vec::new(), Vec::new());
+        for (k, p) in keys.iter().zip(params) {
+            if !self.memo.contains_key(k) {
+                self.memo.insert(k.clone(), None);
+                new.push(k.clone());
+                batch.push(*p);
+            }
+        }
+        self.rollouts += batch.len();
+        for (k, sim) in new.into_iter().zip(self.replay.run(&batch)) {
             self.memo.insert(k, sim);
         }
         keys.iter().map(|k| self.memo[k].clone()).collect()
@@ -430,12 +440,28 @@ impl<'a> Searcher<'a> {
     }
 
     pub fn model(&mut self, effects: &[EffectInstance]) -> anyhow::Result<Model> {
+        self.try_model(effects)?.ok_or_else(|| anyhow::anyhow!("the solver failed replaying the model"))
+    }
+
+    /// [`Searcher::model`], `None` where the solver fails on it.
+    fn try_model(&mut self, effects: &[EffectInstance]) -> anyhow::Result<Option<Model>> {
         let p = params_of(self.replay, &self.nominal, effects)?;
-        let sim = self.simulate(&[p]).pop().flatten().ok_or_else(|| anyhow::anyhow!("the solver failed replaying the model"))?;
-        let predicted = through_sensors(self.replay, &sim, effects);
-        let chi2_held = self.chi2(&predicted, true);
-        let k: usize = effects.iter().map(|e| e.values.len()).sum();
-        Ok(Model { effects: effects.to_vec(), predicted, chi2_held, criterion: self.criterion(chi2_held, k) })
+        let Some(sim) = self.simulate(&[p]).pop().flatten() else { return Ok(None) };
+        let mut m = Model {
+            effects: effects.to_vec(),
+            predicted: through_sensors(self.replay, &sim, effects),
+            chi2_held: 0.0,
+            criterion: 0.0,
+        };
+        self.rescore(&mut m);
+        Ok(Some(m))
+    }
+
+    /// The model's held-out chi-square and criterion under the current held-out samples and weights.
+    fn rescore(&self, m: &mut Model) {
+        m.chi2_held = self.chi2(&m.predicted, true);
+        let k: usize = m.effects.iter().map(|e| e.values.len()).sum();
+        m.criterion = self.criterion(m.chi2_held, k);
     }
 
     /// Joints ranked by how much of the current model's training chi-square sits in them.
@@ -676,19 +702,14 @@ impl<'a> Searcher<'a> {
     fn kept_at_null(&mut self, base: &Model, c: &Candidate, k: usize) -> anyhow::Result<Option<Candidate>> {
         let mut effect = c.effect.clone();
         effect.values[k] = effect.effect().null()[k];
-        let all = [base.effects.clone(), vec![effect.clone()]].concat();
-        let p = params_of(self.replay, &self.nominal, &all)?;
-        let Some(sim) = self.simulate(&[p]).pop().flatten() else { return Ok(None) };
-        let predicted = through_sensors(self.replay, &sim, &all);
-        let (chi2_train, chi2_held) = (self.chi2(&predicted, false), self.chi2(&predicted, true));
-        let n: usize = all.iter().map(|e| e.values.len()).sum();
+        let Some(m) = self.try_model(&[base.effects.clone(), vec![effect.clone()]].concat())? else { return Ok(None) };
         Ok(Some(Candidate {
             effect,
             uncertainty: c.uncertainty.clone(),
-            chi2_train,
-            chi2_held,
-            criterion: self.criterion(chi2_held, n),
-            predicted,
+            chi2_train: self.chi2(&m.predicted, false),
+            chi2_held: m.chi2_held,
+            criterion: m.criterion,
+            predicted: m.predicted,
             cross_validated_gain: None,
         }))
     }
@@ -785,24 +806,22 @@ impl<'a> Searcher<'a> {
         let labels: Vec<String> = ranked[..top].iter().map(|c| c.effect.label()).collect();
         let mut total: Vec<f64> = ranked[..top].iter().map(|c| c.criterion).collect();
         let (mut base, mut excess) = (model.criterion, self.excess(model));
+        let mut folds = Vec::new();
         for fold in (0..3).filter(|f| *f != MAIN_FOLD) {
             self.hold_out(fold);
             let mut m = model.clone();
-            m.chi2_held = self.chi2(&m.predicted, true);
-            let k: usize = m.effects.iter().map(|e| e.values.len()).sum();
-            m.criterion = self.criterion(m.chi2_held, k);
+            self.rescore(&mut m);
             base += m.criterion;
             excess += self.excess(&m);
-            let r = self.round(&m, Some(&labels));
-            if r.is_err() {
-                self.hold_out(MAIN_FOLD);
-            }
+            folds.push(self.round(&m, Some(&labels)));
+        }
+        self.hold_out(MAIN_FOLD);
+        for r in folds {
             let r = r?;
             for (t, label) in total.iter_mut().zip(&labels) {
                 *t += r.iter().find(|c| c.effect.label() == *label).map_or(f64::INFINITY, |c| c.criterion);
             }
         }
-        self.hold_out(MAIN_FOLD);
         for (c, t) in ranked.iter_mut().zip(&total) {
             c.cross_validated_gain = Some(base - t);
         }
@@ -827,9 +846,7 @@ impl<'a> Searcher<'a> {
             // Every criterion a round compares is weighed by the spread of the model it starts from.
             if !rounds.is_empty() {
                 self.weigh_by(&model.effects)?;
-                model.chi2_held = self.chi2(&model.predicted, true);
-                let k: usize = model.effects.iter().map(|e| e.values.len()).sum();
-                model.criterion = self.criterion(model.chi2_held, k);
+                self.rescore(&mut model);
             }
             chance.push(self.chance);
             start_criterion.push(model.criterion);

@@ -20,6 +20,15 @@ use crate::io::recording::{Channels, Recording};
 use std::path::Path;
 use std::sync::Arc;
 
+/// The channels a recording is read by: the model's arm, gripper and drawer joints, by name.
+pub fn channels(cfg: &Config) -> Channels {
+    Channels {
+        arm_joints: cfg.scene.arm_joints.clone(),
+        gripper_joint: cfg.scene.gripper_joint.clone(),
+        drawer_joint: cfg.scene.drawer_joint.clone(),
+    }
+}
+
 /// The whole workflow on one recording: read it, replay it on the model, search for effects, write the
 /// report into `out`. `progress` hears what is being done.
 pub fn diagnose(
@@ -31,12 +40,7 @@ pub fn diagnose(
 ) -> anyhow::Result<report::Written> {
     let started = std::time::Instant::now();
     let (scene, nominal) = cfg.build()?;
-    let channels = Channels {
-        arm_joints: cfg.scene.arm_joints.clone(),
-        gripper_joint: cfg.scene.gripper_joint.clone(),
-        drawer_joint: cfg.scene.drawer_joint.clone(),
-    };
-    let rec = Recording::read(measured, &channels)?;
+    let rec = Recording::read(measured, &channels(cfg))?;
     for w in &rec.warnings {
         eprintln!("warning: {w}");
     }

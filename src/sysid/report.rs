@@ -219,11 +219,8 @@ pub fn write(
 
     // The chosen effects with their round's criterion and margins.
     let mut effects = Vec::new();
-    for (k, e) in search.model.effects.iter().enumerate().skip(search.baseline.effects.len()) {
-        let r = k - search.baseline.effects.len();
-        let round = &search.rounds[r];
-        let c = round.iter().find(|c| c.effect == *e).expect("a chosen effect comes from its round");
-        let others = || round.iter().filter(|o| o.effect.label() != e.label());
+    for (r, c) in search.chosen() {
+        let others = || search.rounds[r].iter().filter(|o| o.effect.label() != c.effect.label());
         let next = others().next().map(|o| o.criterion);
         let next_cv = others().filter_map(|o| o.cross_validated_gain).reduce(f64::max);
         effects.push(effect_json(c, search.start_criterion[r], next, next_cv));
@@ -334,8 +331,8 @@ pub fn write(
         table += "no effect supported: the model explains the measurements to within their noise\n";
     }
     table += &format!("{:<40} {:>28} {:>14}\n", "effect", "parameters (+- 1 sigma)", "criterion gain");
-    for (r, e) in search.model.effects[search.baseline.effects.len()..].iter().enumerate() {
-        let round = &search.rounds[r].iter().find(|c| c.effect == *e).expect("a chosen effect comes from its round");
+    for (r, round) in search.chosen() {
+        let e = &round.effect;
         let prev = search.start_criterion[r];
         let specs = e.effect().params();
         let params: Vec<String> = specs
