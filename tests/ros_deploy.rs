@@ -15,10 +15,20 @@ fn session(
     reality: Option<&str>,
     deploy_args: &[&str],
 ) -> Option<(serde_json::Value, serde_json::Value, String, bool)> {
+    session_with(name, reality, &[], deploy_args)
+}
+
+fn session_with(
+    name: &str,
+    reality: Option<&str>,
+    emulate_args: &[&str],
+    deploy_args: &[&str],
+) -> Option<(serde_json::Value, serde_json::Value, String, bool)> {
     let m = master(name)?;
     let dir = temp_dir(name);
     let mut emulate = m.simtwin();
     emulate.args(["emulate", "--exit-after-idle", "1.0", "--duration", "60", "--out"]).arg(dir.join("emulate"));
+    emulate.args(emulate_args);
     if let Some(text) = reality {
         let path = dir.join("reality.toml");
         std::fs::write(&path, text).unwrap();
@@ -129,4 +139,33 @@ fn hidden_4cm_offset_the_twin_module_opens_the_drawer_and_without_it_is_reported
     assert_eq!(report["twin_module"], false, "{report:#}");
     assert_eq!(ok, stop.is_null(), "deploy's exit status must say whether it stopped early\n{log}");
     assert!(stop.is_null() || stop["kind"] == "wrench", "{log}");
+}
+
+/// The same over ROS against a Baxter that is not the twin (`emulate --robot-model other`: its servos
+/// lag and are softer, its commands are delayed, its force is biased, drifts and is noisier, its gripper
+/// is slower and reads off, its joint states carry no finger joint). At the nominal placement the module
+/// must not turn the success into a failure; 4 cm nearer it must open the drawer.
+#[test]
+fn on_another_robot_the_module_corrects_only_what_the_robot_feels() {
+    let net = twin_net();
+    let net = net.to_str().unwrap();
+    let other = ["--robot-model", "other"];
+    let Some((report, emu, log, ok)) = session_with("ros_deploy_other_nominal", None, &other, &["--twin", net]) else { return };
+    eprintln!("{log}");
+    let opening = emu["final_opening"].as_f64().unwrap();
+    let kept: Vec<_> = report["corrections"].as_array().unwrap().iter().filter(|c| c["undone_at"].is_null()).collect();
+    assert!(ok && report["stop"].is_null(), "{log}");
+    assert!(opening >= 0.3, "nominal placement on the other robot: the drawer opened {opening:.3} m\n{report:#}");
+    assert!(kept.is_empty(), "corrections kept at the nominal placement: {kept:#?}");
+    assert!(report["twin_calibration"]["samples"].as_u64().unwrap() > 50, "{:#}", report["twin_calibration"]);
+
+    let reality = "[[effect]]\nname = \"cabinet_offset\"\ndx = 0.04\ndy = 0.0\n";
+    let Some((report, emu, log, ok)) = session_with("ros_deploy_other_offset", Some(reality), &other, &["--twin", net]) else {
+        return;
+    };
+    eprintln!("{log}");
+    let opening = emu["final_opening"].as_f64().unwrap();
+    assert!(ok && report["stop"].is_null(), "{log}");
+    assert!(opening >= 0.3, "4 cm nearer on the other robot, with the module: the drawer opened {opening:.3} m\n{report:#}");
+    assert!((report["twin_cabinet_offset_m"].as_f64().unwrap() - 0.04).abs() < 0.015, "{report:#}");
 }

@@ -5,6 +5,7 @@
 use simtwin::backend::{AdapterKind, BackendKind};
 use simtwin::config::Config;
 use simtwin::task::abstract_state::AbstractState;
+use simtwin::twin::emulator::RobotModel;
 use simtwin::twin::module::{CabinetPosition, Correction, Mismatch};
 use simtwin::twin::net::TwinNet;
 use simtwin::twin::policy::{DemoPolicy, Policy};
@@ -55,9 +56,14 @@ fn the_twin_net_learns_the_abstract_states_on_held_out_episodes() {
 }
 
 fn case(offset: f64, twin: bool, episode: usize, noise_scale: f64) -> CaseResult {
+    case_on(RobotModel::Baxter, offset, twin, episode, noise_scale)
+}
+
+fn case_on(robot: RobotModel, offset: f64, twin: bool, episode: usize, noise_scale: f64) -> CaseResult {
     let cfg = Config::default_embedded();
     let mut t = TransferConfig::sweep(false, 1, 11, cfg.task.success_opening);
     t.noise_scale = noise_scale;
+    t.robot = robot;
     let policy = |_: &TwinSim| -> anyhow::Result<Box<dyn Policy>> { Ok(Box::new(DemoPolicy)) };
     let path = trained_net().clone();
     let net = move || -> anyhow::Result<TwinNet> { Ok(load(&path)) };
@@ -142,6 +148,42 @@ fn a_touch_the_twin_does_not_feel_moves_the_cabinet_to_where_it_was_felt() {
         .map(|k| simtwin::physics::contacts::slot_geometry(scene, &p, &kin, k).distance)
         .fold(f32::INFINITY, f32::min);
     assert!(gap <= 0.0 && gap > -(cfg.twin.module.search_step as f32) - 1e-4, "closest gap after the correction {gap} m");
+}
+
+/// Against a Baxter whose servos lag, whose commands are delayed and whose force and gripper read
+/// otherwise than the twin's (`EmulatorConfig::other_robot`): at the nominal placement the module keeps
+/// no correction and loses no success; where the cabinet stands elsewhere it still finds it.
+#[test]
+fn on_another_robot_the_module_corrects_only_on_evidence() {
+    for episode in 0..3 {
+        let without = case_on(RobotModel::Other, 0.0, false, episode, 1.0);
+        let with = case_on(RobotModel::Other, 0.0, true, episode, 1.0);
+        let kept: Vec<_> = with.corrections.iter().filter(|c| c.undone_at.is_none()).collect();
+        eprintln!(
+            "other robot, nominal, episode {episode}: without {:.3} m, with {:.3} m, {} corrections ({} kept), {} doubted runs, calibration {:?}",
+            without.opening,
+            with.opening,
+            with.corrections.len(),
+            kept.len(),
+            with.doubts.len(),
+            with.calibration
+        );
+        assert!(without.success, "{without:#?}");
+        assert!(with.success && kept.is_empty(), "the module lost a success: {with:#?}");
+        let cal = with.calibration.as_ref().expect("the approach calibrates the module");
+        // The other robot's force bias is (2.5, -1.5, 4.0) N: the approach measures it.
+        assert!((cal.force_bias[2] - 4.0).abs() < 1.5, "{cal:?}");
+    }
+    for offset in [0.05, -0.05] {
+        let with = case_on(RobotModel::Other, offset, true, 0, 1.0);
+        eprintln!(
+            "other robot, offset {offset:+.2} m: with {:.3} m after {} corrections, estimate {:+.3} m",
+            with.opening,
+            with.corrections.len(),
+            with.estimated_offset
+        );
+        assert!(with.success, "{with:#?}");
+    }
 }
 
 fn simtwin(args: &[&str]) -> serde_json::Value {

@@ -55,6 +55,8 @@ pub enum Stream {
     Twin = 8,
     /// Diagnose: the replays that measure how sensitive a replay is to its own initial state.
     Diagnose = 9,
+    /// The emulated robot's own sensor drift and noise.
+    Emulator = 10,
     Test = 0xFFFF,
 }
 

@@ -2,7 +2,7 @@
 //! writing the session, the loop's report and its timing to a run folder.
 
 use crate::config::Config;
-use crate::twin::emulator::{BaxterEmulator, EmulatedRobot, EmulatorConfig};
+use crate::twin::emulator::{BaxterEmulator, EmulatedRobot};
 use crate::twin::observer::SessionLog;
 use crate::twin::policy::{DemoPolicy, Policy, SacPolicy};
 use crate::twin::robot::{Robot, RobotSettings};
@@ -44,6 +44,10 @@ pub struct Args {
     /// With `--robot emulated`: the emulated robot's hidden reality.
     #[arg(long)]
     pub reality: Option<PathBuf>,
+    /// With `--robot emulated`: `baxter` (servos and sensors as the twin models them) or `other` (a
+    /// Baxter whose servos lag and whose force and gripper read otherwise than the twin's).
+    #[arg(long, value_enum, default_value = "baxter")]
+    pub robot_model: crate::twin::emulator::RobotModel,
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// Run folder (default `runs/deploy-<time>`).
@@ -100,6 +104,9 @@ pub struct DeployReport {
     pub twin_module: bool,
     pub corrections: Vec<crate::twin::module::CorrectionRecord>,
     pub twin_cabinet_offset_m: f64,
+    /// What the module calibrated on the free-space approach, and every reading it doubted, with why.
+    pub twin_calibration: Option<crate::twin::module::Calibration>,
+    pub twin_doubts: Vec<crate::twin::module::Doubt>,
 }
 
 /// The Twin module of a deploy (and where its net came from), unless `--no-twin`.
@@ -166,7 +173,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         RobotKind::Emulated => {
             let reality = crate::cli::emulate::hidden_reality(args.reality.as_deref())?;
-            let emulator = BaxterEmulator::new(&cfg, &reality, EmulatorConfig::default())?;
+            let emulator = BaxterEmulator::new(&cfg, &reality, args.robot_model.config(reality.seed))?;
             let mut robot = EmulatedRobot::new(emulator);
             robot.latency = args.latency;
             // Simulated time from zero, for the loop and for the emulated stamps alike.
@@ -185,6 +192,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         twin_module: module.is_some(),
         corrections: corrections.clone().unwrap_or_default(),
         twin_cabinet_offset_m: twin.params().cabinet_base[0] as f64 - nominal_x,
+        twin_calibration: module.as_ref().and_then(|m| m.calibration.clone()),
+        twin_doubts: module.as_ref().map(|m| m.doubts.clone()).unwrap_or_default(),
     };
     if let Some(m) = &module {
         crate::io::write_atomic(&out.join("twin_readings.csv"), m.readings_csv().as_bytes())?;
@@ -351,6 +360,39 @@ fn print_report(r: &DeployReport, out: &Path) {
                 c.change.before,
                 c.change.after,
                 c.change.how
+            );
+            match (c.confirmed_at, &c.undone_because) {
+                (Some(t), _) => eprintln!("      confirmed by the next contact at {t:.2} s"),
+                (_, Some(why)) => eprintln!("      undone: {why}"),
+                _ => eprintln!("      not confirmed by a contact before the end"),
+            }
+        }
+        if let Some(c) = &r.twin_calibration {
+            eprintln!(
+                "twin calibration   {} force samples in free space: bias ({:.2}, {:.2}, {:.2}) N, noise ({:.2}, {:.2}, {:.2}) N; touches need {:.1} N; the net read a touch in {:.0}% of {} free-space readings (p up to {:.2})",
+                c.samples,
+                c.force_bias[0],
+                c.force_bias[1],
+                c.force_bias[2],
+                c.force_std[0],
+                c.force_std[1],
+                c.force_std[2],
+                c.touch_threshold,
+                100.0 * c.net_free_space_touch_share,
+                c.net_readings,
+                c.net_free_space_max_touch
+            );
+        }
+        for d in &r.twin_doubts {
+            eprintln!(
+                "  doubted at t = {:.2} s ({} readings): the net read {:?} (p {:.2}), the twin {:?}, force change {:.1} N: {}",
+                d.t,
+                d.readings,
+                d.measured,
+                d.probabilities[d.measured.index()],
+                d.simulated,
+                d.force_change,
+                d.why
             );
         }
     } else {

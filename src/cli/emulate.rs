@@ -34,6 +34,14 @@ pub struct Args {
     /// The arm's pose at power-on, added to the task's reset pose (rad, seven values s0..w2).
     #[arg(long, value_delimiter = ',', default_value = "0.1,0,0,-0.1,0,0,0")]
     pub start_offset: Vec<f64>,
+    /// `baxter` (servos and sensors as the twin models them) or `other` (a Baxter whose servos lag
+    /// and whose force and gripper read otherwise than the twin's).
+    #[arg(long, value_enum, default_value = "baxter")]
+    pub robot_model: crate::twin::emulator::RobotModel,
+    /// Publish the gripper's finger joint in the joint states under this name (a real Baxter does
+    /// not: its opening is on the gripper's end-effector state).
+    #[arg(long)]
+    pub finger_joint: Option<String>,
 }
 
 /// The hidden reality of `--reality` (the format of `simtwin rollout --reality`); none: the nominal model.
@@ -47,7 +55,11 @@ pub fn hidden_reality(path: Option<&Path>) -> anyhow::Result<Reality> {
 pub fn run(args: Args) -> anyhow::Result<()> {
     let cfg = Config::load(args.config.as_deref())?;
     let reality = hidden_reality(args.reality.as_deref())?;
-    let ecfg = EmulatorConfig { start_offset: args.start_offset.clone(), ..EmulatorConfig::default() };
+    let ecfg = EmulatorConfig {
+        start_offset: args.start_offset.clone(),
+        finger_joint: args.finger_joint.clone(),
+        ..args.robot_model.config(reality.seed)
+    };
     let mut emulator = BaxterEmulator::new(&cfg, &reality, ecfg)?;
     let out = crate::io::files::run_folder("emulate", args.out.clone())?;
     if !args.no_realtime {

@@ -8,7 +8,7 @@ use crate::twin::net::TwinNet;
 use crate::twin::policy::{DemoPolicy, Policy, SacPolicy};
 use crate::twin::sim::TwinSim;
 use crate::twin::training::find_net;
-use crate::twin::transfer::{success_rates, sweep, tolerable, TransferConfig};
+use crate::twin::transfer::{lost_to_the_module, success_rates, sweep, tolerable, TransferConfig};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
 
@@ -25,12 +25,16 @@ pub struct Args {
     /// Episodes per offset (each with its own sensor noise).
     #[arg(long, default_value_t = 4)]
     pub episodes: usize,
-    /// Offsets (cm), comma-separated (default -10..10 in 1 cm steps).
+    /// Offsets (cm), comma-separated (default -15..15 in 1 cm steps).
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     pub offsets_cm: Option<Vec<f64>>,
     /// Sweep the offset sideways (world y) instead of along the approach axis.
     #[arg(long)]
     pub lateral: bool,
+    /// The emulated robot: `baxter` (servos and sensors as the twin models them) or `other` (a Baxter
+    /// whose servos lag and whose force and gripper read otherwise).
+    #[arg(long, value_enum, default_value = "baxter")]
+    pub robot_model: crate::twin::emulator::RobotModel,
     /// Feedback latency of the emulated robot (s).
     #[arg(long, default_value_t = 0.02)]
     pub latency: f64,
@@ -58,9 +62,18 @@ struct Summary {
     episodes: usize,
     success_with_twin: Vec<f64>,
     success_without_twin: Vec<f64>,
+    robot_model: crate::twin::emulator::RobotModel,
     tolerable_with_twin_m: Option<[f64; 2]>,
     tolerable_without_twin_m: Option<[f64; 2]>,
+    /// A tolerable range that ends at the sweep's last offset is only a lower bound.
+    tolerable_with_twin_capped_by_sweep: bool,
     mean_corrections_with_twin: f64,
+    /// (offset, episode) cases that succeeded without the module and failed with it.
+    lost_to_the_module: Vec<([f64; 2], usize)>,
+    /// Corrections the module made, and undid, at offset zero; readings it doubted there.
+    corrections_at_nominal: usize,
+    undone_at_nominal: usize,
+    doubted_runs_at_nominal: usize,
     wall_time_s: f64,
 }
 
@@ -72,6 +85,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     };
     let mut t = TransferConfig::sweep(a.lateral, a.episodes, a.seed, cfg.task.success_opening);
     t.latency = a.latency;
+    t.robot = a.robot_model;
     t.noise_scale = a.noise_scale;
     if let Some(r) = a.handle_radius_mm {
         t.handle_radius = r / 1000.0;
@@ -106,10 +120,19 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let with = success_rates(&t, &results, true);
     let without = success_rates(&t, &results, false);
     let twin_cases: Vec<_> = results.iter().filter(|r| r.twin).collect();
+    let with_range = tolerable(&offsets, &with, 0.9);
+    let (lo_end, hi_end) = offsets.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &o| (l.min(o), h.max(o)));
+    let nominal: Vec<_> = twin_cases.iter().filter(|r| r.offset == [0.0, 0.0]).collect();
     let summary = Summary {
+        robot_model: a.robot_model,
+        tolerable_with_twin_capped_by_sweep: with_range.is_some_and(|[l, h]| l <= lo_end || h >= hi_end),
+        lost_to_the_module: lost_to_the_module(&results),
+        corrections_at_nominal: nominal.iter().map(|r| r.corrections.len()).sum(),
+        undone_at_nominal: nominal.iter().flat_map(|r| &r.corrections).filter(|c| c.undone_at.is_some()).count(),
+        doubted_runs_at_nominal: nominal.iter().map(|r| r.doubts.len()).sum(),
         policy: a.run.as_ref().map(|r| format!("sac ({})", r.display())).unwrap_or_else(|| "demo".into()),
         axis,
-        tolerable_with_twin_m: tolerable(&offsets, &with, 0.9),
+        tolerable_with_twin_m: with_range,
         tolerable_without_twin_m: tolerable(&offsets, &without, 0.9),
         offsets_m: offsets.clone(),
         episodes: t.episodes,
@@ -157,9 +180,17 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         None => "none (the nominal position fails)".into(),
     };
     eprintln!(
-        "tolerable range (>= 90% success): with the Twin module {}, without {}",
+        "tolerable range (>= 90% success): with the Twin module {}{}, without {}",
         range(summary.tolerable_with_twin_m),
+        if summary.tolerable_with_twin_capped_by_sweep { " (the sweep's end: at least this)" } else { "" },
         range(summary.tolerable_without_twin_m)
+    );
+    eprintln!(
+        "episodes lost to the module: {}; at the nominal placement {} corrections ({} undone), {} runs of doubted readings",
+        summary.lost_to_the_module.len(),
+        summary.corrections_at_nominal,
+        summary.undone_at_nominal,
+        summary.doubted_runs_at_nominal
     );
     println!("{}", out.display());
     Ok(())

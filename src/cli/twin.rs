@@ -109,6 +109,11 @@ pub fn run_train(a: TrainArgs) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string(&outcome)?);
     } else {
         print_confusion(&outcome.heldout);
+        eprintln!("held-out accuracy with one input held at its mean (what the net keys on):");
+        for a in &outcome.input_ablation {
+            let p = |i: usize| 100.0 * a.per_class_accuracy[i];
+            eprintln!("  without {:<22} {:>6.1}% {:>6.1}% {:>6.1}%", a.input, p(0), p(1), p(2));
+        }
         eprintln!(
             "{} training samples ({} episodes), {} held-out episodes, {:.0} s on {}",
             outcome.train_samples, outcome.train_episodes, outcome.heldout_episodes, outcome.wall_time_s, outcome.device

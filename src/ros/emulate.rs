@@ -179,7 +179,7 @@ pub fn run(emulator: &mut BaxterEmulator, cfg: &EmulateConfig, stop: &AtomicBool
                 ready: 1,
                 moving: 0,
                 gripping: g.gripping as u8,
-                missed: 0,
+                missed: g.missed as u8,
                 error: 0,
                 reverse: 0,
                 position: g.position_percent as f32,

@@ -78,6 +78,7 @@ impl RosRobot {
                 received: received(),
                 position_percent: m.position as f64,
                 gripping: m.gripping == 1,
+                missed: m.missed == 1,
             };
             b.lock().unwrap().push(Feedback::Gripper(g));
         })

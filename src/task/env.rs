@@ -82,6 +82,11 @@ pub struct CabinetEnv {
 }
 
 impl CabinetEnv {
+    /// The control step (s).
+    pub fn control_dt(&self) -> f32 {
+        self.dt
+    }
+
     pub fn new(cfg: &Config, backend: BackendKind, adapter: AdapterKind, envs: usize, seed: u64) -> anyhow::Result<CabinetEnv> {
         let (scene, nominal) = cfg.build()?;
         let scene = Arc::new(scene);

@@ -45,8 +45,10 @@ pub struct Measured<'a> {
     /// Arm joint positions and velocities in the model's arm order (rad, rad/s).
     pub arm_q: &'a [f64],
     pub arm_qd: &'a [f64],
-    /// The gripper finger joint's position (m) and the commanded opening (0 closed .. 1 open).
-    pub gripper_q: f64,
+    /// The gripper's measured and commanded opening (fractions of the stroke, 0 closed .. 1 open): Baxter
+    /// reports the measured one in percent on the gripper's state; a simulator has it from the finger
+    /// joint ([`Condenser::gripper_fraction`]).
+    pub gripper_opening: f64,
     pub gripper_command: f64,
 }
 
@@ -86,7 +88,7 @@ impl Condenser {
             v.x,
             v.y,
             v.z,
-            self.gripper_fraction(m.gripper_q) as f32,
+            m.gripper_opening.clamp(0.0, 1.0) as f32,
             m.gripper_command.clamp(0.0, 1.0) as f32,
         ]
     }

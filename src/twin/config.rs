@@ -38,6 +38,21 @@ pub struct DatasetConfig {
     pub velocity_noise: f64,
     /// Measurement latency, uniform in 0..=this many control steps per episode.
     pub latency_steps: usize,
+    /// What differs from robot to robot and is not the cabinet, drawn per episode, so that the net
+    /// keys on touch and not on one robot's way of moving and sensing:
+    /// a random walk on the force whose step is drawn in 0..this (N per square-root second)...
+    pub force_drift: f64,
+    /// ...the arm's inertia that the wrench estimate from joint torques misattributes: a force of m
+    /// times the end effector's acceleration, m drawn in +-this (kg)...
+    pub inertial_mass: f64,
+    /// ...a first-order lag on the measured joint velocities, time constant drawn in 0..this (s),
+    /// as a servo that follows more smoothly than the twin's drives...
+    pub velocity_lag: f64,
+    /// ...and the gripper's reported opening: a scale drawn in this range, an offset in +-this
+    /// (fraction of the stroke), and a lag drawn in 0..this (s), as a slower gripper.
+    pub gripper_scale: [f64; 2],
+    pub gripper_offset: f64,
+    pub gripper_lag: f64,
     /// With a trained policy given, the share of environments it drives (the rest run the demonstration).
     pub policy_share: f64,
 }
@@ -55,7 +70,13 @@ impl Default for DatasetConfig {
             force_bias: 0.5,
             position_noise: 0.0005,
             velocity_noise: 0.005,
-            latency_steps: 2,
+            latency_steps: 4,
+            force_drift: 0.5,
+            inertial_mass: 3.0,
+            velocity_lag: 0.08,
+            gripper_scale: [0.9, 1.05],
+            gripper_offset: 0.04,
+            gripper_lag: 0.15,
             policy_share: 0.5,
         }
     }
@@ -109,6 +130,23 @@ pub struct ModuleConfig {
     /// quickest) or `start_pose` (the episode's start pose, which a learned policy knows best; the arm
     /// is led back there at the loop's speed limit).
     pub replan_from: ReplanFrom,
+    /// A touch the twin lacks must come with a force change (from the bias calibrated on the approach)
+    /// of this many times the calibrated noise's norm: at 4, Gaussian noise passes it about once in
+    /// 10^10 readings, so what passes is a force, not the sensor.
+    pub evidence_sigmas: f64,
+    /// ...and of at least this much (N), whatever the calibration says: the approach is slow, and the
+    /// estimate from joint torques does not model the arm's own inertia, which the faster policy
+    /// shows as a few newtons in free space. A touch that matters presses the position drives into the
+    /// cabinet, tens of newtons within a tenth of a second.
+    pub min_touch_force: f64,
+    /// A correction is undone if the corrected twin has touched the cabinet for this long (s) and the
+    /// robot has felt nothing: no force change, no grip. Covers the arm's lag behind the twin and the
+    /// gripper's closing.
+    pub confirm_within: f64,
+    /// The gripper's finger joint in the joint states, read where the robot publishes no gripper state
+    /// (Baxter does: `/robot/end_effector/<side>_gripper/state`, which is preferred). Default: the
+    /// model's finger joint name.
+    pub finger_joint: Option<String>,
 }
 
 #[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
@@ -130,6 +168,10 @@ impl Default for ModuleConfig {
             search_step: 0.001,
             probe: 0.10,
             replan_from: ReplanFrom::StartPose,
+            evidence_sigmas: 4.0,
+            min_touch_force: 5.0,
+            confirm_within: 1.5,
+            finger_joint: None,
         }
     }
 }

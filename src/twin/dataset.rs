@@ -33,8 +33,64 @@ struct EpisodeDraw {
     bias: [f32; 3],
     latency: usize,
     by_policy: bool,
+    robot: RobotDraw,
     raw: Vec<[f32; CONDENSED_DIM]>,
     labels: Vec<AbstractState>,
+}
+
+/// The episode's robot: how it senses and follows, beyond the simulator (see `DatasetConfig`), and the
+/// filters' states.
+struct RobotDraw {
+    drift_step: f32,
+    drift: [f32; 3],
+    inertial_mass: f32,
+    velocity_lag: f32,
+    gripper_scale: f32,
+    gripper_offset: f32,
+    gripper_lag: f32,
+    velocity: Option<[f32; 3]>,
+    filtered_velocity: [f32; 3],
+    filtered_opening: Option<f32>,
+}
+
+impl RobotDraw {
+    fn draw(c: &DatasetConfig, rng: &mut Draws) -> RobotDraw {
+        RobotDraw {
+            drift_step: uniform(rng, 0.0, c.force_drift),
+            drift: [0.0; 3],
+            inertial_mass: uniform(rng, -c.inertial_mass, c.inertial_mass),
+            velocity_lag: uniform(rng, 0.0, c.velocity_lag),
+            gripper_scale: uniform(rng, c.gripper_scale[0], c.gripper_scale[1]),
+            gripper_offset: uniform(rng, -c.gripper_offset, c.gripper_offset),
+            gripper_lag: uniform(rng, 0.0, c.gripper_lag),
+            velocity: None,
+            filtered_velocity: [0.0; 3],
+            filtered_opening: None,
+        }
+    }
+
+    /// One condensed observation of the simulator as this robot would report it. The inertial force
+    /// uses the true end-effector acceleration; the velocity the net sees is the lagged one.
+    fn sense(&mut self, o: &mut [f32; CONDENSED_DIM], rng: &mut Draws, dt: f32) {
+        let v = [o[3], o[4], o[5]];
+        let a = self.velocity.map_or([0.0; 3], |p| [0, 1, 2].map(|i| (v[i] - p[i]) / dt));
+        if self.velocity.is_none() {
+            self.filtered_velocity = v;
+        }
+        self.velocity = Some(v);
+        let follow = |lag: f32| if lag > 0.0 { 1.0 - (-dt / lag).exp() } else { 1.0 };
+        let (kv, kg) = (follow(self.velocity_lag), follow(self.gripper_lag));
+        for i in 0..3 {
+            self.drift[i] += self.drift_step * dt.sqrt() * rng.normal();
+            o[i] += self.drift[i] - self.inertial_mass * a[i];
+            self.filtered_velocity[i] += kv * (v[i] - self.filtered_velocity[i]);
+            o[3 + i] = self.filtered_velocity[i];
+        }
+        let opening = self.gripper_offset + self.gripper_scale * o[6];
+        let f = self.filtered_opening.get_or_insert(opening);
+        *f += kg * (opening - *f);
+        o[6] = f.clamp(0.0, 1.0);
+    }
 }
 
 fn uniform(d: &mut Draws, lo: f64, hi: f64) -> f32 {
@@ -51,7 +107,8 @@ fn draw_episode(c: &DatasetConfig, seed: u64, env: u32, episode: u32, with_polic
     let latency = ((rng.uniform() * (c.latency_steps + 1) as f32) as usize).min(c.latency_steps);
     let by_policy = with_policy && rng.uniform() < c.policy_share as f32;
     let radius_scale = uniform(&mut rng, c.handle_radius_scale[0], c.handle_radius_scale[1]);
-    (EpisodeDraw { rng, error, bias, latency, by_policy, raw: Vec::new(), labels: Vec::new() }, radius_scale)
+    let robot = RobotDraw::draw(c, &mut rng);
+    (EpisodeDraw { rng, error, bias, latency, by_policy, robot, raw: Vec::new(), labels: Vec::new() }, radius_scale)
 }
 
 fn finish(d: EpisodeDraw) -> Episode {
@@ -87,6 +144,7 @@ pub fn generate(
     }
     env.engine.set_params(&env.params)?;
     let k = env.action_dim();
+    let dt = env.control_dt();
     let mut done_episodes = vec![0usize; envs];
     let mut out = Vec::with_capacity(envs * episodes);
     let steps = episodes * env.task.episode_steps;
@@ -134,9 +192,10 @@ pub fn generate(
             let arm_q: Vec<f64> = scene.arm_dofs.iter().map(|&j| (s.q[j] + noise(c.position_noise)) as f64).collect();
             let arm_qd: Vec<f64> = scene.arm_dofs.iter().map(|&j| (s.qd[j] + noise(c.velocity_noise)) as f64).collect();
             let g = scene.gripper_dof;
-            let gripper_q = (s.q[g] + noise(c.position_noise)) as f64;
+            let gripper_opening = condenser.gripper_fraction((s.q[g] + noise(c.position_noise)) as f64);
             let gripper_command = condenser.gripper_fraction(s.q_target[g] as f64);
-            let o = condenser.condense(&Measured { force, arm_q: &arm_q, arm_qd: &arm_qd, gripper_q, gripper_command });
+            let mut o = condenser.condense(&Measured { force, arm_q: &arm_q, arm_qd: &arm_qd, gripper_opening, gripper_command });
+            d.robot.sense(&mut o, &mut d.rng, dt);
             d.raw.push(o);
             d.labels.push(result.info[e].abstract_state);
         }

@@ -23,6 +23,12 @@ pub struct EmulatorConfig {
     /// Added to the task's reset pose to give the arm's pose at power-on (rad, arm joint order), so the
     /// slow move to the start pose is exercised.
     pub start_offset: Vec<f64>,
+    /// The name under which the gripper's finger joint appears in the joint states; `None`, as on a
+    /// real Baxter, whose joint states carry no finger joint: the opening is then only on the gripper's
+    /// end-effector state.
+    pub finger_joint: Option<String>,
+    pub servo: ServoModel,
+    pub sensor: SensorModel,
 }
 
 impl Default for EmulatorConfig {
@@ -32,6 +38,96 @@ impl Default for EmulatorConfig {
             command_timeout: 0.2,
             speed_ratio: 0.3,
             start_offset: vec![0.1, 0.0, 0.0, -0.1, 0.0, 0.0, 0.0],
+            finger_joint: None,
+            servo: ServoModel::default(),
+            sensor: SensorModel::default(),
+        }
+    }
+}
+
+/// How the arm's servos follow a position command, beyond what the twin's drives model. The default
+/// adds nothing: the emulator's servos are then the twin's own (PD drives behind Baxter's speed ratio).
+/// The other settings make a robot whose servo structure the twin does not share, as a real arm's is not.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ServoModel {
+    /// A command takes effect this long after it arrives (s): the controller's and transport's delay.
+    pub delay: f64,
+    /// The drive target follows the rate-limited command through a first-order lag with this time
+    /// constant (s); 0: no lag.
+    pub lag: f64,
+    /// The drives' stiffness and damping times this (the arm's joints only).
+    pub gain_scale: f64,
+    /// The gripper's drive target moves at most this fraction of the stroke per second; `None`: at once.
+    pub gripper_speed: Option<f64>,
+}
+
+impl Default for ServoModel {
+    fn default() -> ServoModel {
+        ServoModel { delay: 0.0, lag: 0.0, gain_scale: 1.0, gripper_speed: None }
+    }
+}
+
+/// What the robot's sensors add beyond the hidden reality's noise: the endpoint force's calibration
+/// error and drift (Baxter's wrench is estimated from joint torques and wanders with temperature and
+/// cable loads), and the gripper's reported opening.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SensorModel {
+    /// A constant force error (N, robot base frame).
+    pub force_bias: [f64; 3],
+    /// A random walk on the force (N per square-root second, per axis).
+    pub force_drift: f64,
+    /// White noise on the force (N, per axis), on top of the reality's.
+    pub force_noise: f64,
+    /// The gripper's reported opening is `offset + scale x` the true one (percent), clamped to 0..100.
+    pub gripper_scale: f64,
+    pub gripper_offset: f64,
+    /// Keys the drift and the noise.
+    pub seed: u64,
+}
+
+impl Default for SensorModel {
+    fn default() -> SensorModel {
+        SensorModel { force_bias: [0.0; 3], force_drift: 0.0, force_noise: 0.0, gripper_scale: 1.0, gripper_offset: 0.0, seed: 0 }
+    }
+}
+
+/// Which robot an emulator plays: `baxter`, whose servos and sensors are the twin's own model, or
+/// `other`, a Baxter that differs from the twin in servo structure and sensing
+/// ([`EmulatorConfig::other_robot`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RobotModel {
+    #[default]
+    Baxter,
+    Other,
+}
+
+impl RobotModel {
+    pub fn config(self, seed: u64) -> EmulatorConfig {
+        match self {
+            RobotModel::Baxter => EmulatorConfig::default(),
+            RobotModel::Other => EmulatorConfig::other_robot(seed),
+        }
+    }
+}
+
+impl EmulatorConfig {
+    /// A Baxter that is not the twin: its servos lag and are softer, its commands are delayed, its
+    /// gripper is slower and reads off, its force estimate is biased, drifts and is noisier, and its
+    /// joint states carry no finger joint. What each robot of a lab differs by and the twin does not
+    /// model; the Twin module must hold on it (the tests and `transfer --robot other` use it).
+    pub fn other_robot(seed: u64) -> EmulatorConfig {
+        EmulatorConfig {
+            servo: ServoModel { delay: 0.03, lag: 0.05, gain_scale: 0.6, gripper_speed: Some(1.5) },
+            sensor: SensorModel {
+                force_bias: [2.5, -1.5, 4.0],
+                force_drift: 0.4,
+                force_noise: 0.8,
+                gripper_scale: 0.95,
+                gripper_offset: 2.0,
+                seed,
+            },
+            ..EmulatorConfig::default()
         }
     }
 }
@@ -62,6 +158,16 @@ pub struct BaxterEmulator {
     pub arm_names: Vec<String>,
     /// The command being followed (rad, arm order); `None` while out of position mode, holding.
     command: Option<Vec<f64>>,
+    /// The last command received, and the commands received but not yet in effect (with when they
+    /// take effect): the servo's delay.
+    received: Option<Vec<f64>>,
+    pending: std::collections::VecDeque<(f64, Vec<f64>)>,
+    /// The rate-limited command before the servo's lag (rad, arm order), and the gripper drive's target.
+    servo_target: Vec<f32>,
+    gripper_target: f32,
+    /// The force sensor's drift (N) and the draws that move it and add its noise.
+    drift: [f64; 3],
+    sensor_draws: crate::backend::random::Draws,
     last_command: f64,
     pub command_timeout: f64,
     pub speed_ratio: f64,
@@ -80,6 +186,15 @@ impl BaxterEmulator {
     pub fn new(cfg: &Config, reality: &Reality, ecfg: EmulatorConfig) -> anyhow::Result<Self> {
         let (scene, mut params) = cfg.build()?;
         reality.apply_to_params(&scene, cfg.physics.physics_dt(), &mut params)?;
+        let servo = &ecfg.servo;
+        anyhow::ensure!(
+            servo.delay >= 0.0 && servo.lag >= 0.0 && servo.gain_scale > 0.0 && servo.gripper_speed.is_none_or(|v| v > 0.0),
+            "emulated robot: the servo model needs delay >= 0, lag >= 0, gain_scale > 0 and a positive gripper speed (got {servo:?})"
+        );
+        for &d in &scene.arm_dofs {
+            params.kp[d] *= servo.gain_scale as f32;
+            params.kd[d] *= servo.gain_scale as f32;
+        }
         let scene = Arc::new(scene);
         let mut q = scene.reset_configuration();
         anyhow::ensure!(ecfg.start_offset.len() == scene.arm_dofs.len(), "emulator start offset: one value per arm joint");
@@ -90,7 +205,16 @@ impl BaxterEmulator {
         let substeps = ((ecfg.period / cfg.physics.physics_dt()).round() as usize).max(1);
         let physics_dt = (ecfg.period / substeps as f64) as f32;
         let arm_names = scene.arm_dofs.iter().map(|&d| scene.tree.dofs[d].name.clone()).collect();
+        let servo_target = scene.arm_dofs.iter().map(|&d| q[d]).collect();
+        let gripper_target = q[scene.gripper_dof];
+        let sensor_draws = crate::backend::random::Draws::new(ecfg.sensor.seed, 0, 0, crate::backend::random::Stream::Emulator);
         Ok(BaxterEmulator {
+            received: None,
+            pending: std::collections::VecDeque::new(),
+            servo_target,
+            gripper_target,
+            drift: [0.0; 3],
+            sensor_draws,
             state: State::at_rest(&q),
             scene,
             params,
@@ -129,11 +253,12 @@ impl BaxterEmulator {
                 return Err(e);
             }
         };
-        let mut c = self.command.clone().unwrap_or_else(|| self.arm_q());
+        let mut c = self.received.clone().unwrap_or_else(|| self.arm_q());
         for (k, &i) in idx.iter().enumerate() {
             c[i] = positions[k];
         }
-        self.command = Some(c);
+        self.received = Some(c.clone());
+        self.pending.push_back((self.time + self.cfg.servo.delay, c));
         self.last_command = self.time;
         self.accepted += 1;
         Ok(())
@@ -183,29 +308,53 @@ impl BaxterEmulator {
     }
 
     /// One period: position mode moves each joint's target toward its command at the speed ratio of the
-    /// joint's maximum speed; after the command timeout the arm holds where it is.
+    /// joint's maximum speed (then through the servo model's lag); after the command timeout the arm
+    /// holds where it is.
     pub fn step(&mut self) -> anyhow::Result<()> {
-        if self.command.is_some() && self.time - self.last_command > self.command_timeout {
-            self.command = None;
+        if self.received.is_some() && self.time - self.last_command > self.command_timeout {
+            (self.command, self.received) = (None, None);
+            self.pending.clear();
             self.timeouts += 1;
-            for &d in &self.scene.arm_dofs {
+            for (i, &d) in self.scene.arm_dofs.iter().enumerate() {
                 self.state.q_target[d] = self.state.q[d];
+                self.servo_target[i] = self.state.q[d];
             }
         }
+        while self.pending.front().is_some_and(|(due, _)| *due <= self.time + 1e-9) {
+            self.command = self.pending.pop_front().map(|(_, c)| c);
+        }
+        let servo = &self.cfg.servo;
+        let follow = if servo.lag > 0.0 { 1.0 - (-self.cfg.period / servo.lag).exp() } else { 1.0 } as f32;
         if let Some(c) = &self.command {
             for (i, &d) in self.scene.arm_dofs.iter().enumerate() {
                 let dof = &self.scene.tree.dofs[d];
                 let max_step = (self.speed_ratio * dof.velocity as f64 * self.cfg.period) as f32;
-                let t = &mut self.state.q_target[d];
                 let wanted = (c[i] as f32).clamp(dof.lower, dof.upper);
-                *t += (wanted - *t).clamp(-max_step, max_step);
+                let s = &mut self.servo_target[i];
+                *s += (wanted - *s).clamp(-max_step, max_step);
+                let t = &mut self.state.q_target[d];
+                *t += follow * (*s - *t);
             }
         }
         let g = &self.scene.tree.dofs[self.scene.gripper_dof];
-        self.state.q_target[self.scene.gripper_dof] = g.lower + (self.gripper_percent / 100.0) as f32 * (g.upper - g.lower);
+        let goal = g.lower + (self.gripper_percent / 100.0) as f32 * (g.upper - g.lower);
+        self.gripper_target = match servo.gripper_speed {
+            Some(v) => {
+                let max_step = (v * self.cfg.period) as f32 * (g.upper - g.lower);
+                self.gripper_target + (goal - self.gripper_target).clamp(-max_step, max_step)
+            }
+            None => goal,
+        };
+        self.state.q_target[self.scene.gripper_dof] = self.gripper_target;
         control_step(&self.scene, &self.params, &mut self.state, self.physics_dt, self.substeps)
             .map_err(|e| anyhow::anyhow!("emulated robot: the simulator failed at t = {:.2} s: {e}", self.time))?;
         self.time += self.cfg.period;
+        let walk = self.cfg.sensor.force_drift * self.cfg.period.sqrt();
+        if walk > 0.0 {
+            for d in self.drift.iter_mut() {
+                *d += walk * self.sensor_draws.normal() as f64;
+            }
+        }
         self.max_opening = self.max_opening.max(self.opening());
         Ok(())
     }
@@ -233,13 +382,19 @@ impl BaxterEmulator {
         self.reality.apply_to_sample(self.joint_seq as u64, &mut sample);
         let mut order: Vec<usize> = (0..self.arm_names.len()).collect();
         order.sort_by(|&a, &b| self.arm_names[a].cmp(&self.arm_names[b]));
-        order.push(self.arm_names.len());
+        if self.cfg.finger_joint.is_some() {
+            order.push(self.arm_names.len());
+        }
         let mut names = vec!["head_nod".to_string(), "head_pan".to_string()];
         names.extend(["e0", "e1", "s0", "s1", "w0", "w1", "w2"].map(|j| format!("left_{j}")));
         let rest = names.len();
         let (mut position, mut velocity, mut effort) = (vec![0.0; rest], vec![0.0; rest], vec![0.0; rest]);
         for i in order {
-            names.push(self.scene.tree.dofs[dofs[i]].name.clone());
+            let name = match &self.cfg.finger_joint {
+                Some(finger) if i == self.arm_names.len() => finger.clone(),
+                _ => self.scene.tree.dofs[dofs[i]].name.clone(),
+            };
+            names.push(name);
             position.push(sample.position[i]);
             velocity.push(sample.velocity[i]);
             effort.push(sample.effort[i]);
@@ -247,11 +402,19 @@ impl BaxterEmulator {
         let js = JointFeedback { seq: self.joint_seq, stamp, received: stamp, names, position, velocity, effort };
         self.endpoint_seq += 1;
         let ws = sample.wrench;
+        let sensor = &self.cfg.sensor;
+        let mut force = [ws[0], ws[1], ws[2]];
+        for (i, f) in force.iter_mut().enumerate() {
+            *f += sensor.force_bias[i] + self.drift[i];
+            if sensor.force_noise > 0.0 {
+                *f += sensor.force_noise * self.sensor_draws.normal() as f64;
+            }
+        }
         let wf = WrenchFeedback {
             seq: self.endpoint_seq,
             stamp,
             received: stamp,
-            force: [ws[0], ws[1], ws[2]],
+            force,
             torque: [ws[3], ws[4], ws[5]],
         };
         (js, wf)
@@ -268,15 +431,22 @@ impl BaxterEmulator {
         (local.pos.to_array().map(|v| v as f64), local.quat_wxyz())
     }
 
+    /// The gripper as its end-effector state reports it: the opening (with the sensor model's scale
+    /// and offset), and whether a closed gripper holds something (it stopped short of closing) or
+    /// closed on nothing.
     pub fn gripper_state(&self, stamp: f64) -> GripperFeedback {
         let g = &self.scene.tree.dofs[self.scene.gripper_dof];
         let q = self.state.q[self.scene.gripper_dof];
         let percent = (100.0 * (q - g.lower) / (g.upper - g.lower)).clamp(0.0, 100.0) as f64;
+        let sensor = &self.cfg.sensor;
+        let closing = self.gripper_percent < 50.0;
+        let settled = self.state.qd[self.scene.gripper_dof].abs() < 0.01 * (g.upper - g.lower);
         GripperFeedback {
             stamp,
             received: stamp,
-            position_percent: percent,
-            gripping: self.gripper_percent < 50.0 && percent > 1.0,
+            position_percent: (sensor.gripper_offset + sensor.gripper_scale * percent).clamp(0.0, 100.0),
+            gripping: closing && settled && percent > 1.0,
+            missed: closing && settled && percent <= 1.0,
         }
     }
 }

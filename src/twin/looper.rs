@@ -9,7 +9,7 @@
 use super::metrics::{Timing, TimingReport};
 use super::observer::{Observer, Phase, Sample};
 use super::policy::Policy;
-use super::robot::{Feedback, JointFeedback, Robot, RobotSettings, WrenchFeedback};
+use super::robot::{Feedback, GripperFeedback, JointFeedback, Robot, RobotSettings, WrenchFeedback};
 use super::safety::{arm_state, check_wrench, CommandLimiter, SafetyConfig, SequenceTracker, Stop};
 use super::sim::TwinSim;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -32,6 +32,9 @@ pub struct LoopConfig {
     /// Hold the arm still once the twin's drawer is fully open (see [`DONE_HOLD`]); false: the policy
     /// runs on to the end of its episode.
     pub hold_when_done: bool,
+    /// How long the arm rests at the start pose before the policy starts (s): free-space feedback at
+    /// rest, on which observers calibrate (the Twin module's force bias and noise).
+    pub rest_before_policy: f64,
 }
 
 impl Default for LoopConfig {
@@ -43,6 +46,7 @@ impl Default for LoopConfig {
             duration: None,
             first_feedback_timeout: 5.0,
             hold_when_done: true,
+            rest_before_policy: 1.0,
         }
     }
 }
@@ -73,6 +77,7 @@ pub struct LoopReport {
 struct Latest {
     joints: Option<JointFeedback>,
     wrench: Option<WrenchFeedback>,
+    gripper: Option<GripperFeedback>,
     q: Vec<f64>,
     qd: Vec<f64>,
     joint_tracker: SequenceTracker,
@@ -97,7 +102,7 @@ impl Latest {
                     self.max_force = self.max_force.max(f);
                     self.wrench = Some(w.clone());
                 }
-                Feedback::Gripper(_) => {}
+                Feedback::Gripper(g) => self.gripper = Some(g.clone()),
             }
         }
         Ok(())
@@ -150,6 +155,7 @@ fn run_inner(
     let mut latest = Latest {
         joints: None,
         wrench: None,
+        gripper: None,
         q: Vec::new(),
         qd: Vec::new(),
         joint_tracker: SequenceTracker::default(),
@@ -210,6 +216,7 @@ fn run_inner(
     let mut phase = Phase::Approach;
     let t0 = robot.now();
     let mut policy_start = f64::NAN;
+    let mut at_start_since: Option<f64> = None;
     let mut tick: u64 = 0;
     loop {
         let now = robot.now();
@@ -227,7 +234,9 @@ fn run_inner(
             Phase::Approach => {
                 let at_start = latest.q.iter().zip(&start_pose).all(|(q, s)| (q - s).abs() < cfg.safety.approach_tolerance)
                     && previous.iter().zip(&start_pose).all(|(c, s)| (c - s).abs() < 1e-9);
-                if at_start {
+                if at_start && now - *at_start_since.get_or_insert(now) < cfg.rest_before_policy {
+                    start_pose.clone()
+                } else if at_start {
                     phase = Phase::Policy;
                     policy_start = now;
                     report.approach_seconds = now - t0;
@@ -296,6 +305,7 @@ fn run_inner(
             measured_q: &latest.q,
             measured_qd: &latest.qd,
             wrench: latest.wrench.as_ref(),
+            gripper: latest.gripper.as_ref(),
             simulated: &simulated,
         };
         for o in observers.iter_mut() {

@@ -10,6 +10,19 @@
 //! with the solver's own narrow phase), which puts it where the touch was felt; where the simulated
 //! gripper holds the handle and the real one closed on air, the handle is farther than believed, and
 //! the cabinet is moved `probe` away so that the next approach meets the real handle by touch.
+//!
+//! The Twin-Net learned touch on the simulator; a robot that lags, accelerates and senses otherwise can
+//! make it read a touch in free space. So the module acts only on evidence the robot itself gives:
+//! - the approach to the start pose is free space: there it calibrates the force's bias and noise, and
+//!   how sure the net is of a touch where there is none ([`Calibration`]);
+//! - a touch the twin lacks is believed only with a force change above that calibrated noise;
+//! - a grasp the robot lacks is believed from the gripper's own report (Baxter's end-effector state
+//!   says when a closed gripper missed) where there is one;
+//! - a correction must be confirmed by the next contact: once the corrected twin touches, the robot
+//!   must feel it (a force change, or the gripper gripping) within `confirm_within`, or the correction
+//!   is undone.
+//!
+//! Every reading the module doubted is kept with the reason ([`Doubt`]).
 
 use super::condensed::{Condenser, Measured, CONDENSED_DIM, HISTORY};
 use super::config::{ModuleConfig, ReplanFrom};
@@ -47,10 +60,12 @@ pub struct Change {
 }
 
 /// A model change that can explain a mismatch. `correct` changes `twin` (parameters, then a replan)
-/// and says what it changed, or returns `None` when this correction does not explain the mismatch.
+/// and says what it changed, or returns `None` when this correction does not explain the mismatch;
+/// `undo` takes the latest change back (the next contact did not confirm it) and replans.
 pub trait Correction: Send {
     fn name(&self) -> &'static str;
     fn correct(&mut self, m: &Mismatch, twin: &mut TwinSim) -> anyhow::Result<Option<Change>>;
+    fn undo(&mut self, change: &Change, m: &Mismatch, twin: &mut TwinSim) -> anyhow::Result<()>;
 }
 
 /// Change of the measured gripper opening between the two halves of the window (fraction of the
@@ -67,13 +82,14 @@ pub struct CabinetPosition {
     cfg: ModuleConfig,
     nominal_x: f32,
     /// A touch has placed the cabinet: a grasp missed after that is retried where it is, not searched
-    /// for again (it slipped; the cabinet did not move).
-    placed_by_touch: bool,
+    /// for again (it slipped; the cabinet did not move). One entry per change, so that an undo
+    /// restores what was believed before it.
+    placed_by_touch: Vec<bool>,
 }
 
 impl CabinetPosition {
     pub fn new(cfg: &ModuleConfig, twin: &TwinSim) -> CabinetPosition {
-        CabinetPosition { cfg: cfg.clone(), nominal_x: twin.params().cabinet_base[0], placed_by_touch: false }
+        CabinetPosition { cfg: cfg.clone(), nominal_x: twin.params().cabinet_base[0], placed_by_touch: vec![false] }
     }
 
     /// The smallest move of the cabinet toward the robot, up to `limit`, at which some gripper shape
@@ -107,15 +123,17 @@ impl Correction for CabinetPosition {
         let mut p = twin.params();
         let before = p.cabinet_base[0];
         let (lo, hi) = (self.nominal_x - self.cfg.max_shift as f32, self.nominal_x + self.cfg.max_shift as f32);
+        let placed = *self.placed_by_touch.last().unwrap_or(&false);
         let (after, how) = match (touching(m.measured), touching(m.simulated)) {
             (true, false) => match self.first_touch(twin, &p, &m.measured_q, hi - before) {
                 Some(s) => {
-                    self.placed_by_touch = true;
+                    self.placed_by_touch.push(true);
                     (before + s, format!("moved toward the robot until the twin's gripper touches it ({:.1} mm)", 1e3 * s))
                 }
                 None => return Ok(None),
             },
-            (false, true) if self.placed_by_touch => {
+            (false, true) if placed => {
+                self.placed_by_touch.push(true);
                 (before, "the grasp slipped where the cabinet was felt: grasp again".to_string())
             }
             (false, true) => {
@@ -123,6 +141,7 @@ impl Correction for CabinetPosition {
                 if after >= before {
                     return Ok(None);
                 }
+                self.placed_by_touch.push(false);
                 (after, "the real gripper closed on air: moved away to look for the handle by touch".to_string())
             }
             // Grasping against pulling: the drawer moves otherwise than modelled, not the cabinet.
@@ -130,26 +149,47 @@ impl Correction for CabinetPosition {
         };
         p.cabinet_base[0] = after;
         twin.set_params(&p)?;
-        match self.cfg.replan_from {
-            ReplanFrom::RealPose => twin.replan(Some(&m.measured_q))?,
-            ReplanFrom::StartPose => {
-                let start = twin.start_pose();
-                twin.replan(Some(&start))?
-            }
-        }
+        self.replan(m, twin)?;
         Ok(Some(Change { parameter: "cabinet_base.x".into(), before: before as f64, after: after as f64, how }))
+    }
+
+    fn undo(&mut self, change: &Change, m: &Mismatch, twin: &mut TwinSim) -> anyhow::Result<()> {
+        let mut p = twin.params();
+        p.cabinet_base[0] = change.before as f32;
+        twin.set_params(&p)?;
+        if self.placed_by_touch.len() > 1 {
+            self.placed_by_touch.pop();
+        }
+        self.replan(m, twin)
     }
 }
 
-/// One correction as logged.
+impl CabinetPosition {
+    fn replan(&self, m: &Mismatch, twin: &mut TwinSim) -> anyhow::Result<()> {
+        match self.cfg.replan_from {
+            ReplanFrom::RealPose => twin.replan(Some(&m.measured_q)),
+            ReplanFrom::StartPose => {
+                let start = twin.start_pose();
+                twin.replan(Some(&start))
+            }
+        }
+    }
+}
+
+/// One correction as logged, and what became of it.
 #[derive(Clone, Debug, Serialize)]
 pub struct CorrectionRecord {
     pub mismatch: Mismatch,
     pub correction: String,
     pub change: Change,
+    /// When the next contact confirmed it (loop time, s).
+    pub confirmed_at: Option<f64>,
+    /// When it was taken back, and why.
+    pub undone_at: Option<f64>,
+    pub undone_because: Option<String>,
 }
 
-/// The Twin-Net's reading at one twin step, beside the twin's own state.
+/// The Twin-Net's reading at one twin step, beside the twin's own state and the force evidence.
 #[derive(Clone, Debug, Serialize)]
 pub struct Reading {
     pub t: f64,
@@ -157,6 +197,98 @@ pub struct Reading {
     pub measured: AbstractState,
     pub simulated: AbstractState,
     pub probabilities: [f32; 3],
+    /// The measured force minus the calibrated bias and minus the twin's own estimate, its norm (N):
+    /// what the robot feels that the twin does not; and whether it passed the calibrated threshold.
+    pub force_change: f64,
+    pub force_evidence: bool,
+}
+
+/// A disagreement the net reported and the module did not believe: the first reading of a run of
+/// doubted readings, how many followed, and why.
+#[derive(Clone, Debug, Serialize)]
+pub struct Doubt {
+    pub t: f64,
+    pub sim_step: usize,
+    pub measured: AbstractState,
+    pub simulated: AbstractState,
+    pub probabilities: [f32; 3],
+    pub force_change: f64,
+    pub threshold: f64,
+    pub readings: usize,
+    pub why: String,
+}
+
+/// What the free-space approach to the start pose measured: the force's bias and noise with the arm at
+/// rest, and how the Twin-Net reads free space on this robot.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct Calibration {
+    /// Wrench messages averaged: those with the arm at rest (every joint slower than
+    /// `REST_SPEED`), or, if it never rested, all of the approach's.
+    pub samples: usize,
+    pub at_rest: bool,
+    /// Mean force (N, robot base frame) minus the twin's own estimate at its start pose: subtracted
+    /// from every later reading.
+    pub force_bias: [f64; 3],
+    /// Standard deviation per axis (N).
+    pub force_std: [f64; 3],
+    /// The force change a touch must show (N): `evidence_sigmas` times the noise's norm, and at least
+    /// `min_touch_force`.
+    pub touch_threshold: f64,
+    /// Twin-Net readings made in free space, the largest probability it gave a touch there, and the
+    /// share of them it would have called a touch with the configured confidence.
+    pub net_readings: usize,
+    pub net_free_space_max_touch: f64,
+    pub net_free_space_touch_share: f64,
+}
+
+/// The arm counts as at rest when no joint moves faster than this (rad/s): well above Baxter's velocity
+/// noise (5 mrad/s), well below the approach's 0.3 rad/s.
+const REST_SPEED: f64 = 0.03;
+
+#[derive(Default)]
+struct Accumulator {
+    n: usize,
+    sum: [f64; 3],
+    sum_sq: [f64; 3],
+}
+
+impl Accumulator {
+    fn add(&mut self, f: &[f64; 3]) {
+        self.n += 1;
+        for i in 0..3 {
+            self.sum[i] += f[i];
+            self.sum_sq[i] += f[i] * f[i];
+        }
+    }
+
+    fn mean_std(&self) -> ([f64; 3], [f64; 3]) {
+        let n = self.n.max(1) as f64;
+        let mean = self.sum.map(|s| s / n);
+        let std = [0, 1, 2].map(|i| (self.sum_sq[i] / n - mean[i] * mean[i]).max(0.0).sqrt() * (n / (n - 1.0).max(1.0)).sqrt());
+        (mean, std)
+    }
+}
+
+/// Readings without force or grip after a correction before a new touch may count: a replan takes the
+/// twin off the cabinet at once, while the real arm, behind it, goes on pressing for a while; that press
+/// is the contact already answered, not a new one. A tenth of a second at the twin's rate.
+const RELEASE_STEPS: usize = 6;
+
+/// A correction waiting for the next contact to confirm it.
+struct Pending {
+    record: usize,
+    /// The correction put the cabinet where a touch was felt: until the corrected twin touches it, a
+    /// touch the twin lacks is that same contact, the real arm behind the twin still pressing, not news.
+    placed_by_touch: bool,
+    /// When the corrected twin first touched the cabinet.
+    twin_touched_at: Option<f64>,
+}
+
+/// Where the module reads the gripper's opening.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum GripperSource {
+    EndEffectorState,
+    FingerJoint(usize),
 }
 
 pub struct TwinModule {
@@ -164,16 +296,33 @@ pub struct TwinModule {
     condenser: Condenser,
     cfg: ModuleConfig,
     corrections: Vec<Box<dyn Correction>>,
-    gripper_joint: String,
+    finger_joint: String,
+    control_dt: f64,
     history: Vec<[f32; CONDENSED_DIM]>,
     last_step: Option<usize>,
+    /// Loop time of the last free-space reading (the twin does not step during the approach).
+    last_approach_reading: f64,
     disagree: usize,
     settle: usize,
     /// Once the twin has opened its drawer this far, the task is done and nothing is corrected: the
     /// replan of a correction would close the twin's drawer while the real one stands open.
     done_opening: f64,
+    free_space: Accumulator,
+    at_rest: Accumulator,
+    free_space_touch: Vec<f32>,
+    /// The twin's estimated force at its start pose (N): what its own estimate reads in free space at
+    /// rest, so that only what the robot feels beyond the twin counts as a change.
+    twin_rest_force: [f64; 3],
+    pub calibration: Option<Calibration>,
+    pending: Option<Pending>,
+    /// Readings in a row without force evidence or grip, and whether the contact that caused the
+    /// latest correction has ended since.
+    contact_free: usize,
+    released: bool,
+    open_doubt: Option<Doubt>,
     pub log: Vec<CorrectionRecord>,
     pub readings: Vec<Reading>,
+    pub doubts: Vec<Doubt>,
 }
 
 impl TwinModule {
@@ -190,20 +339,32 @@ impl TwinModule {
         corrections: Vec<Box<dyn Correction>>,
     ) -> TwinModule {
         let scene = twin.env.scene.clone();
-        let gripper_joint = scene.tree.dofs[scene.gripper_dof].name.clone();
+        let finger_joint = cfg.finger_joint.clone().unwrap_or_else(|| scene.tree.dofs[scene.gripper_dof].name.clone());
         TwinModule {
             net,
             condenser: Condenser::new(scene, &twin.params()),
             cfg: cfg.clone(),
             corrections,
-            gripper_joint,
+            finger_joint,
+            control_dt: twin.control_dt(),
             history: Vec::with_capacity(2 * HISTORY),
             last_step: None,
+            last_approach_reading: f64::NEG_INFINITY,
             disagree: 0,
             settle: 0,
             done_opening: twin.env.task.success_opening,
+            free_space: Accumulator::default(),
+            at_rest: Accumulator::default(),
+            free_space_touch: Vec::new(),
+            twin_rest_force: [0.0; 3],
+            calibration: None,
+            pending: None,
+            contact_free: 0,
+            released: true,
+            open_doubt: None,
             log: Vec::new(),
             readings: Vec::new(),
+            doubts: Vec::new(),
         }
     }
 
@@ -217,8 +378,161 @@ impl TwinModule {
         }
     }
 
+    /// The gripper's opening (fraction of the stroke, 0 closed) from Baxter's end-effector state, or
+    /// from a finger joint in the joint states where the robot has no such topic.
+    fn gripper_opening(&self, sample: &Sample) -> anyhow::Result<(f64, GripperSource)> {
+        if let Some(g) = sample.gripper {
+            return Ok(((g.position_percent / 100.0).clamp(0.0, 1.0), GripperSource::EndEffectorState));
+        }
+        let joints = sample.joints.expect("checked by the caller");
+        match joints.names.iter().position(|n| *n == self.finger_joint) {
+            Some(i) => Ok((self.condenser.gripper_fraction(joints.position[i]), GripperSource::FingerJoint(i))),
+            None => anyhow::bail!(
+                "the Twin module needs the gripper's opening: no gripper state has arrived (Baxter's \
+                 /robot/end_effector/<side>_gripper/state) and the joint states lack the finger joint '{}'; \
+                 start the gripper's state topic, or set [twin.module] finger_joint to the name the robot uses",
+                self.finger_joint
+            ),
+        }
+    }
+
+    fn condense(&self, sample: &Sample, opening: f64, bias: [f64; 3]) -> [f32; CONDENSED_DIM] {
+        let w = sample.wrench.expect("checked by the caller");
+        let force = [0, 1, 2].map(|i| w.force[i] - bias[i]);
+        self.condenser.condense(&Measured {
+            force,
+            arm_q: sample.measured_q,
+            arm_qd: sample.measured_qd,
+            gripper_opening: opening,
+            gripper_command: sample.gripper_percent / 100.0,
+        })
+    }
+
+    fn push(&mut self, o: [f32; CONDENSED_DIM]) {
+        self.history.push(o);
+        if self.history.len() > HISTORY {
+            self.history.remove(0);
+        }
+    }
+
+    /// Free space, before the policy: collect the force and the net's readings.
+    fn observe_free_space(&mut self, sample: &Sample) -> anyhow::Result<()> {
+        let resting = sample.measured_qd.iter().all(|v| v.abs() < REST_SPEED);
+        for f in sample.arrived {
+            if let super::robot::Feedback::Wrench(w) = f {
+                self.free_space.add(&w.force);
+                if resting {
+                    self.at_rest.add(&w.force);
+                }
+            }
+        }
+        let e = &sample.simulated.estimated_wrench;
+        self.twin_rest_force = [e[0], e[1], e[2]];
+        if sample.t - self.last_approach_reading < self.control_dt - 1e-9 {
+            return Ok(());
+        }
+        self.last_approach_reading = sample.t;
+        let (opening, _) = self.gripper_opening(sample)?;
+        // The bias is not known yet: the running mean stands in for it.
+        let (mean, _) = self.free_space.mean_std();
+        let o = self.condense(sample, opening, [0, 1, 2].map(|i| mean[i] - self.twin_rest_force[i]));
+        self.push(o);
+        if self.history.len() == HISTORY {
+            let (_, p) = self.net.classify(&self.history)?;
+            self.free_space_touch.push(1.0 - p[AbstractState::NotGrasping.index()]);
+        }
+        Ok(())
+    }
+
+    fn calibrate(&mut self) -> Calibration {
+        // At rest the force is the sensor's bias and noise alone; the approach's motion adds the arm's
+        // inertia, which the comparison with the twin's own estimate removes later.
+        let at_rest = self.at_rest.n >= 20;
+        let acc = if at_rest { &self.at_rest } else { &self.free_space };
+        let (mean, force_std) = acc.mean_std();
+        let force_bias = [0, 1, 2].map(|i| mean[i] - self.twin_rest_force[i]);
+        let noise = force_std.iter().map(|s| s * s).sum::<f64>().sqrt();
+        let n = self.free_space_touch.len();
+        Calibration {
+            samples: acc.n,
+            at_rest,
+            force_bias,
+            force_std,
+            touch_threshold: (self.cfg.evidence_sigmas * noise).max(self.cfg.min_touch_force),
+            net_readings: n,
+            net_free_space_max_touch: self.free_space_touch.iter().copied().fold(0.0f32, f32::max) as f64,
+            net_free_space_touch_share: self.free_space_touch.iter().filter(|&&p| p as f64 >= self.cfg.confidence).count()
+                as f64
+                / n.max(1) as f64,
+        }
+    }
+
+    fn doubt(&mut self, r: &Reading, threshold: f64, why: &str) {
+        match &mut self.open_doubt {
+            Some(d) if d.why == why && d.measured == r.measured && d.simulated == r.simulated => d.readings += 1,
+            _ => {
+                self.close_doubt();
+                self.open_doubt = Some(Doubt {
+                    t: r.t,
+                    sim_step: r.sim_step,
+                    measured: r.measured,
+                    simulated: r.simulated,
+                    probabilities: r.probabilities,
+                    force_change: r.force_change,
+                    threshold,
+                    readings: 1,
+                    why: why.to_string(),
+                });
+            }
+        }
+    }
+
+    fn close_doubt(&mut self) {
+        if let Some(d) = self.open_doubt.take() {
+            self.doubts.push(d);
+        }
+    }
+
+    /// The next contact after a correction: what the corrected twin touches, the robot must feel (a
+    /// force change above the calibrated noise, or its gripper gripping) within `confirm_within`.
+    /// Right after a replan from the start pose the twin touches nothing, so the press that caused
+    /// the correction cannot confirm it.
+    fn check_pending(&mut self, sample: &Sample, twin: &mut TwinSim, felt: bool) -> anyhow::Result<()> {
+        let Some(p) = self.pending.as_mut() else { return Ok(()) };
+        if !touching(sample.simulated.abstract_state) {
+            return Ok(());
+        }
+        if felt {
+            self.log[p.record].confirmed_at = Some(sample.t);
+            self.pending = None;
+            return Ok(());
+        }
+        let t0 = *p.twin_touched_at.get_or_insert(sample.t);
+        if sample.t - t0 < self.cfg.confirm_within {
+            return Ok(());
+        }
+        let record = p.record;
+        self.pending = None;
+        let rec = &self.log[record];
+        let why = format!(
+            "the corrected twin touched the cabinet at {t0:.2} s and the robot felt nothing (no force change above {:.1} N, no grip) for {:.1} s",
+            self.calibration.as_ref().map_or(f64::NAN, |c| c.touch_threshold),
+            self.cfg.confirm_within
+        );
+        let (change, mismatch) = (rec.change.clone(), rec.mismatch.clone());
+        if let Some(c) = self.corrections.iter_mut().find(|c| c.name() == rec.correction) {
+            c.undo(&change, &mismatch, twin)?;
+        }
+        let rec = &mut self.log[record];
+        rec.undone_at = Some(sample.t);
+        rec.undone_because = Some(why);
+        self.settle = self.cfg.settle_steps;
+        self.history.clear();
+        Ok(())
+    }
+
     /// The measured (Twin-Net) and simulated abstract states over time (0 not grasping, 1 grasping, 2
-    /// pulling back), with a mark at each correction.
+    /// pulling back), with a mark at each correction and each undo.
     pub fn readings_plot(&self) -> crate::io::plot::LinePlot {
         use crate::io::plot::{palette, LinePlot, Series};
         let mut p = LinePlot::new(
@@ -232,22 +546,33 @@ impl TwinModule {
         p.series.push(Series::new("twin", simulated, palette(1)));
         let marks = self.log.iter().map(|c| (c.mismatch.t, 2.5)).collect();
         p.series.push(Series { label: "correction".into(), points: marks, color: palette(3), markers: true });
+        let undone = self.log.iter().filter_map(|c| c.undone_at).map(|t| (t, 2.3)).collect::<Vec<_>>();
+        if !undone.is_empty() {
+            p.series.push(Series { label: "undone".into(), points: undone, color: palette(4), markers: true });
+        }
+        let doubted = self.doubts.iter().map(|d| (d.t, 2.1)).collect::<Vec<_>>();
+        if !doubted.is_empty() {
+            p.series.push(Series { label: "doubted".into(), points: doubted, color: palette(2), markers: true });
+        }
         p
     }
 
     /// `readings` as CSV.
     pub fn readings_csv(&self) -> String {
-        let mut s = String::from("t,sim_step,measured,simulated,p_not_grasping,p_grasping,p_pulling_back\n");
+        let mut s =
+            String::from("t,sim_step,measured,simulated,p_not_grasping,p_grasping,p_pulling_back,force_change_n,force_evidence\n");
         for r in &self.readings {
             s += &format!(
-                "{:.4},{},{},{},{:.4},{:.4},{:.4}\n",
+                "{:.4},{},{},{},{:.4},{:.4},{:.4},{:.3},{}\n",
                 r.t,
                 r.sim_step,
                 r.measured.name(),
                 r.simulated.name(),
                 r.probabilities[0],
                 r.probabilities[1],
-                r.probabilities[2]
+                r.probabilities[2],
+                r.force_change,
+                r.force_evidence
             );
         }
         s
@@ -256,50 +581,81 @@ impl TwinModule {
 
 impl Observer for TwinModule {
     fn observe(&mut self, sample: &Sample, twin: &mut TwinSim) -> anyhow::Result<()> {
+        let (Some(_), Some(wrench)) = (sample.joints, sample.wrench) else { return Ok(()) };
+        if sample.phase == Phase::Approach {
+            return self.observe_free_space(sample);
+        }
+        if self.calibration.is_none() {
+            self.calibration = Some(self.calibrate());
+            self.history.clear();
+        }
         let sim = sample.simulated;
         // One reading per twin step: the Twin-Net learned its history at the simulator's rate.
-        if sample.phase != Phase::Policy || self.last_step == Some(sim.step) || sim.step == 0 {
+        if self.last_step == Some(sim.step) || sim.step == 0 {
             return Ok(());
         }
         self.last_step = Some(sim.step);
-        let (Some(joints), Some(wrench)) = (sample.joints, sample.wrench) else { return Ok(()) };
-        let Some(g) = joints.names.iter().position(|n| *n == self.gripper_joint) else {
-            anyhow::bail!(
-                "the Twin module needs the gripper's position: joint states lack '{}' (got {})",
-                self.gripper_joint,
-                joints.names.join(", ")
-            )
-        };
-        let o = self.condenser.condense(&Measured {
-            force: wrench.force,
-            arm_q: sample.measured_q,
-            arm_qd: sample.measured_qd,
-            gripper_q: joints.position[g],
-            gripper_command: sample.gripper_percent / 100.0,
-        });
-        self.history.push(o);
-        if self.history.len() > HISTORY {
-            self.history.remove(0);
-        }
+        let cal = self.calibration.clone().expect("calibrated above");
+        let (opening, source) = self.gripper_opening(sample)?;
+        let o = self.condense(sample, opening, cal.force_bias);
+        self.push(o);
+        // What the robot feels beyond what the twin's own estimate reads now: the twin's arm has the
+        // same inertia and gravity model, so their estimates share those terms, and a contact of the
+        // twin's own is expected on the robot too.
+        let twin_force = &sim.estimated_wrench;
+        let force_change =
+            (0..3).map(|i| (wrench.force[i] - cal.force_bias[i] - twin_force[i]).powi(2)).sum::<f64>().sqrt();
+        let force_evidence = force_change > cal.touch_threshold;
+        // A contact at all, shared with the twin or not: confirms a correction, and its end releases
+        // the contact that made one.
+        let contact_force =
+            (0..3).map(|i| (wrench.force[i] - cal.force_bias[i] - self.twin_rest_force[i]).powi(2)).sum::<f64>().sqrt();
+        let felt = contact_force > cal.touch_threshold;
         let (measured, probabilities) = self.net.classify(&self.history)?;
         let simulated = sim.abstract_state;
-        self.readings.push(Reading { t: sample.t, sim_step: sim.step, measured, simulated, probabilities });
+        let reading = Reading { t: sample.t, sim_step: sim.step, measured, simulated, probabilities, force_change, force_evidence };
+        self.readings.push(reading.clone());
+        let gripping = sample.gripper.is_some_and(|g| g.gripping) && sample.gripper_percent < 50.0;
+        self.contact_free = if felt || gripping { 0 } else { self.contact_free + 1 };
+        self.released |= self.contact_free >= RELEASE_STEPS;
+        self.check_pending(sample, twin, felt || gripping)?;
         if self.settle > 0 || self.history.len() < HISTORY {
             self.settle = self.settle.saturating_sub(1);
             self.disagree = 0;
             return Ok(());
         }
-        // The opening's noise is a few percent of the stroke per reading: compare the means of the
-        // window's two halves.
-        let half = |r: std::ops::Range<usize>| r.clone().map(|i| self.history[i][6]).sum::<f32>() / r.len() as f32;
-        let gripper_moving = (half(HISTORY / 2..HISTORY) - half(0..HISTORY / 2)).abs() > GRIPPER_SETTLED;
         let sure = probabilities[measured.index()] as f64 >= self.cfg.confidence;
+        let early_touch = touching(measured) && !touching(simulated);
         // A grasp the robot lacks is believed only while the twin pulls: a held handle then drags the
-        // drawer's resistance into the measured force, whereas a still grasp of a thin bar and a grasp
-        // of air look alike to the gripper's encoder.
-        let missed = !touching(measured) && simulated == AbstractState::PullingBack && !gripper_moving;
-        let counts = measured != simulated && sure && (touching(measured) && !touching(simulated) || missed);
-        self.disagree = if counts { self.disagree + 1 } else { 0 };
+        // drawer's resistance into the measured force. Baxter's gripper says itself when it closed
+        // on nothing; a robot that gives only a finger joint leaves the net to judge from the opening,
+        // whose still grasp of a thin bar and grasp of air look alike, so the gripper must be settled.
+        let missed_candidate = !touching(measured) && simulated == AbstractState::PullingBack;
+        let missed = match (source, sample.gripper) {
+            (GripperSource::EndEffectorState, Some(g)) => simulated == AbstractState::PullingBack && g.missed && !g.gripping,
+            _ => {
+                let half =
+                    |r: std::ops::Range<usize>| r.clone().map(|i| self.history[i][6]).sum::<f32>() / r.len() as f32;
+                let gripper_moving = (half(HISTORY / 2..HISTORY) - half(0..HISTORY / 2)).abs() > GRIPPER_SETTLED;
+                sure && missed_candidate && !gripper_moving
+            }
+        };
+        let answered = !self.released || self.pending.as_ref().is_some_and(|p| p.placed_by_touch);
+        let believed = (sure && early_touch && force_evidence && !answered) || missed;
+        if sure && early_touch && !force_evidence {
+            self.doubt(&reading, cal.touch_threshold, "a touch the twin lacks, without a force change above the calibrated noise");
+        } else if sure && early_touch && answered {
+            self.doubt(
+                &reading,
+                cal.touch_threshold,
+                "a touch the latest correction answered: the corrected twin has not reached the cabinet yet",
+            );
+        } else if sure && missed_candidate && !missed && source == GripperSource::EndEffectorState {
+            self.doubt(&reading, cal.touch_threshold, "a grasp the robot lacks, while the gripper reports no miss");
+        } else {
+            self.close_doubt();
+        }
+        self.disagree = if believed { self.disagree + 1 } else { 0 };
         if self.disagree < self.persistence(measured, simulated)
             || self.log.len() >= self.cfg.max_corrections
             || sim.opening >= self.done_opening
@@ -309,19 +665,41 @@ impl Observer for TwinModule {
         let mismatch = Mismatch {
             t: sample.t,
             sim_step: sim.step,
-            measured,
+            // Where the gripper reported the miss, that is the robot's state, whatever the net read.
+            measured: if missed { AbstractState::NotGrasping } else { measured },
             simulated,
             probabilities,
             measured_q: sample.measured_q.to_vec(),
         };
+        // A missed grasp while the latest correction waits for its confirmation: that correction is
+        // what the contact refuted.
+        if missed && self.pending.is_some() {
+            self.disagree = 0;
+            return Ok(());
+        }
         for c in self.corrections.iter_mut() {
             if let Some(change) = c.correct(&mismatch, twin)? {
-                self.log.push(CorrectionRecord { mismatch: mismatch.clone(), correction: c.name().into(), change });
+                self.log.push(CorrectionRecord {
+                    mismatch: mismatch.clone(),
+                    correction: c.name().into(),
+                    change,
+                    confirmed_at: None,
+                    undone_at: None,
+                    undone_because: None,
+                });
+                let placed_by_touch = touching(mismatch.measured);
+                self.pending = Some(Pending { record: self.log.len() - 1, placed_by_touch, twin_touched_at: None });
                 self.settle = self.cfg.settle_steps;
+                self.released = false;
                 break;
             }
         }
         self.disagree = 0;
+        Ok(())
+    }
+
+    fn end(&mut self, _arrived: &[super::robot::Feedback]) -> anyhow::Result<()> {
+        self.close_doubt();
         Ok(())
     }
 }

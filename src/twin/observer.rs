@@ -2,7 +2,7 @@
 //! and the twin simulator itself, so that an observer can correct its parameters (the Twin module does;
 //! the session log only records).
 
-use super::robot::{Feedback, JointFeedback, WrenchFeedback};
+use super::robot::{Feedback, GripperFeedback, JointFeedback, WrenchFeedback};
 use super::sim::{Simulated, TwinSim};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
@@ -31,6 +31,8 @@ pub struct Sample<'a> {
     pub measured_q: &'a [f64],
     pub measured_qd: &'a [f64],
     pub wrench: Option<&'a WrenchFeedback>,
+    /// The latest end-effector state of the gripper, if the robot sends one.
+    pub gripper: Option<&'a GripperFeedback>,
     pub simulated: &'a Simulated,
 }
 

@@ -26,13 +26,19 @@ pub struct WrenchFeedback {
     pub torque: [f64; 3],
 }
 
+/// The electric gripper as Baxter reports it (`baxter_core_msgs/EndEffectorState` on
+/// `/robot/end_effector/<side>_gripper/state`): the opening in percent of travel and two flags. A real
+/// Baxter's joint states carry no finger joint, so this is the gripper's only measured opening.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct GripperFeedback {
     pub stamp: f64,
     pub received: f64,
     /// 0 closed, 100 open.
     pub position_percent: f64,
+    /// Closed on something: the fingers stopped before closing fully.
     pub gripping: bool,
+    /// Closed on nothing: the fingers closed fully.
+    pub missed: bool,
 }
 
 #[derive(Clone, Debug, serde::Serialize)]

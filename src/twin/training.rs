@@ -24,8 +24,48 @@ pub struct TwinOutcome {
     pub train_class_counts: [usize; 3],
     pub heldout: Confusion,
     pub per_class_accuracy: Vec<f64>,
+    /// What the net keys on: the held-out accuracy per class with one input group held at its mean.
+    pub input_ablation: Vec<Ablation>,
     pub wall_time_s: f64,
     pub seed: u64,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct Ablation {
+    pub input: String,
+    pub per_class_accuracy: Vec<f64>,
+}
+
+/// The condensed observation's inputs, by group (indices into it).
+pub const INPUT_GROUPS: [(&str, &[usize]); 4] = [
+    ("force", &[0, 1, 2]),
+    ("end-effector velocity", &[3, 4, 5]),
+    ("gripper opening", &[6]),
+    ("gripper command", &[7]),
+];
+
+/// Held-out accuracy per class with each input group replaced by its mean over the held-out set: an
+/// input whose loss costs a class much carries that class.
+pub fn ablate(net: &net::TwinNet, heldout: &[Episode]) -> anyhow::Result<Vec<Ablation>> {
+    let n = heldout.iter().map(|e| e.observations.len()).sum::<usize>().max(1) as f32;
+    let mut mean = [0.0f32; super::condensed::CONDENSED_DIM];
+    for o in heldout.iter().flat_map(|e| &e.observations) {
+        for (m, v) in mean.iter_mut().zip(o) {
+            *m += v / n;
+        }
+    }
+    INPUT_GROUPS
+        .iter()
+        .map(|(name, idx)| {
+            let mut eps = heldout.to_vec();
+            for o in eps.iter_mut().flat_map(|e| e.observations.iter_mut()) {
+                for &i in idx.iter() {
+                    o[i] = mean[i];
+                }
+            }
+            Ok(Ablation { input: name.to_string(), per_class_accuracy: net::confusion(net, &eps)?.per_class_accuracy })
+        })
+        .collect()
 }
 
 fn dataset(
@@ -72,6 +112,7 @@ pub fn train_twin(
     })?;
     bar.finish_and_clear();
     let confusion = net::confusion(&trained, &heldout)?;
+    let input_ablation = ablate(&trained, &heldout)?;
     let train_samples = train_set.iter().map(|e| e.labels.len()).sum();
     let info = TwinNetInfo {
         config: cfg.twin.net.clone(),
@@ -95,6 +136,7 @@ pub fn train_twin(
         train_samples,
         train_class_counts: class_counts(&train_set),
         per_class_accuracy: confusion.per_class_accuracy.clone(),
+        input_ablation,
         heldout: confusion,
         wall_time_s: t0.elapsed().as_secs_f64(),
         seed,

@@ -7,8 +7,8 @@
 //! episodes.
 
 use super::config::ModuleConfig;
-use super::emulator::{BaxterEmulator, EmulatedRobot, EmulatorConfig};
-use super::module::{CorrectionRecord, TwinModule};
+use super::emulator::{BaxterEmulator, EmulatedRobot, RobotModel};
+use super::module::{Calibration, CorrectionRecord, Doubt, TwinModule};
 use super::net::TwinNet;
 use super::observer::Observer;
 use super::policy::Policy;
@@ -35,12 +35,15 @@ pub struct TransferConfig {
     /// Success: the real drawer opened at least this far (m).
     pub success_opening: f64,
     pub seed: u64,
+    /// The emulated robot: the twin's own servo and sensor model, or one that differs from it.
+    pub robot: RobotModel,
 }
 
 impl TransferConfig {
-    /// -10..10 cm in 1 cm steps along the approach axis, or sideways with `lateral`.
+    /// -15..15 cm in 1 cm steps along the approach axis (the module's default reach, `max_shift`, so
+    /// that the sweep does not cap the range it measures), or sideways with `lateral`.
     pub fn sweep(lateral: bool, episodes: usize, seed: u64, success_opening: f64) -> TransferConfig {
-        let offsets = (-10..=10).map(|k| k as f64 * 0.01).map(|d| if lateral { [0.0, d] } else { [d, 0.0] }).collect();
+        let offsets = (-15..=15).map(|k| k as f64 * 0.01).map(|d| if lateral { [0.0, d] } else { [d, 0.0] }).collect();
         TransferConfig {
             offsets,
             episodes,
@@ -50,6 +53,7 @@ impl TransferConfig {
             noise_scale: 1.0,
             success_opening,
             seed,
+            robot: RobotModel::Baxter,
         }
     }
 }
@@ -67,6 +71,9 @@ pub struct CaseResult {
     pub corrections: Vec<CorrectionRecord>,
     /// The twin's cabinet x at the end minus its nominal (m): the module's estimate of the offset.
     pub estimated_offset: f64,
+    /// With the module: what it calibrated in free space and the readings it doubted.
+    pub calibration: Option<Calibration>,
+    pub doubts: Vec<Doubt>,
 }
 
 /// The reality of one case as `--reality` TOML: Baxter's sensor noise, the offset, the smaller handle.
@@ -104,7 +111,7 @@ pub fn run_case(
 ) -> anyhow::Result<CaseResult> {
     let seed = t.seed.wrapping_mul(1000).wrapping_add(episode as u64);
     let reality = Reality::from_toml_str(&reality_toml(t, offset, seed), "transfer reality")?;
-    let mut robot = EmulatedRobot::new(BaxterEmulator::new(cfg, &reality, EmulatorConfig::default())?);
+    let mut robot = EmulatedRobot::new(BaxterEmulator::new(cfg, &reality, t.robot.config(seed))?);
     robot.latency = t.latency;
     let mut twin = TwinSim::new(cfg)?;
     let nominal_x = twin.params().cabinet_base[0] as f64;
@@ -127,8 +134,10 @@ pub fn run_case(
         opening,
         success: report.stop.is_none() && opening >= t.success_opening,
         stop: report.stop.map(|s| s.to_string()),
-        corrections: twin_module.map(|m| m.log).unwrap_or_default(),
         estimated_offset: twin.params().cabinet_base[0] as f64 - nominal_x,
+        calibration: twin_module.as_ref().and_then(|m| m.calibration.clone()),
+        doubts: twin_module.as_ref().map(|m| m.doubts.clone()).unwrap_or_default(),
+        corrections: twin_module.map(|m| m.log).unwrap_or_default(),
     })
 }
 
@@ -175,11 +184,13 @@ pub fn success_rates(t: &TransferConfig, results: &[CaseResult], twin: bool) -> 
         .collect()
 }
 
-/// The widest interval [lo, hi] of offsets around zero (`offsets` sorted, one of them zero) in which
-/// every offset's success rate is at least `threshold`; `None` if zero itself fails.
+/// The widest interval [lo, hi] of offsets around zero in which every offset's success rate is at
+/// least `threshold` (offsets in any order; one of them zero); `None` if zero itself fails.
 pub fn tolerable(offsets: &[f64], success: &[f64], threshold: f64) -> Option<[f64; 2]> {
-    let zero = offsets.iter().position(|o| o.abs() < 1e-9)?;
-    let ok = |i: usize| success[i] >= threshold;
+    let mut order: Vec<usize> = (0..offsets.len()).collect();
+    order.sort_by(|&a, &b| offsets[a].total_cmp(&offsets[b]));
+    let zero = order.iter().position(|&i| offsets[i].abs() < 1e-9)?;
+    let ok = |k: usize| success[order[k]] >= threshold;
     if !ok(zero) {
         return None;
     }
@@ -187,8 +198,19 @@ pub fn tolerable(offsets: &[f64], success: &[f64], threshold: f64) -> Option<[f6
     while lo > 0 && ok(lo - 1) {
         lo -= 1;
     }
-    while hi + 1 < offsets.len() && ok(hi + 1) {
+    while hi + 1 < order.len() && ok(hi + 1) {
         hi += 1;
     }
-    Some([offsets[lo], offsets[hi]])
+    Some([offsets[order[lo]], offsets[order[hi]]])
+}
+
+/// Episodes the module lost: the same offset and episode (the same noise) succeeded without the
+/// module and failed with it.
+pub fn lost_to_the_module(results: &[CaseResult]) -> Vec<([f64; 2], usize)> {
+    results
+        .iter()
+        .filter(|w| w.twin && !w.success)
+        .filter(|w| results.iter().any(|o| !o.twin && o.success && o.offset == w.offset && o.episode == w.episode))
+        .map(|w| (w.offset, w.episode))
+        .collect()
 }
