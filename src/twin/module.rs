@@ -319,6 +319,10 @@ pub struct TwinModule {
     /// latest correction has ended since.
     contact_free: usize,
     released: bool,
+    /// The real arm's pose at the first reading of the current run of force-backed touches the twin
+    /// lacks: where the touch was first believed. By the time the run is long enough to act on, the
+    /// arm, following the twin on, has pressed further into the cabinet.
+    touch_onset_q: Option<Vec<f64>>,
     open_doubt: Option<Doubt>,
     pub log: Vec<CorrectionRecord>,
     pub readings: Vec<Reading>,
@@ -361,6 +365,7 @@ impl TwinModule {
             pending: None,
             contact_free: 0,
             released: true,
+            touch_onset_q: None,
             open_doubt: None,
             log: Vec::new(),
             readings: Vec::new(),
@@ -431,8 +436,10 @@ impl TwinModule {
         if sample.t - self.last_approach_reading < self.control_dt - 1e-9 {
             return Ok(());
         }
+        // The gripper's state may come slower than the joint states (the emulator's at 10 Hz): read
+        // once it has come; the policy phase requires it.
+        let Ok((opening, _)) = self.gripper_opening(sample) else { return Ok(()) };
         self.last_approach_reading = sample.t;
-        let (opening, _) = self.gripper_opening(sample)?;
         // The bias is not known yet: the running mean stands in for it.
         let (mean, _) = self.free_space.mean_std();
         let o = self.condense(sample, opening, [0, 1, 2].map(|i| mean[i] - self.twin_rest_force[i]));
@@ -656,6 +663,11 @@ impl Observer for TwinModule {
             self.close_doubt();
         }
         self.disagree = if believed { self.disagree + 1 } else { 0 };
+        if !(believed && early_touch) {
+            self.touch_onset_q = None;
+        } else if self.touch_onset_q.is_none() {
+            self.touch_onset_q = Some(sample.measured_q.to_vec());
+        }
         if self.disagree < self.persistence(measured, simulated)
             || self.log.len() >= self.cfg.max_corrections
             || sim.opening >= self.done_opening
@@ -669,7 +681,10 @@ impl Observer for TwinModule {
             measured: if missed { AbstractState::NotGrasping } else { measured },
             simulated,
             probabilities,
-            measured_q: sample.measured_q.to_vec(),
+            measured_q: match (&self.touch_onset_q, early_touch && !missed) {
+                (Some(q), true) => q.clone(),
+                _ => sample.measured_q.to_vec(),
+            },
         };
         // A missed grasp while the latest correction waits for its confirmation: that correction is
         // what the contact refuted.
