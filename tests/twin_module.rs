@@ -186,6 +186,44 @@ fn on_another_robot_the_module_corrects_only_on_evidence() {
     }
 }
 
+/// A knock on the force sensor in free space, at the nominal placement, with the Twin-Net's reading
+/// backed by the force: the module moves the cabinet toward the robot, the corrected twin then reaches
+/// for a handle the real arm does not find, and the correction is undone; the drawer still opens.
+#[test]
+fn a_correction_the_next_contact_does_not_confirm_is_undone() {
+    use simtwin::twin::emulator::{BaxterEmulator, EmulatedRobot, EmulatorConfig, Faults};
+    let cfg = Config::default_embedded();
+    let reality = simtwin::sysid::reality::Reality::from_toml_str(
+        "seed = 4\n[noise]\nposition = 0.0005\nvelocity = 0.005\neffort = 0.05\nwrench = 0.3\n",
+        "noise",
+    )
+    .unwrap();
+    // Half a second into the policy's reach for the handle (the approach and the rest take about
+    // 1.5 s), well before the fingers meet the bar.
+    let faults = Faults { force_pulse: Some((2.3, 2.6, 40.0)), ..Faults::default() };
+    let mut robot = EmulatedRobot::with_faults(BaxterEmulator::new(&cfg, &reality, EmulatorConfig::default()).unwrap(), faults);
+    let mut twin = TwinSim::new(&cfg).unwrap();
+    let mut module = simtwin::twin::module::TwinModule::new(load(trained_net()), &cfg.twin.module, &twin);
+    let x0 = twin.params().cabinet_base[0];
+    let report = simtwin::twin::run_loop(
+        &mut robot,
+        &mut twin,
+        &mut DemoPolicy,
+        &mut [&mut module],
+        &simtwin::twin::LoopConfig::default(),
+        &std::sync::atomic::AtomicBool::new(false),
+    )
+    .unwrap();
+    eprintln!("corrections {:#?}\ndoubts {:#?}", module.log, module.doubts);
+    assert!(!module.log.is_empty(), "the knock made no correction: the test provokes nothing");
+    let first = &module.log[0];
+    assert!(first.change.after > first.change.before, "{first:#?}");
+    assert!(first.undone_at.is_some() && first.confirmed_at.is_none(), "{first:#?}");
+    assert!(module.log.iter().all(|c| c.undone_at.is_some()), "a correction was kept: {:#?}", module.log);
+    assert_eq!(twin.params().cabinet_base[0], x0);
+    assert!(report.stop.is_none() && robot.emulator.opening() >= 0.3, "{report:#?}, opening {:.3}", robot.emulator.opening());
+}
+
 fn simtwin(args: &[&str]) -> serde_json::Value {
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_simtwin")).args(args).output().unwrap();
     assert!(out.status.success(), "simtwin {args:?} failed:\n{}", String::from_utf8_lossy(&out.stderr));

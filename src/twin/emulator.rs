@@ -458,6 +458,9 @@ pub struct Faults {
     pub silent_after: Option<f64>,
     /// From this time on, the measured force has this much added along x (N).
     pub force_spike: Option<(f64, f64)>,
+    /// From the first time to the second, the measured force has this much added along x (N): a
+    /// knock that no contact of the arm's own explains.
+    pub force_pulse: Option<(f64, f64, f64)>,
     /// At this time, one joint position reads NaN.
     pub nan_at: Option<f64>,
     /// From this time on, joint states name `right_e1` as `right_elbow`.
@@ -517,6 +520,11 @@ impl EmulatedRobot {
         }
         if let Some((s, f)) = self.faults.force_spike {
             if t >= s {
+                w.force[0] += f;
+            }
+        }
+        if let Some((s, e, f)) = self.faults.force_pulse {
+            if (s..e).contains(&t) {
                 w.force[0] += f;
             }
         }
