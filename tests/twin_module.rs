@@ -224,6 +224,38 @@ fn a_correction_the_next_contact_does_not_confirm_is_undone() {
     assert!(report.stop.is_none() && robot.emulator.opening() >= 0.3, "{report:#?}, opening {:.3}", robot.emulator.opening());
 }
 
+/// A gripper state that reports only the opening, never `gripping` or `missed`: a grasp of air is then
+/// left to the net (with the gripper settled), and the cabinet 6 cm farther is still found.
+#[test]
+fn without_the_grippers_flags_a_miss_is_left_to_the_net() {
+    use simtwin::twin::emulator::{BaxterEmulator, EmulatedRobot, EmulatorConfig, SensorModel};
+    let cfg = Config::default_embedded();
+    let t = TransferConfig::sweep(false, 1, 11, cfg.task.success_opening);
+    let reality = simtwin::sysid::reality::Reality::from_toml_str(
+        &simtwin::twin::transfer::reality_toml(&t, [-0.06, 0.0], 11),
+        "reality",
+    )
+    .unwrap();
+    let ecfg = EmulatorConfig { sensor: SensorModel { gripper_flags: false, ..SensorModel::default() }, ..EmulatorConfig::default() };
+    let mut robot = EmulatedRobot::new(BaxterEmulator::new(&cfg, &reality, ecfg).unwrap());
+    robot.latency = t.latency;
+    let mut twin = TwinSim::new(&cfg).unwrap();
+    let mut module = simtwin::twin::module::TwinModule::new(load(trained_net()), &cfg.twin.module, &twin);
+    let report = simtwin::twin::run_loop(
+        &mut robot,
+        &mut twin,
+        &mut DemoPolicy,
+        &mut [&mut module],
+        &simtwin::twin::LoopConfig::default(),
+        &std::sync::atomic::AtomicBool::new(false),
+    )
+    .unwrap();
+    let opening = robot.emulator.opening();
+    eprintln!("opening {opening:.3} m after {:#?}", module.log);
+    assert!(module.log.iter().any(|c| c.change.after < c.change.before), "no search away from the robot: {:#?}", module.log);
+    assert!(report.stop.is_none() && opening >= 0.3, "{report:#?}, opening {opening:.3}");
+}
+
 fn simtwin(args: &[&str]) -> serde_json::Value {
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_simtwin")).args(args).output().unwrap();
     assert!(out.status.success(), "simtwin {args:?} failed:\n{}", String::from_utf8_lossy(&out.stderr));

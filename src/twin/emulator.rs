@@ -81,13 +81,24 @@ pub struct SensorModel {
     /// The gripper's reported opening is `offset + scale x` the true one (percent), clamped to 0..100.
     pub gripper_scale: f64,
     pub gripper_offset: f64,
+    /// Whether the gripper's state sets `gripping` and `missed` (Baxter's does; a stand-in may report
+    /// only the opening).
+    pub gripper_flags: bool,
     /// Keys the drift and the noise.
     pub seed: u64,
 }
 
 impl Default for SensorModel {
     fn default() -> SensorModel {
-        SensorModel { force_bias: [0.0; 3], force_drift: 0.0, force_noise: 0.0, gripper_scale: 1.0, gripper_offset: 0.0, seed: 0 }
+        SensorModel {
+            force_bias: [0.0; 3],
+            force_drift: 0.0,
+            force_noise: 0.0,
+            gripper_scale: 1.0,
+            gripper_offset: 0.0,
+            gripper_flags: true,
+            seed: 0,
+        }
     }
 }
 
@@ -125,6 +136,7 @@ impl EmulatorConfig {
                 force_noise: 0.8,
                 gripper_scale: 0.95,
                 gripper_offset: 2.0,
+                gripper_flags: true,
                 seed,
             },
             ..EmulatorConfig::default()
@@ -445,8 +457,8 @@ impl BaxterEmulator {
             stamp,
             received: stamp,
             position_percent: (sensor.gripper_offset + sensor.gripper_scale * percent).clamp(0.0, 100.0),
-            gripping: closing && settled && percent > 1.0,
-            missed: closing && settled && percent <= 1.0,
+            gripping: sensor.gripper_flags && closing && settled && percent > 1.0,
+            missed: sensor.gripper_flags && closing && settled && percent <= 1.0,
         }
     }
 }

@@ -319,6 +319,9 @@ pub struct TwinModule {
     /// latest correction has ended since.
     contact_free: usize,
     released: bool,
+    /// The gripper's state has set `gripping` or `missed` at least once this session: a robot whose
+    /// gripper never does (a stand-in that reports only the opening) leaves a miss to the net.
+    gripper_flags_seen: bool,
     /// The real arm's pose at the first reading of the current run of force-backed touches the twin
     /// lacks: where the touch was first believed. By the time the run is long enough to act on, the
     /// arm, following the twin on, has pressed further into the cabinet.
@@ -365,6 +368,7 @@ impl TwinModule {
             pending: None,
             contact_free: 0,
             released: true,
+            gripper_flags_seen: false,
             touch_onset_q: None,
             open_doubt: None,
             log: Vec::new(),
@@ -625,7 +629,11 @@ impl Observer for TwinModule {
         let gripping = sample.gripper.is_some_and(|g| g.gripping) && sample.gripper_percent < 50.0;
         self.contact_free = if felt || gripping { 0 } else { self.contact_free + 1 };
         self.released |= self.contact_free >= RELEASE_STEPS;
-        self.check_pending(sample, twin, felt || gripping)?;
+        // The corrected twin's contact is confirmed by anything that says the robot touches too: a
+        // force, the gripper gripping, or the net reading a touch (with a gripper that reports only
+        // its opening, a held bar shows no force until the pull).
+        let net_touch = touching(measured) && probabilities[measured.index()] as f64 >= self.cfg.confidence;
+        self.check_pending(sample, twin, felt || gripping || net_touch)?;
         if self.settle > 0 || self.history.len() < HISTORY {
             self.settle = self.settle.saturating_sub(1);
             self.disagree = 0;
@@ -638,8 +646,11 @@ impl Observer for TwinModule {
         // on nothing; a robot that gives only a finger joint leaves the net to judge from the opening,
         // whose still grasp of a thin bar and grasp of air look alike, so the gripper must be settled.
         let missed_candidate = !touching(measured) && simulated == AbstractState::PullingBack;
+        self.gripper_flags_seen |= sample.gripper.is_some_and(|g| g.gripping || g.missed);
         let missed = match (source, sample.gripper) {
-            (GripperSource::EndEffectorState, Some(g)) => simulated == AbstractState::PullingBack && g.missed && !g.gripping,
+            (GripperSource::EndEffectorState, Some(g)) if self.gripper_flags_seen => {
+                simulated == AbstractState::PullingBack && g.missed && !g.gripping
+            }
             _ => {
                 let half =
                     |r: std::ops::Range<usize>| r.clone().map(|i| self.history[i][6]).sum::<f32>() / r.len() as f32;
@@ -657,7 +668,7 @@ impl Observer for TwinModule {
                 cal.touch_threshold,
                 "a touch the latest correction answered: the corrected twin has not reached the cabinet yet",
             );
-        } else if sure && missed_candidate && !missed && source == GripperSource::EndEffectorState {
+        } else if sure && missed_candidate && !missed && source == GripperSource::EndEffectorState && self.gripper_flags_seen {
             self.doubt(&reading, cal.touch_threshold, "a grasp the robot lacks, while the gripper reports no miss");
         } else {
             self.close_doubt();
