@@ -186,6 +186,16 @@ fn on_another_robot_the_module_corrects_only_on_evidence() {
     }
 }
 
+fn demo_with_module(
+    robot: &mut simtwin::twin::emulator::EmulatedRobot,
+    twin: &mut TwinSim,
+    module: &mut simtwin::twin::module::TwinModule,
+) -> simtwin::twin::LoopReport {
+    let loop_cfg = simtwin::twin::LoopConfig::default();
+    simtwin::twin::run_loop(robot, twin, &mut DemoPolicy, &mut [module], &loop_cfg, &std::sync::atomic::AtomicBool::new(false))
+        .unwrap()
+}
+
 /// A knock on the force sensor in free space, at the nominal placement, with the Twin-Net's reading
 /// backed by the force: the module moves the cabinet toward the robot, the corrected twin then reaches
 /// for a handle the real arm does not find, and the correction is undone; the drawer still opens.
@@ -205,15 +215,7 @@ fn a_correction_the_next_contact_does_not_confirm_is_undone() {
     let mut twin = TwinSim::new(&cfg).unwrap();
     let mut module = simtwin::twin::module::TwinModule::new(load(trained_net()), &cfg.twin.module, &twin);
     let x0 = twin.params().cabinet_base[0];
-    let report = simtwin::twin::run_loop(
-        &mut robot,
-        &mut twin,
-        &mut DemoPolicy,
-        &mut [&mut module],
-        &simtwin::twin::LoopConfig::default(),
-        &std::sync::atomic::AtomicBool::new(false),
-    )
-    .unwrap();
+    let report = demo_with_module(&mut robot, &mut twin, &mut module);
     eprintln!("corrections {:#?}\ndoubts {:#?}", module.log, module.doubts);
     assert!(!module.log.is_empty(), "the knock made no correction: the test provokes nothing");
     let first = &module.log[0];
@@ -241,15 +243,7 @@ fn without_the_grippers_flags_a_miss_is_left_to_the_net() {
     robot.latency = t.latency;
     let mut twin = TwinSim::new(&cfg).unwrap();
     let mut module = simtwin::twin::module::TwinModule::new(load(trained_net()), &cfg.twin.module, &twin);
-    let report = simtwin::twin::run_loop(
-        &mut robot,
-        &mut twin,
-        &mut DemoPolicy,
-        &mut [&mut module],
-        &simtwin::twin::LoopConfig::default(),
-        &std::sync::atomic::AtomicBool::new(false),
-    )
-    .unwrap();
+    let report = demo_with_module(&mut robot, &mut twin, &mut module);
     let opening = robot.emulator.opening();
     eprintln!("opening {opening:.3} m after {:#?}", module.log);
     assert!(module.log.iter().any(|c| c.change.after < c.change.before), "no search away from the robot: {:#?}", module.log);

@@ -386,12 +386,12 @@ fn print_report(r: &DeployReport, out: &Path) {
         for d in &r.twin_doubts {
             eprintln!(
                 "  doubted at t = {:.2} s ({} readings): the net read {:?} (p {:.2}), the twin {:?}, force change {:.1} N: {}",
-                d.t,
+                d.first.t,
                 d.readings,
-                d.measured,
-                d.probabilities[d.measured.index()],
-                d.simulated,
-                d.force_change,
+                d.first.measured,
+                d.first.probabilities[d.first.measured.index()],
+                d.first.simulated,
+                d.first.force_change,
                 d.why
             );
         }

@@ -204,15 +204,11 @@ pub struct Reading {
 }
 
 /// A disagreement the net reported and the module did not believe: the first reading of a run of
-/// doubted readings, how many followed, and why.
+/// doubted readings, the force threshold then, how many readings the run had, and why.
 #[derive(Clone, Debug, Serialize)]
 pub struct Doubt {
-    pub t: f64,
-    pub sim_step: usize,
-    pub measured: AbstractState,
-    pub simulated: AbstractState,
-    pub probabilities: [f32; 3],
-    pub force_change: f64,
+    #[serde(flatten)]
+    pub first: Reading,
     pub threshold: f64,
     pub readings: usize,
     pub why: String,
@@ -480,20 +476,10 @@ impl TwinModule {
 
     fn doubt(&mut self, r: &Reading, threshold: f64, why: &str) {
         match &mut self.open_doubt {
-            Some(d) if d.why == why && d.measured == r.measured && d.simulated == r.simulated => d.readings += 1,
+            Some(d) if d.why == why && d.first.measured == r.measured && d.first.simulated == r.simulated => d.readings += 1,
             _ => {
                 self.close_doubt();
-                self.open_doubt = Some(Doubt {
-                    t: r.t,
-                    sim_step: r.sim_step,
-                    measured: r.measured,
-                    simulated: r.simulated,
-                    probabilities: r.probabilities,
-                    force_change: r.force_change,
-                    threshold,
-                    readings: 1,
-                    why: why.to_string(),
-                });
+                self.open_doubt = Some(Doubt { first: r.clone(), threshold, readings: 1, why: why.to_string() });
             }
         }
     }
@@ -561,7 +547,7 @@ impl TwinModule {
         if !undone.is_empty() {
             p.series.push(Series { label: "undone".into(), points: undone, color: palette(4), markers: true });
         }
-        let doubted = self.doubts.iter().map(|d| (d.t, 2.1)).collect::<Vec<_>>();
+        let doubted = self.doubts.iter().map(|d| (d.first.t, 2.1)).collect::<Vec<_>>();
         if !doubted.is_empty() {
             p.series.push(Series { label: "doubted".into(), points: doubted, color: palette(2), markers: true });
         }
