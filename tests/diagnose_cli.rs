@@ -86,3 +86,57 @@ fn bad_inputs_name_the_file_and_the_fix() {
     let e = fails(bin().args(["diagnose", "--measured"]).arg(&cut).arg("--out").arg(tmp("o2")).output().unwrap());
     assert!(e.contains("cut.bag") && e.contains("truncated at byte") && e.contains("t = "), "{e}");
 }
+
+/// The loop a lab runs: `excite` writes an identification trajectory and plays it on the emulated
+/// robot with a hidden effect, `diagnose` names the effect from its session.bag, and the corrected
+/// model loads for every command.
+#[test]
+fn excite_then_diagnose_names_the_hidden_effect() {
+    let reality = tmp("excite-reality.toml");
+    std::fs::write(
+        &reality,
+        "seed = 8\n[noise]\nposition = 0.0005\nvelocity = 0.005\neffort = 0.05\nwrench = 0.3\n\n[[effect]]\nname = \"joint_viscous_damping\"\njoint = \"right_e1\"\ndamping = 6.0\n",
+    )
+    .unwrap();
+    let run = tmp("excite");
+    let text = ok(bin()
+        .args(["excite", "--seed", "3", "--play", "emulated", "--reality"])
+        .arg(&reality)
+        .arg("--out")
+        .arg(&run)
+        .output()
+        .unwrap());
+    assert!(text.contains("commands.csv") && text.contains("1 effects hidden"), "{text}");
+    assert!(run.join("commands.csv").is_file());
+    let out = tmp("excite-diagnose");
+    let started = std::time::Instant::now();
+    ok(bin().args(["diagnose", "--measured"]).arg(run.join("session.bag")).arg("--out").arg(&out).output().unwrap());
+    let seconds = started.elapsed().as_secs_f64();
+    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let first = &report["effects"][0];
+    assert_eq!((first["name"].as_str(), first["joint"].as_str()), (Some("joint_viscous_damping"), Some("right_e1")), "{report:#}");
+    let d = first["params"]["damping"].as_f64().unwrap();
+    assert!((d - 6.0).abs() < 0.2 * 6.0, "damping {d} for 6");
+    println!("excite + diagnose: damping {d} for 6 in {seconds:.1} s");
+}
+
+/// `deploy`'s own session.bag (the demonstration through the twin loop: no drawer channel) is
+/// segmented from its signals: the hand closes on the bar, so a contact phase is found.
+#[test]
+fn a_deploy_session_is_segmented_from_its_signals() {
+    let run = tmp("deploy");
+    ok(bin().args(["deploy", "--robot", "emulated", "--policy", "demo", "--out"]).arg(&run).output().unwrap());
+    let out = tmp("deploy-diagnose");
+    ok(bin()
+        .args(["diagnose", "--max-effects", "0", "--measured"])
+        .arg(run.join("session.bag"))
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap());
+    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let phases: Vec<&str> = report["segments"].as_array().unwrap().iter().map(|s| s["phase"].as_str().unwrap()).collect();
+    assert!(phases.contains(&"contact") && phases.contains(&"motion"), "{phases:?}");
+    assert!(report["disagreement_by_phase"].get("contact").is_some(), "{:#}", report["disagreement_by_phase"]);
+    assert!(report["verdict"]["outcome"].is_string());
+}

@@ -76,7 +76,9 @@ fn ceiling(cfg: &Config, bag: &Path, reality: &Reality) -> f64 {
     let replay = Replay::new(Arc::new(scene), cfg.physics.physics_dt(), &rec).unwrap();
     let mut s = Searcher::new(&replay, nominal, FitConfig::default(), &|_| {});
     let (nominal, truth) = (s.model(&[]).unwrap(), s.model(&reality.effects).unwrap());
-    robust_gap_reduction(&replay, &nominal.predicted, &truth.predicted, &s.held, &s.sigma)
+    // Scored as the report scores them (with each one's effort calibration where the fit fits one).
+    let (nominal, truth) = (s.as_scored(&nominal.predicted).0, s.as_scored(&truth.predicted).0);
+    robust_gap_reduction(&replay, &nominal, &truth, &s.held, &s.sigma)
 }
 
 /// Records the demonstration with the hidden effects, writes a bag, diagnoses it; returns report.json

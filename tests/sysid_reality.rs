@@ -88,9 +88,12 @@ fn bad_reality_files_say_what_to_fix() {
         ("[[effect]]\nname = \"joint_viscous_damping\"\ndamping = 1.0\n", "give `joint"),
         ("[[effect]]\nname = \"payload\"\n", "parameter `mass`"),
         ("[[effect]]\nname = \"payload\"\nmass = 1.0\nmas = 2.0\n", "unknown key `mas`"),
-        ("[noise]\npositon = 0.1\n", "noise.positon"),
+        ("[noise]\npositon = 0.1\n", "unknown field `positon`"),
         ("[noise]\nposition = -0.1\n", "must be >= 0"),
-        ("sed = 1\n", "unknown key `sed`"),
+        ("[noise]\neffort = nan\n", "noise.effort"),
+        ("sed = 1\n", "unknown field `sed`"),
+        ("seed = -1\n", "seed"),
+        ("[[effect]]\nname = \"payload\"\nmass = \"heavy\"\n", "mass"),
     ] {
         let e = Reality::from_toml_str(text, "r.toml").unwrap_err().to_string();
         assert!(e.contains("r.toml") && e.contains(expect), "{text}: {e}");

@@ -26,6 +26,14 @@ pub struct Args {
     /// How much the information criterion must improve for an effect to be supported.
     #[arg(long, default_value_t = 10.0)]
     pub margin: f64,
+    /// Score the efforts as reported, without fitting each joint's effort calibration (offset and
+    /// scale) first.
+    #[arg(long)]
+    pub no_effort_calibration: bool,
+    /// Support an effect only where it removes `min_share` of the excess over the noise, even when its
+    /// gain repeats on all three folds.
+    #[arg(long)]
+    pub share_rule_only: bool,
     /// Print report.json to stdout as well.
     #[arg(long)]
     pub json: bool,
@@ -48,7 +56,13 @@ drawer_friction, force_sensor_bias. The same names, with handle_size, make a hid
 pub fn run(args: Args) -> anyhow::Result<()> {
     let cfg = Config::load(args.config.as_deref())?;
     let out = crate::io::run_folder("diagnose", args.out.clone())?;
-    let fit = FitConfig { max_effects: args.max_effects, margin: args.margin, ..FitConfig::default() };
+    let fit = FitConfig {
+        max_effects: args.max_effects,
+        margin: args.margin,
+        calibrate_efforts: !args.no_effort_calibration,
+        consistent_folds: !args.share_rule_only,
+        ..FitConfig::default()
+    };
     let bar = ProgressBar::new_spinner();
     bar.set_style(ProgressStyle::with_template("{spinner} {msg} {elapsed}").unwrap());
     bar.enable_steady_tick(std::time::Duration::from_millis(200));

@@ -6,6 +6,7 @@ pub mod deploy;
 pub mod diagnose;
 pub mod dynamics;
 pub mod emulate;
+pub mod excite;
 pub mod eval;
 pub mod main_job;
 pub mod rollout;
@@ -51,6 +52,8 @@ pub enum Command {
     Emulate(emulate::Args),
     /// Where measured robot data and the simulation disagree, which effect the model misses, and the fix.
     Diagnose(diagnose::Args),
+    /// An identification trajectory for the arm (multi-sines between rests), optionally played on the emulated robot.
+    Excite(excite::Args),
     /// The Twin-Net: `twin train` (dataset, training, held-out confusion matrix), `twin eval`.
     Twin(twin::Args),
     /// Sweep a hidden cabinet offset with the Twin module on and off against the emulated Baxter.
@@ -69,6 +72,7 @@ pub fn main() -> ExitCode {
         Some(Command::Deploy(a)) => deploy::run(a),
         Some(Command::Emulate(a)) => emulate::run(a),
         Some(Command::Diagnose(a)) => diagnose::run(a),
+        Some(Command::Excite(a)) => excite::run(a),
         Some(Command::Twin(a)) => twin::run(a),
         Some(Command::Transfer(a)) => transfer::run(a),
         // The main job on its embedded default configuration.

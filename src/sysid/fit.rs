@@ -59,6 +59,12 @@ pub struct FitConfig {
     /// the one split). One split puts whatever its held-out segments contain (on another simulator's
     /// data, the pull's contact, which the two simulators model differently) in charge of the choice.
     pub cross_validated: usize,
+    /// Fit each joint's effort calibration (offset and scale, [`effort_calibration`]) to every
+    /// hypothesis before scoring it.
+    pub calibrate_efforts: bool,
+    /// Support an effect whose gain repeats on every fold whatever its share of the excess (see
+    /// [`Searcher::supported_by`]).
+    pub consistent_folds: bool,
 }
 
 impl Default for FitConfig {
@@ -79,6 +85,8 @@ impl Default for FitConfig {
             spread_replays: 8,
             chance: 6.0,
             cross_validated: 3,
+            calibrate_efforts: true,
+            consistent_folds: true,
         }
     }
 }
@@ -97,6 +105,8 @@ pub struct Candidate {
     /// Where it was cross-validated ([`FitConfig::cross_validated`]): the gain of the three held-out
     /// criteria together over the model's.
     pub cross_validated_gain: Option<f64>,
+    /// ... and each fold's own gain (the main fold's first).
+    pub fold_gains: Option<Vec<f64>>,
 }
 
 /// One model: the effects added so far, its prediction and its criterion.
@@ -114,6 +124,11 @@ pub struct Search {
     pub sigma: Vec<f64>,
     /// The final model's replay spread per channel (RMS over the samples, in the channel's units).
     pub spread: Vec<f64>,
+    /// ... and per sample and channel (a variance), where replays measured it.
+    pub spread_var: Option<Signals>,
+    /// The final model's effort calibration ([`FitConfig::calibrate_efforts`]; empty when off).
+    /// `baseline.predicted` and `model.predicted` have their own applied.
+    pub calibration: Vec<Calibration>,
     /// Per round, the criterion's chance variation asked on top of the margin ([`FitConfig::chance`]),
     /// and the criterion of the model the round started from, weighed as the round weighs (each round
     /// counts its own model's replay spread as noise, so criteria compare within a round only).
@@ -202,6 +217,66 @@ fn robust_chi2(measured: &Signals, predicted: &Signals, sigma: impl Fn(usize, us
         }
     }
     s
+}
+
+/// One joint's effort sensor against the model: `reported = offset + scale * model's effort`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Calibration {
+    pub channel: usize,
+    pub offset: f64,
+    pub scale: f64,
+}
+
+/// Scales outside this range are not a sensor's calibration but a model that misses something.
+const SCALE_RANGE: (f64, f64) = (0.8, 1.25);
+
+/// Each arm joint's effort calibration, fitted by least squares on the samples where `held` is false.
+/// A robot's effort sensors (series-elastic springs, motor currents) report in their own convention:
+/// an offset and a scale a few percent off, per joint, that no physical effect of the model names and
+/// that would otherwise dwarf what the effects change in the efforts. Where the model's effort barely
+/// varies the scale is not determined and stays at 1.
+pub fn effort_calibration(replay: &Replay, predicted: &Signals, held: &[bool]) -> Vec<Calibration> {
+    let mut out = Vec::new();
+    for (c, g) in replay.layout.group.iter().enumerate() {
+        if *g != 2 {
+            continue;
+        }
+        let pts: Vec<(f64, f64)> = replay
+            .measured
+            .iter()
+            .zip(predicted)
+            .zip(held)
+            .filter(|(_, h)| !**h)
+            .map(|((m, p), _)| (p[c], m[c]))
+            .filter(|(p, m)| p.is_finite() && m.is_finite())
+            .collect();
+        if pts.len() < 3 {
+            continue;
+        }
+        let n = pts.len() as f64;
+        let (mp, mm) = (pts.iter().map(|x| x.0).sum::<f64>() / n, pts.iter().map(|x| x.1).sum::<f64>() / n);
+        let spp: f64 = pts.iter().map(|x| (x.0 - mp).powi(2)).sum();
+        let spm: f64 = pts.iter().map(|x| (x.0 - mp) * (x.1 - mm)).sum();
+        let sd = (spp / n).sqrt();
+        let scale = if sd > SCALE_NEEDS { (spm / spp).clamp(SCALE_RANGE.0, SCALE_RANGE.1) } else { 1.0 };
+        out.push(Calibration { channel: c, offset: mm - scale * mp, scale });
+    }
+    out
+}
+
+/// An effort varying by less than this (N m, standard deviation) cannot determine a scale: ten times
+/// a good effort sensor's noise.
+const SCALE_NEEDS: f64 = 0.5;
+
+/// `predicted` with the effort calibrations applied.
+pub fn calibrated(predicted: &Signals, cal: &[Calibration]) -> Signals {
+    let mut out = predicted.clone();
+    for s in out.iter_mut() {
+        for k in cal {
+            s[k.channel] = k.offset + k.scale * s[k.channel];
+        }
+    }
+    out
 }
 
 /// The model's prediction of what the sensors report: simulated signals through the sensor effects.
@@ -327,7 +402,21 @@ impl<'a> Searcher<'a> {
             Some(v) => (self.sigma[c] * self.sigma[c] + v[i][c]).sqrt(),
             None => self.sigma[c],
         };
+        if self.cfg.calibrate_efforts {
+            let cal = effort_calibration(self.replay, predicted, &self.held);
+            return robust_chi2(&self.replay.measured, &calibrated(predicted, &cal), sigma, mask, want);
+        }
         robust_chi2(&self.replay.measured, predicted, sigma, mask, want)
+    }
+
+    /// A prediction as the fit scores it: with each joint's effort calibration fitted on the training
+    /// samples where [`FitConfig::calibrate_efforts`] asks for it (then also the calibration).
+    pub fn as_scored(&self, predicted: &Signals) -> (Signals, Vec<Calibration>) {
+        if !self.cfg.calibrate_efforts {
+            return (predicted.clone(), Vec::new());
+        }
+        let cal = effort_calibration(self.replay, predicted, &self.held);
+        (calibrated(predicted, &cal), cal)
     }
 
     /// How uncertain the model's own prediction is: replays whose initial state is moved by its
@@ -637,6 +726,7 @@ impl<'a> Searcher<'a> {
                 criterion: self.criterion(chi2_held, k),
                 predicted,
                 cross_validated_gain: None,
+            fold_gains: None,
             });
         }
         out.sort_by(|a, b| a.criterion.total_cmp(&b.criterion));
@@ -711,6 +801,7 @@ impl<'a> Searcher<'a> {
             criterion: m.criterion,
             predicted: m.predicted,
             cross_validated_gain: None,
+            fold_gains: None,
         }))
     }
 
@@ -766,7 +857,7 @@ impl<'a> Searcher<'a> {
     /// variation, and by `min_share` of the model's excess over the noise.
     pub fn supported(&self, model: &Model, c: &Candidate) -> bool {
         let gain = model.criterion - c.criterion;
-        self.supported_by(c, gain, self.excess(model), self.chance)
+        self.supported_by(c, gain, self.excess(model), self.chance, None)
     }
 
     /// The model's held-out chi-square above what the noise alone gives.
@@ -777,7 +868,14 @@ impl<'a> Searcher<'a> {
 
     /// [`Searcher::supported`] from a criterion `gain` over the model, the model's `excess` and the
     /// chance variation of the criterion, on whichever held-out samples they were measured.
-    fn supported_by(&self, c: &Candidate, gain: f64, excess: f64, chance: f64) -> bool {
+    ///
+    /// The share asked of the excess keeps a flexible effect from winning on whatever structure a
+    /// replay through contact leaves; but a real robot also differs from any model in ways no
+    /// candidate names (servo structure, sensor conventions), and then a real effect removes a small
+    /// share of a large excess. So an effect whose gain repeats on each of the three folds' disjoint
+    /// held-out segments (`fold_gains`, each above the margin and the round's chance variation) is
+    /// supported whatever its share: structure that only chance put in one split does not repeat.
+    fn supported_by(&self, c: &Candidate, gain: f64, excess: f64, chance: f64, fold_gains: Option<&[f64]>) -> bool {
         let e = c.effect.effect();
         let size = e
             .params()
@@ -789,7 +887,10 @@ impl<'a> Searcher<'a> {
         // At least one parameter must differ from "no effect" by `significance` standard deviations.
         let significant =
             c.effect.values.iter().zip(e.null()).zip(&c.uncertainty).any(|((v, n), u)| (v - n).abs() > self.cfg.significance * u);
-        gain > self.cfg.margin + chance && gain > self.cfg.min_share * excess && size > self.cfg.resolution && significant
+        let share = gain > self.cfg.min_share * excess;
+        let repeats = self.cfg.consistent_folds
+            && fold_gains.is_some_and(|g| g.len() == 3 && g.iter().all(|x| *x > self.cfg.margin + self.chance));
+        gain > self.cfg.margin + chance && (share || repeats) && size > self.cfg.resolution && significant
     }
 
     /// Sets the held-out samples to fold `fold`.
@@ -805,6 +906,7 @@ impl<'a> Searcher<'a> {
         let top = self.cfg.cross_validated.min(ranked.len());
         let labels: Vec<String> = ranked[..top].iter().map(|c| c.effect.label()).collect();
         let mut total: Vec<f64> = ranked[..top].iter().map(|c| c.criterion).collect();
+        let mut per_fold: Vec<Vec<f64>> = ranked[..top].iter().map(|c| vec![model.criterion - c.criterion]).collect();
         let (mut base, mut excess) = (model.criterion, self.excess(model));
         let mut folds = Vec::new();
         for fold in (0..3).filter(|f| *f != MAIN_FOLD) {
@@ -813,23 +915,26 @@ impl<'a> Searcher<'a> {
             self.rescore(&mut m);
             base += m.criterion;
             excess += self.excess(&m);
-            folds.push(self.round(&m, Some(&labels)));
+            folds.push((m.criterion, self.round(&m, Some(&labels))));
         }
         self.hold_out(MAIN_FOLD);
-        for r in folds {
+        for (fold_base, r) in folds {
             let r = r?;
-            for (t, label) in total.iter_mut().zip(&labels) {
-                *t += r.iter().find(|c| c.effect.label() == *label).map_or(f64::INFINITY, |c| c.criterion);
+            for ((t, g), label) in total.iter_mut().zip(per_fold.iter_mut()).zip(&labels) {
+                let c = r.iter().find(|c| c.effect.label() == *label).map_or(f64::INFINITY, |c| c.criterion);
+                *t += c;
+                g.push(fold_base - c);
             }
         }
-        for (c, t) in ranked.iter_mut().zip(&total) {
+        for ((c, t), g) in ranked.iter_mut().zip(&total).zip(&per_fold) {
             c.cross_validated_gain = Some(base - t);
+            c.fold_gains = Some(g.clone());
         }
         let mut order: Vec<usize> = (0..top).collect();
         order.sort_by(|a, b| total[*a].total_cmp(&total[*b]));
         Ok(order
             .into_iter()
-            .find(|i| self.supported_by(&ranked[*i], base - total[*i], excess, self.chance_all))
+            .find(|i| self.supported_by(&ranked[*i], base - total[*i], excess, self.chance_all, Some(&per_fold[*i])))
             .map(|i| ranked[i].clone()))
     }
 
@@ -873,10 +978,13 @@ impl<'a> Searcher<'a> {
             let pruned = if b.effect.values.len() > 1 { self.prune(&model, b.clone())? } else { b.clone() };
             // What the nested tests leave must still be supported on its own (a cabinet offset whose
             // along-the-bar part alone remains is not).
-            if pruned.effect.values != b.effect.values && !self.supported(&model, &pruned) {
+            let gain = model.criterion - pruned.criterion;
+            if pruned.effect.values != b.effect.values
+                && !self.supported_by(&pruned, gain, self.excess(&model), self.chance, b.fold_gains.as_deref())
+            {
                 break;
             }
-            let b = Candidate { cross_validated_gain: b.cross_validated_gain, ..pruned };
+            let b = Candidate { cross_validated_gain: b.cross_validated_gain, fold_gains: b.fold_gains.clone(), ..pruned };
             if let Some(c) = rounds.last_mut().and_then(|r| r.iter_mut().find(|c| c.effect.label() == label)) {
                 *c = b.clone();
             }
@@ -894,9 +1002,17 @@ impl<'a> Searcher<'a> {
             }
             None => vec![0.0; self.sigma.len()],
         };
+        let spread_var = var.cloned();
+        // The report shows what the fit scored: each model's prediction with its own calibration.
+        let mut baseline = baseline;
+        baseline.predicted = self.as_scored(&baseline.predicted).0;
+        let (predicted, calibration) = self.as_scored(&model.predicted);
+        model.predicted = predicted;
         Ok(Search {
+            calibration,
             sigma: self.sigma.clone(),
             spread,
+            spread_var,
             chance,
             start_criterion,
             held: self.held.clone(),

@@ -26,12 +26,13 @@
 
 use super::effect::{find, library, Ctx, Effect, Sample, Scope};
 use crate::physics::{Params, Scene};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::Path;
 
 /// White noise on the reported signals (standard deviations).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct SensorNoise {
     pub position: f64,
     pub velocity: f64,
@@ -98,59 +99,16 @@ impl Reality {
 
     /// Parses the format above; `name` names the source in errors.
     pub fn from_toml_str(text: &str, name: &str) -> anyhow::Result<Reality> {
-        let table: toml::Table = toml::from_str(text).map_err(|e| anyhow::anyhow!("{name}: {}", e.to_string().trim_end()))?;
+        let file: RealityFile = toml::from_str(text).map_err(|e| anyhow::anyhow!("{name}: {}", e.to_string().trim_end()))?;
         let err = |m: String| anyhow::anyhow!("{name}: {m}");
-        let num = |v: &toml::Value, key: &str| -> anyhow::Result<f64> {
-            let x = match v {
-                toml::Value::Float(f) => *f,
-                toml::Value::Integer(i) => *i as f64,
-                other => return Err(err(format!("`{key}` is {other}, expected a number"))),
-            };
-            if !x.is_finite() {
-                return Err(err(format!("`{key}` = {x} must be finite")));
-            }
-            Ok(x)
-        };
-        let mut r = Reality::default();
-        for (k, v) in &table {
-            match k.as_str() {
-                "seed" => {
-                    r.seed =
-                        v.as_integer().filter(|s| *s >= 0).ok_or_else(|| err(format!("seed = {v} must be an integer >= 0")))?
-                            as u64
-                }
-                "noise" => {
-                    let t = v.as_table().ok_or_else(|| err("[noise] must be a table".into()))?;
-                    for (nk, nv) in t {
-                        let x = num(nv, &format!("noise.{nk}"))?;
-                        if x < 0.0 {
-                            return Err(err(format!("noise.{nk} = {x} is a standard deviation and must be >= 0")));
-                        }
-                        match nk.as_str() {
-                            "position" => r.noise.position = x,
-                            "velocity" => r.noise.velocity = x,
-                            "effort" => r.noise.effort = x,
-                            "wrench" => r.noise.wrench = x,
-                            "drawer" => r.noise.drawer = x,
-                            other => {
-                                return Err(err(format!(
-                                    "noise.{other}: unknown key; noise has position, velocity, effort, wrench, drawer"
-                                )))
-                            }
-                        }
-                    }
-                }
-                "effect" => {
-                    let list = v.as_array().ok_or_else(|| err("effects are written as [[effect]] tables".into()))?;
-                    for (i, e) in list.iter().enumerate() {
-                        let t = e.as_table().ok_or_else(|| err(format!("effect {i} is not a table")))?;
-                        r.effects.push(parse_effect(t, i).map_err(err)?);
-                    }
-                }
-                other => return Err(err(format!("unknown key `{other}`; a reality has seed, [noise] and [[effect]] tables"))),
+        let n = file.noise;
+        for (k, x) in [("position", n.position), ("velocity", n.velocity), ("effort", n.effort), ("wrench", n.wrench), ("drawer", n.drawer)] {
+            if !(x >= 0.0) || !x.is_finite() {
+                return Err(err(format!("noise.{k} = {x} is a standard deviation and must be >= 0 and finite")));
             }
         }
-        Ok(r)
+        let effects = file.effect.into_iter().enumerate().map(|(i, e)| e.resolve(i).map_err(err)).collect::<anyhow::Result<_>>()?;
+        Ok(Reality { effects, noise: n, seed: file.seed })
     }
 
     pub fn to_toml(&self) -> String {
@@ -208,39 +166,64 @@ impl Reality {
     }
 }
 
-fn parse_effect(t: &toml::Table, i: usize) -> Result<EffectInstance, String> {
-    let names = || library().iter().map(|e| e.name()).collect::<Vec<_>>().join(", ");
-    let name = t.get("name").and_then(|v| v.as_str()).ok_or_else(|| format!("effect {i} has no `name` (one of {})", names()))?;
-    let e = find(name).ok_or_else(|| format!("effect {i}: unknown effect `{name}`; the library has {}", names()))?;
-    let joint = match (e.scope(), t.get("joint")) {
-        (Scope::ArmJoint, Some(v)) => {
-            Some(v.as_str().ok_or_else(|| format!("effect {name}: joint must be a string"))?.to_string())
+/// The file as written: serde rejects unknown keys (naming the key, its line and the keys allowed).
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RealityFile {
+    #[serde(default)]
+    seed: u64,
+    #[serde(default)]
+    noise: SensorNoise,
+    #[serde(default)]
+    effect: Vec<EffectFile>,
+}
+
+/// One `[[effect]]`: its name, its joint for per-joint effects, and its parameters by name (which
+/// keys are allowed depends on the effect, so they are checked against it once the name is known;
+/// a flattened map loses the line of a bad value, so values are read as TOML and checked by name).
+#[derive(Deserialize)]
+struct EffectFile {
+    name: Option<String>,
+    joint: Option<String>,
+    #[serde(flatten)]
+    params: BTreeMap<String, toml::Value>,
+}
+
+impl EffectFile {
+    fn resolve(self, i: usize) -> Result<EffectInstance, String> {
+        let names = || library().iter().map(|e| e.name()).collect::<Vec<_>>().join(", ");
+        let name = self.name.ok_or_else(|| format!("effect {i} has no `name` (one of {})", names()))?;
+        let e = find(&name).ok_or_else(|| format!("effect {i}: unknown effect `{name}`; the library has {}", names()))?;
+        let joint = match (e.scope(), self.joint) {
+            (Scope::ArmJoint, Some(j)) => Some(j),
+            (Scope::ArmJoint, None) => {
+                return Err(format!("effect {name} is per joint: give `joint = \"right_e1\"` (an arm joint)"))
+            }
+            (Scope::Global, Some(_)) => return Err(format!("effect {name} acts on the whole robot or scene and takes no `joint`")),
+            (Scope::Global, None) => None,
+        };
+        let specs = e.params();
+        if let Some(k) = self.params.keys().find(|k| !specs.iter().any(|p| p.name == k.as_str())) {
+            return Err(format!(
+                "effect {name}: unknown key `{k}`; its parameters are {}",
+                specs.iter().map(|p| p.name).collect::<Vec<_>>().join(", ")
+            ));
         }
-        (Scope::ArmJoint, None) => return Err(format!("effect {name} is per joint: give `joint = \"right_e1\"` (an arm joint)")),
-        (Scope::Global, Some(_)) => return Err(format!("effect {name} acts on the whole robot or scene and takes no `joint`")),
-        (Scope::Global, None) => None,
-    };
-    let specs = e.params();
-    let mut values = Vec::new();
-    for p in specs {
-        let v = t.get(p.name).ok_or_else(|| format!("effect {name}: parameter `{}` ({}) is missing", p.name, p.unit))?;
-        let x = v
-            .as_float()
-            .or_else(|| v.as_integer().map(|i| i as f64))
-            .ok_or_else(|| format!("effect {name}: {} must be a number", p.name))?;
-        if !x.is_finite() {
-            return Err(format!("effect {name}: {} = {x} must be finite", p.name));
+        let mut values = Vec::new();
+        for p in specs {
+            let v = self.params.get(p.name).ok_or_else(|| format!("effect {name}: parameter `{}` ({}) is missing", p.name, p.unit))?;
+            let x = match v {
+                toml::Value::Float(f) => *f,
+                toml::Value::Integer(i) => *i as f64,
+                other => return Err(format!("effect {name}: {} = {other} must be a number ({})", p.name, p.unit)),
+            };
+            if !x.is_finite() {
+                return Err(format!("effect {name}: {} = {x} must be finite", p.name));
+            }
+            values.push(x);
         }
-        values.push(x);
+        Ok(EffectInstance { name, joint, values })
     }
-    let known: Vec<&str> = ["name", "joint"].into_iter().chain(specs.iter().map(|p| p.name)).collect();
-    if let Some(k) = t.keys().find(|k| !known.contains(&k.as_str())) {
-        return Err(format!(
-            "effect {name}: unknown key `{k}`; its parameters are {}",
-            specs.iter().map(|p| p.name).collect::<Vec<_>>().join(", ")
-        ));
-    }
-    Ok(EffectInstance { name: name.into(), joint, values })
 }
 
 /// Counter-based normal draws (SplitMix64 and Box-Muller): the noise of sample `index` depends only on

@@ -89,7 +89,6 @@ pub fn record_demo(cfg: &Config, reality: &Reality, rc: &RecordConfig, tick: &dy
         pose: Series::new(&["px", "py", "pz", "qx", "qy", "qz", "qw"]),
         warnings: Vec::new(),
     };
-    let dofs: Vec<usize> = scene.arm_dofs.iter().copied().chain([scene.gripper_dof]).collect();
     let g = &scene.tree.dofs[scene.gripper_dof];
     let (g_lo, g_hi) = (g.lower, g.upper);
     let steps = (rc.duration / h).round() as usize;
@@ -132,21 +131,7 @@ pub fn record_demo(cfg: &Config, reality: &Reality, rc: &RecordConfig, tick: &dy
         }
         if t + 1e-9 >= next_sample as f64 / rc.rate {
             let stamp = rc.start + next_sample as f64 / rc.rate;
-            let mut m = Sample {
-                position: dofs.iter().map(|&d| s.q[d] as f64).collect(),
-                velocity: dofs.iter().map(|&d| s.qd[d] as f64).collect(),
-                effort: dofs.iter().map(|&d| s.tau_actuator[d] as f64).collect(),
-                wrench: s.estimated_wrench.map(|x| x as f64),
-                drawer: Some(s.q[scene.drawer_dof] as f64),
-            };
-            reality.apply_to_sample(next_sample as u64, &mut m);
-            rec.position.push(stamp, m.position);
-            rec.velocity.push(stamp, m.velocity);
-            rec.effort.push(stamp, m.effort);
-            rec.wrench.push(stamp, m.wrench.to_vec());
-            rec.drawer.push(stamp, vec![m.drawer.unwrap_or(0.0)]);
-            forward_kinematics(&scene.tree, &roots, &s.q, &mut kin);
-            rec.pose.push(stamp, endpoint_pose(&scene, &kin, &roots[0]));
+            measure(&scene, &s, &roots, reality, next_sample, stamp, &mut kin, &mut rec);
             // The command goes out with this sample and the drives act on it from now on.
             rec.command.push(stamp, scene.arm_dofs.iter().map(|&d| plan[d] as f64).collect());
             for &d in &scene.arm_dofs {
@@ -167,6 +152,115 @@ pub fn record_demo(cfg: &Config, reality: &Reality, rc: &RecordConfig, tick: &dy
         control_step(&scene, &p, &mut s, h as f32, 1).map_err(|e| {
             anyhow::anyhow!("the recorded robot's solver failed at t = {t:.3} s: {e}; check the reality's effects")
         })?;
+    }
+    Ok(rec)
+}
+
+/// Appends what the robot reports at sample `index` (stamp `stamp`): joint states through the
+/// reality's sensor effects and noise, the estimated wrench, the drawer and the end-effector pose.
+#[allow(clippy::too_many_arguments)]
+fn measure(
+    scene: &crate::physics::Scene<f32>,
+    s: &State<f32>,
+    roots: &[crate::physics::math::Transform<f32>; 2],
+    reality: &Reality,
+    index: usize,
+    stamp: f64,
+    kin: &mut Kinematics<f32>,
+    rec: &mut Recording,
+) {
+    let dofs: Vec<usize> = scene.arm_dofs.iter().copied().chain([scene.gripper_dof]).collect();
+    let mut m = Sample {
+        position: dofs.iter().map(|&d| s.q[d] as f64).collect(),
+        velocity: dofs.iter().map(|&d| s.qd[d] as f64).collect(),
+        effort: dofs.iter().map(|&d| s.tau_actuator[d] as f64).collect(),
+        wrench: s.estimated_wrench.map(|x| x as f64),
+        drawer: Some(s.q[scene.drawer_dof] as f64),
+    };
+    reality.apply_to_sample(index as u64, &mut m);
+    rec.position.push(stamp, m.position);
+    rec.velocity.push(stamp, m.velocity);
+    rec.effort.push(stamp, m.effort);
+    rec.wrench.push(stamp, m.wrench.to_vec());
+    rec.drawer.push(stamp, vec![m.drawer.unwrap_or(0.0)]);
+    forward_kinematics(&scene.tree, roots, &s.q, kin);
+    rec.pose.push(stamp, endpoint_pose(scene, kin, &roots[0]));
+}
+
+/// Seconds [`record_commands`] holds the first command before recording.
+pub const SETTLE: f64 = 2.0;
+
+/// Plays arm position commands (`commands[k]` sent with sample `k`, at `rc.rate`, arm joints in the
+/// model's order) on the robot `reality` describes, the gripper held open, and records it as
+/// [`record_demo`] does. An excitation sweep ([`super::excite`]) recorded without ROS.
+pub fn record_commands(
+    cfg: &Config,
+    reality: &Reality,
+    commands: &[Vec<f64>],
+    rc: &RecordConfig,
+    tick: &dyn Fn(),
+) -> anyhow::Result<Recording> {
+    anyhow::ensure!(rc.rate > 0.0, "the recording needs a positive rate");
+    anyhow::ensure!(!commands.is_empty(), "no commands to play");
+    let (scene, nominal) = cfg.build()?;
+    let h = cfg.physics.physics_dt();
+    let mut p = nominal;
+    reality.apply_to_params(&scene, h, &mut p)?;
+    let n = scene.arm_dofs.len();
+    if let Some((k, c)) = commands.iter().enumerate().find(|(_, c)| c.len() != n || c.iter().any(|x| !x.is_finite())) {
+        anyhow::bail!("command {k} has {} values (finite ones needed for the {n} arm joints)", c.len());
+    }
+    let mut q = scene.reset_configuration();
+    for (k, &d) in scene.arm_dofs.iter().enumerate() {
+        q[d] = commands[0][k] as f32;
+    }
+    let mut s = State::at_rest(&q);
+    s.q_target = s.q;
+    let roots = [base_transform(&p.robot_base), base_transform(&p.cabinet_base)];
+    let arm: Vec<&str> = scene.arm_dofs.iter().map(|&d| scene.tree.dofs[d].name.as_str()).collect();
+    let gripper = scene.tree.dofs[scene.gripper_dof].name.clone();
+    let mut joints = arm.clone();
+    joints.push(&gripper);
+    let mut rec = Recording {
+        file: "(recorded commands)".into(),
+        command: Series::new(&arm),
+        gripper_command: Series::new(&["percent"]),
+        position: Series::new(&joints),
+        velocity: Series::new(&joints),
+        effort: Series::new(&joints),
+        wrench: Series::new(&["fx", "fy", "fz", "tx", "ty", "tz"]),
+        drawer: Series::new(&["opening"]),
+        pose: Series::new(&["px", "py", "pz", "qx", "qy", "qz", "qw"]),
+        warnings: Vec::new(),
+    };
+    // A robot is recorded settled at its first command, not released there: hold it for a while
+    // first (a load the model does not know sags the arm).
+    for _ in 0..(SETTLE / h).round() as usize {
+        control_step(&scene, &p, &mut s, h as f32, 1).map_err(|e| anyhow::anyhow!("the recorded robot's solver failed settling: {e}"))?;
+    }
+    let mut kin = Kinematics::default();
+    let per_sample = 1.0 / (rc.rate * h);
+    let mut step = 0usize;
+    for (k, c) in commands.iter().enumerate() {
+        let stamp = rc.start + k as f64 / rc.rate;
+        measure(&scene, &s, &roots, reality, k, stamp, &mut kin, &mut rec);
+        rec.command.push(stamp, c.clone());
+        for (i, &d) in scene.arm_dofs.iter().enumerate() {
+            let dof = &scene.tree.dofs[d];
+            s.q_target[d] = (c[i] as f32).clamp(dof.lower, dof.upper);
+        }
+        tick();
+        if k + 1 == commands.len() {
+            break;
+        }
+        // Physics steps up to the next sample's time.
+        let until = ((k + 1) as f64 * per_sample).round() as usize;
+        while step < until {
+            control_step(&scene, &p, &mut s, h as f32, 1).map_err(|e| {
+                anyhow::anyhow!("the recorded robot's solver failed at t = {:.3} s: {e}; check the reality's effects", step as f64 * h)
+            })?;
+            step += 1;
+        }
     }
     Ok(rec)
 }

@@ -1,11 +1,14 @@
 //! The diagnosis as files: `report.json` (for scripts), `signals.png` (measured, simulated and corrected
 //! signals of the channels that disagreed most), the corrected model as a config (`model.toml`), and a
-//! short table for the terminal. Residuals are also located: by channel, by phase of the task
-//! (approach, grasp, pull) and by signature (what a residual looks like).
+//! short table for the terminal. Residuals are also located: by channel, by phase read from the signals
+//! (rest, motion, contact; [`super::segments`]) and by signature (what a residual looks like), and the
+//! final model's residual gets an honest verdict ([`super::verdict`]).
 
 use super::fit::{Candidate, Search};
 use super::reality::named_values;
 use super::replay::{Replay, Signals, GROUPS};
+use super::segments::{self, Phase};
+use super::verdict::{self, Outcome, Verdict};
 use crate::config::Config;
 use crate::io::plot::{LinePlot, Series};
 use crate::io::recording::Recording;
@@ -71,26 +74,6 @@ pub fn robust_gap_reduction(replay: &Replay, before: &Signals, after: &Signals, 
         return 0.0;
     }
     1.0 - (a / b).sqrt()
-}
-
-/// Phase boundaries from the recording: the grasp starts when the gripper is told to close, the pull
-/// when the drawer has opened 5 mm.
-pub fn phases(rec: &Recording, replay: &Replay) -> Vec<&'static str> {
-    let t0 = rec.start();
-    let close = rec.gripper_command.t.iter().zip(&rec.gripper_command.values).find(|(_, v)| v[0] < 50.0).map(|(t, _)| t - t0);
-    let pull = close.and_then(|c| {
-        rec.drawer.t.iter().zip(&rec.drawer.values).find(|(t, v)| **t - t0 > c && v[0] > 0.005).map(|(t, _)| t - t0)
-    });
-    replay
-        .t
-        .iter()
-        .map(|&t| match (close, pull) {
-            (Some(c), _) if t < c => "approach",
-            (None, _) => "approach",
-            (Some(_), Some(p)) if t >= p => "pull",
-            _ => "grasp",
-        })
-        .collect()
 }
 
 /// What a channel's residual looks like: the share of its variance explained by a constant (an
@@ -191,6 +174,7 @@ fn effect_json(c: &Candidate, base_criterion: f64, next: Option<f64>, next_cv: O
             "margin_over_previous_model": rounded(base_criterion - c.criterion),
             "margin_over_runner_up": next.map(|n| rounded(n - c.criterion)),
             "cross_validated_gain": c.cross_validated_gain.map(rounded),
+            "gain_per_fold": c.fold_gains.as_ref().map(|g| g.iter().map(|x| rounded(*x)).collect::<Vec<_>>()),
             "cross_validated_margin_over_runner_up": c.cross_validated_gain.zip(next_cv).map(|(g, n)| rounded(g - n)),
         },
     })
@@ -242,9 +226,10 @@ pub fn write(
     crate::io::write_atomic(&dir.join(model_name), text.as_bytes())?;
 
     // Where the baseline disagrees: by channel group and phase, and the signatures of the worst channels.
-    let ph = phases(rec, replay);
+    let ph = segments::label(rec, replay);
+    let segs = segments::segments(&ph, &replay.t);
     let mut by_phase = Map::new();
-    for phase in ["approach", "grasp", "pull"] {
+    for phase in Phase::ALL {
         let mut m = Map::new();
         for (g, gname) in GROUPS.iter().enumerate() {
             let (mut s, mut n) = (0.0, 0usize);
@@ -265,26 +250,47 @@ pub fn write(
             }
         }
         if !m.is_empty() {
-            by_phase.insert(phase.into(), Value::Object(m));
+            by_phase.insert(phase.name().into(), Value::Object(m));
         }
     }
     let excess_c: Vec<f64> = before.iter().zip(&search.sigma).map(|(g, s)| g / s).collect();
     let mut worst: Vec<usize> = (0..names.len()).collect();
     worst.sort_by(|a, b| excess_c[*b].total_cmp(&excess_c[*a]));
-    let signatures: Vec<Value> = worst
-        .iter()
-        .take(4)
-        .map(|&c| {
-            let r: Vec<f64> = replay
-                .measured
-                .iter()
-                .zip(&search.baseline.predicted)
-                .map(|(m, p)| m[c] - p[c])
-                .map(|x| if x.is_finite() { x } else { 0.0 })
-                .collect();
-            signature(replay, c, &r)
+    let residual = |pred: &Signals, c: usize| -> Vec<f64> {
+        replay.measured.iter().zip(pred).map(|(m, p)| m[c] - p[c]).map(|x| if x.is_finite() { x } else { 0.0 }).collect()
+    };
+    let signatures: Vec<Value> =
+        worst.iter().take(4).map(|&c| signature(replay, c, &residual(&search.baseline.predicted, c))).collect();
+
+    let named = search.model.effects.len() - search.baseline.effects.len();
+    let v = verdict::assess(
+        replay,
+        &search.model.predicted,
+        &search.sigma,
+        search.spread_var.as_ref(),
+        &search.held,
+        &ph,
+        named,
+    );
+    let remaining: Vec<Value> = v
+        .remaining()
+        .map(|r| {
+            let sig = signature(replay, r.channel, &residual(&search.model.predicted, r.channel));
+            json!({
+                "channel": names[r.channel],
+                "rms": rounded(r.rms),
+                "noise": rounded(r.noise),
+                "in_noise_units": rounded(r.ratio),
+                "noise_alone_reaches": rounded(r.bound),
+                "looks_like": sig["looks_like"],
+                "shares": sig["shares"],
+                "by_phase": r.by_phase.iter().map(|(p, x)| (p.name().to_string(), rounded(*x))).collect::<Map<_, _>>(),
+                "worst_window_s": [rounded(r.worst_window.0), rounded(r.worst_window.1)],
+                "worst_window_in_noise_units": rounded(r.worst_window.2),
+            })
         })
         .collect();
+    let statement = statement(&v, names, named);
 
     let candidates: Vec<Value> = search
         .rounds
@@ -308,15 +314,24 @@ pub fn write(
         "measured": rec.file.display().to_string(),
         "effects": effects,
         "no_effect_supported": no_effect,
+        "verdict": {
+            "outcome": v.outcome.name(),
+            "statement": statement,
+            "false_alarm": verdict::FALSE_ALARM,
+            "remaining_above_noise": remaining,
+            "within_noise": v.channels.iter().filter(|c| !c.above).map(|c| json!(names[c.channel])).collect::<Vec<_>>(),
+        },
         "gap_before": by_name(&before),
         "gap_after": by_name(&after),
         "gap_reduction": rounded(reduction),
         "gap_reduction_rms": rounded(reduction_rms),
         "noise": by_name(&search.sigma),
+        "effort_calibration": search.calibration.iter().map(|k| (names[k.channel].clone(), json!({"offset": rounded(k.offset), "scale": rounded(k.scale)}))).collect::<Map<_, _>>(),
         "replay_spread": by_name(&search.spread),
         "model": model_name,
         "criterion": { "baseline": rounded(search.baseline.criterion), "final": rounded(search.model.criterion), "held_out_samples": search.held.iter().filter(|h| **h).count() },
         "disagreement_by_phase": by_phase,
+        "segments": segs.iter().map(|g| json!({"phase": g.phase.name(), "from_s": rounded(g.t_from), "to_s": rounded(g.t_to)})).collect::<Vec<_>>(),
         "signatures": signatures,
         "candidates": candidates,
         "rollouts": search.rollouts,
@@ -326,10 +341,7 @@ pub fn write(
     crate::io::write_atomic(&dir.join("report.json"), serde_json::to_string_pretty(&report)?.as_bytes())?;
     plot(dir, replay, search, &worst[..worst.len().min(4)], &before, &after)?;
 
-    let mut table = String::new();
-    if no_effect {
-        table += "no effect supported: the model explains the measurements to within their noise\n";
-    }
+    let mut table = format!("{statement}\n\n");
     table += &format!("{:<40} {:>28} {:>14}\n", "effect", "parameters (+- 1 sigma)", "criterion gain");
     for (r, round) in search.chosen() {
         let e = &round.effect;
@@ -354,16 +366,77 @@ pub fn write(
             );
         }
     }
-    table += &format!("\n{:<18} {:>12} {:>12} {:>10}\n", "channel (held out)", "RMS before", "RMS after", "noise");
+    table += &format!(
+        "\n{:<18} {:>12} {:>12} {:>10} {:>10} {:>9}\n",
+        "channel (held out)", "RMS before", "RMS after", "noise", "after/noise", "noise max"
+    );
+    let rest_of = |c: usize| v.channels.iter().find(|r| r.channel == c).expect("every channel is assessed");
     for &c in worst.iter().take(8) {
-        table += &format!("{:<18} {:>12.5} {:>12.5} {:>10.5}\n", names[c], before[c], after[c], search.sigma[c]);
+        let r = rest_of(c);
+        table += &format!(
+            "{:<18} {:>12.5} {:>12.5} {:>10.5} {:>10.1}{} {:>9.2}\n",
+            names[c],
+            before[c],
+            after[c],
+            search.sigma[c],
+            r.ratio,
+            if r.above { "*" } else { " " },
+            r.bound
+        );
     }
+    table += "(* above what noise alone reaches; after/noise counts the replay's own spread as noise)\n";
     table += &format!(
         "gap above noise removed: {:.0}% (robust measure of the fit), {:.0}% (RMS)\n",
         100.0 * reduction,
         100.0 * reduction_rms
     );
     Ok(Written { json: report, table })
+}
+
+/// One paragraph: which of the three outcomes holds, and where what remains sits.
+fn statement(v: &Verdict, names: &[String], named: usize) -> String {
+    let above: Vec<&verdict::ChannelRest> = v.remaining().collect();
+    let total = v.channels.len();
+    let list = |k: usize| -> String {
+        above
+            .iter()
+            .take(k)
+            .map(|r| {
+                let phase = r
+                    .by_phase
+                    .iter()
+                    .max_by(|a, b| a.1.total_cmp(&b.1))
+                    .map(|(p, x)| format!(", {:.0}x in {}", x, p.name()))
+                    .unwrap_or_default();
+                format!(
+                    "{} {:.1}x noise (noise alone: {:.2}x{phase}, largest at {:.1}-{:.1} s)",
+                    names[r.channel], r.ratio, r.bound, r.worst_window.0, r.worst_window.1
+                )
+            })
+            .collect::<Vec<_>>()
+            .join("; ")
+    };
+    let more = if above.len() > 4 { format!("; and {} more", above.len() - 4) } else { String::new() };
+    match v.outcome {
+        Outcome::WithinNoise => format!(
+            "no effect supported, and the model explains the held-out measurements to within their noise (all {total} channels)"
+        ),
+        Outcome::Unexplained => format!(
+            "no candidate effect explains what the model misses: the held-out residual is above the noise in {} of {total} \
+             channels: {}{more}. The model differs from the robot in a way the library does not name; see the \
+             signatures in report.json",
+            above.len(),
+            list(4)
+        ),
+        Outcome::EffectsNamed if above.is_empty() => {
+            format!("{named} effect(s) named; with them the model explains the held-out measurements to within their noise")
+        }
+        Outcome::EffectsNamed => format!(
+            "{named} effect(s) named; what remains is above the noise in {} of {total} channels: {}{more}",
+            above.len(),
+            list(4)
+        ),
+    }
 }
 
 /// Measured, simulated (nominal) and corrected signals of the given channels, one panel each, in one PNG.
