@@ -30,6 +30,11 @@ pub struct Args {
     /// scale) first.
     #[arg(long)]
     pub no_effort_calibration: bool,
+    /// Treat the endpoint wrench's offset as a nuisance (fitted to every hypothesis, like a tare) rather
+    /// than as the effect `force_sensor_bias`: for a wrench estimated from joint torques whose
+    /// standing offset is unknown.
+    #[arg(long)]
+    pub wrench_offset_nuisance: bool,
     /// Support an effect only where it removes `min_share` of the excess over the noise, even when its
     /// gain repeats on all three folds.
     #[arg(long)]
@@ -60,6 +65,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         max_effects: args.max_effects,
         margin: args.margin,
         calibrate_efforts: !args.no_effort_calibration,
+        wrench_offset_nuisance: args.wrench_offset_nuisance,
         consistent_folds: !args.share_rule_only,
         ..FitConfig::default()
     };

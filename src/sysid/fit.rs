@@ -59,9 +59,12 @@ pub struct FitConfig {
     /// the one split). One split puts whatever its held-out segments contain (on another simulator's
     /// data, the pull's contact, which the two simulators model differently) in charge of the choice.
     pub cross_validated: usize,
-    /// Fit each joint's effort calibration (offset and scale, [`effort_calibration`]) to every
+    /// Fit each joint's effort calibration (offset and scale, [`sensor_calibration`]) to every
     /// hypothesis before scoring it.
     pub calibrate_efforts: bool,
+    /// Fit the force channels' offsets as a nuisance too (a wrench estimate nobody tared); the
+    /// force sensor's bias is then not searched, as no data can tell it from that offset.
+    pub wrench_offset_nuisance: bool,
     /// Support an effect whose gain repeats on every fold whatever its share of the excess (see
     /// [`Searcher::supported_by`]).
     pub consistent_folds: bool,
@@ -86,6 +89,7 @@ impl Default for FitConfig {
             chance: 6.0,
             cross_validated: 3,
             calibrate_efforts: true,
+            wrench_offset_nuisance: false,
             consistent_folds: true,
         }
     }
@@ -235,10 +239,13 @@ const SCALE_RANGE: (f64, f64) = (0.8, 1.25);
 /// an offset and a scale a few percent off, per joint, that no physical effect of the model names and
 /// that would otherwise dwarf what the effects change in the efforts. Where the model's effort barely
 /// varies the scale is not determined and stays at 1.
-pub fn effort_calibration(replay: &Replay, predicted: &Signals, held: &[bool]) -> Vec<Calibration> {
+///
+/// With `wrench`, each force channel also gets an offset (its scale stays 1): the standing offset of
+/// a wrench estimated from joint torques, which a lab would tare, as a nuisance instead of an effect.
+pub fn sensor_calibration(replay: &Replay, predicted: &Signals, held: &[bool], efforts: bool, wrench: bool) -> Vec<Calibration> {
     let mut out = Vec::new();
     for (c, g) in replay.layout.group.iter().enumerate() {
-        if *g != 2 {
+        if !((*g == 2 && efforts) || (*g == 3 && wrench)) {
             continue;
         }
         let pts: Vec<(f64, f64)> = replay
@@ -258,7 +265,7 @@ pub fn effort_calibration(replay: &Replay, predicted: &Signals, held: &[bool]) -
         let spp: f64 = pts.iter().map(|x| (x.0 - mp).powi(2)).sum();
         let spm: f64 = pts.iter().map(|x| (x.0 - mp) * (x.1 - mm)).sum();
         let sd = (spp / n).sqrt();
-        let scale = if sd > SCALE_NEEDS { (spm / spp).clamp(SCALE_RANGE.0, SCALE_RANGE.1) } else { 1.0 };
+        let scale = if *g == 2 && sd > SCALE_NEEDS { (spm / spp).clamp(SCALE_RANGE.0, SCALE_RANGE.1) } else { 1.0 };
         out.push(Calibration { channel: c, offset: mm - scale * mp, scale });
     }
     out
@@ -402,8 +409,8 @@ impl<'a> Searcher<'a> {
             Some(v) => (self.sigma[c] * self.sigma[c] + v[i][c]).sqrt(),
             None => self.sigma[c],
         };
-        if self.cfg.calibrate_efforts {
-            let cal = effort_calibration(self.replay, predicted, &self.held);
+        if self.calibrates() {
+            let cal = self.calibration(predicted);
             return robust_chi2(&self.replay.measured, &calibrated(predicted, &cal), sigma, mask, want);
         }
         robust_chi2(&self.replay.measured, predicted, sigma, mask, want)
@@ -412,11 +419,19 @@ impl<'a> Searcher<'a> {
     /// A prediction as the fit scores it: with each joint's effort calibration fitted on the training
     /// samples where [`FitConfig::calibrate_efforts`] asks for it (then also the calibration).
     pub fn as_scored(&self, predicted: &Signals) -> (Signals, Vec<Calibration>) {
-        if !self.cfg.calibrate_efforts {
+        if !self.calibrates() {
             return (predicted.clone(), Vec::new());
         }
-        let cal = effort_calibration(self.replay, predicted, &self.held);
+        let cal = self.calibration(predicted);
         (calibrated(predicted, &cal), cal)
+    }
+
+    fn calibrates(&self) -> bool {
+        self.cfg.calibrate_efforts || self.cfg.wrench_offset_nuisance
+    }
+
+    fn calibration(&self, predicted: &Signals) -> Vec<Calibration> {
+        sensor_calibration(self.replay, predicted, &self.held, self.cfg.calibrate_efforts, self.cfg.wrench_offset_nuisance)
     }
 
     /// How uncertain the model's own prediction is: replays whose initial state is moved by its
@@ -580,7 +595,9 @@ impl<'a> Searcher<'a> {
     pub fn round(&mut self, base: &Model, only: Option<&[String]>) -> anyhow::Result<Vec<Candidate>> {
         let joints = self.worst_joints(base);
         let mut work = Vec::new();
-        for e in library().into_iter().filter(|e| e.searched()) {
+        // With the wrench's offset a nuisance, a sensor bias is that offset under another name.
+        let searched = |e: &dyn Effect| e.searched() && !(self.cfg.wrench_offset_nuisance && e.name() == "force_sensor_bias");
+        for e in library().into_iter().filter(|e| searched(e.as_ref())) {
             // A round told which candidates to fit takes their joints from their labels.
             let per_joint = if only.is_some() { joints.len() } else { self.cfg.joints_per_effect };
             let targets: Vec<Option<String>> = match e.scope() {

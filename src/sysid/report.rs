@@ -326,7 +326,7 @@ pub fn write(
         "gap_reduction": rounded(reduction),
         "gap_reduction_rms": rounded(reduction_rms),
         "noise": by_name(&search.sigma),
-        "effort_calibration": search.calibration.iter().map(|k| (names[k.channel].clone(), json!({"offset": rounded(k.offset), "scale": rounded(k.scale)}))).collect::<Map<_, _>>(),
+        "sensor_calibration": search.calibration.iter().map(|k| (names[k.channel].clone(), json!({"offset": rounded(k.offset), "scale": rounded(k.scale)}))).collect::<Map<_, _>>(),
         "replay_spread": by_name(&search.spread),
         "model": model_name,
         "criterion": { "baseline": rounded(search.baseline.criterion), "final": rounded(search.model.criterion), "held_out_samples": search.held.iter().filter(|h| **h).count() },

@@ -22,6 +22,7 @@ chosen on; figures are reported on `held` only.
     cargo build --release
     ~/venv-mj/bin/python tests/external/mujoco_sweep.py held        # the held-out set
     ~/venv-mj/bin/python tests/external/mujoco_sweep.py dev none    # one case of the dev set
+    DIAGNOSE_ARGS=--wrench-offset-nuisance ~/venv-mj/bin/python tests/external/mujoco_sweep.py held
 
 It prints one line per case (named first, its parameter against the hidden value, the verdict) and
 a summary: named first as hidden, parameter within 20%, and whether the clean recording gave no
@@ -87,6 +88,9 @@ def case(effect, joint=None, value=None, expect=True):
         want = ("force_sensor_bias", None, "fx", value[0])
     return hidden, want
 
+
+# Extra diagnose options, e.g. DIAGNOSE_ARGS=--wrench-offset-nuisance.
+EXTRA = os.environ.get("DIAGNOSE_ARGS", "").split()
 
 SETS = {
     "dev": {
@@ -294,7 +298,7 @@ def main():
         bag = os.path.join(work, f"{name}.bag")
         write_bag(bag, store, conns, samples, cmds)
         out = os.path.join(work, name)
-        run = subprocess.run([md.BIN, "diagnose", "--measured", bag, "--out", out], capture_output=True, text=True)
+        run = subprocess.run([md.BIN, "diagnose", "--measured", bag, "--out", out] + EXTRA, capture_output=True, text=True)
         if run.returncode != 0:
             print((name, "ERROR", run.stderr.strip().splitlines()[-1:]), flush=True)
             rows.append((name, False, None))
