@@ -1009,6 +1009,7 @@ impl<'a> Searcher<'a> {
             effects.push(b.effect.clone());
             model = Model { effects, predicted: b.predicted, chi2_held: b.chi2_held, criterion: b.criterion };
         }
+        self.backfit(start, &mut model, &mut rounds)?;
         // The replay spread of the final model, for the report (the last round was weighed by it
         // unless the search stopped at `max_effects`).
         let last = if rounds.len() == model.effects.len() - start.len() { self.ensemble(&model.effects)? } else { None };
@@ -1038,6 +1039,39 @@ impl<'a> Searcher<'a> {
             model,
             rollouts: self.rollouts,
         })
+    }
+
+    /// Each effect chosen before the last was fitted without the ones chosen after it, and took on
+    /// what they explain where the two overlap (a drawer friction fitted before the actuator's delay
+    /// absorbs part of the delay's lag in the pull). Once the search ends, each such effect is fitted
+    /// again with all the others in the model, and the refit kept where it predicts the held-out data
+    /// better. Only one-parameter effects: the nested tests of a multi-parameter one have settled
+    /// which of its parameters the data determine, and a refit of all would undo them.
+    fn backfit(&mut self, start: &[EffectInstance], model: &mut Model, rounds: &mut [Vec<Candidate>]) -> anyhow::Result<()> {
+        let added = model.effects.len() - start.len();
+        for r in 0..added.saturating_sub(1) {
+            let k = start.len() + r;
+            if model.effects[k].values.len() != 1 {
+                continue;
+            }
+            let label = model.effects[k].label();
+            let others: Vec<EffectInstance> =
+                model.effects.iter().enumerate().filter(|(i, _)| *i != k).map(|(_, e)| e.clone()).collect();
+            let Some(base) = self.try_model(&others)? else { continue };
+            let Some(c) = self.round(&base, Some(std::slice::from_ref(&label)))?.into_iter().next() else { continue };
+            if c.criterion >= model.criterion {
+                continue;
+            }
+            let mut effects = model.effects.clone();
+            effects[k] = c.effect.clone();
+            let Some(m) = self.try_model(&effects)? else { continue };
+            if let Some(chosen) = rounds[r].iter_mut().find(|x| x.effect.label() == label) {
+                chosen.effect = c.effect.clone();
+                chosen.uncertainty = c.uncertainty.clone();
+            }
+            *model = m;
+        }
+        Ok(())
     }
 
     /// Weighs the coming round by the ensemble of the model `effects`.
