@@ -24,6 +24,12 @@ chosen on; figures are reported on `held` only.
     ~/venv-mj/bin/python tests/external/mujoco_sweep.py dev none    # one case of the dev set
     DIAGNOSE_ARGS=--wrench-offset-nuisance ~/venv-mj/bin/python tests/external/mujoco_sweep.py held
 
+The wrench MuJoCo reports is estimated from the efforts it reports, so their offsets give it a
+standing offset of several newtons that no data can tell from a force sensor's bias:
+`DIAGNOSE_ARGS=--wrench-offset-nuisance` fits it as a nuisance (and then a hidden bias cannot be
+named, by construction); without it diagnose names that offset as `force_sensor_bias` first on every
+case, the hidden effect second.
+
 It prints one line per case (named first, its parameter against the hidden value, the verdict) and
 a summary: named first as hidden, parameter within 20%, and whether the clean recording gave no
 effect and was not called "within noise".
