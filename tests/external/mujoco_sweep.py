@@ -188,7 +188,8 @@ def simulate(m, hidden, t, cmds, seed):
     base = bc.rpy_to_mat((0.0, 0.0, bc.BAXTER_YAW))
     gcomp = hidden.get("gravcomp", 1.0)
     steps = int(round(1.0 / (RATE * DT)))
-    delay = int(round(hidden.get("delay", 0.0) * RATE))
+    # The delay in MuJoCo steps, not in commands: 15 ms is 15 ms, not one and a half commands.
+    delay = int(round(hidden.get("delay", 0.0) / DT))
     alpha = DT / (DT + 1.0 / (2 * np.pi * VEL_FILTER_HZ))
     v_f = d.qvel[va].copy()
     servo = np.zeros(7)
@@ -215,8 +216,8 @@ def simulate(m, hidden, t, cmds, seed):
             "wrench": w + np.concatenate([np.full(3, NOISE["wrench"]), np.full(3, 0.1 * NOISE["wrench"])]) * rng.standard_normal(6),
             "pose": base.T @ (d.site_xpos[site] - np.array(bc.BAXTER_POS)),
         })
-        d.ctrl[:7] = cmds[max(k - delay, 0)] - offset
-        for _ in range(steps):
+        for i in range(steps):
+            d.ctrl[:7] = cmds[max((k * steps + i - delay) // steps, 0)] - offset
             q, v = d.qpos[qa], d.qvel[va]
             v_f += alpha * (v - v_f)
             # The actuator's own derivative term acts on the true velocity; the servo's on the
