@@ -1,5 +1,5 @@
 //! Where a recording's samples stand, read from the signals alone: the hand in contact (the gripper
-//! closed on something, or the drawer moving), the arm moving in free space, or the arm at rest. A
+//! closed on something, or told to close where the fingers are not measured; or the drawer moving), the arm moving in free space, or the arm at rest. A
 //! recording may be the scripted demonstration, an excitation sweep without a cabinet, teleoperation or
 //! `deploy`'s session; none of them says what it was doing, so nothing here reads a script.
 
@@ -47,8 +47,10 @@ const WINDOW: f64 = 0.1;
 const REST_SPEED: f64 = 0.02;
 /// Commands that change by less than this (rad) over [`WINDOW`] are still.
 const COMMAND_STILL: f64 = 1e-4;
-/// Fingers stopped this far (m) short of their closed end while told to close hold something.
-const HOLD_GAP: f64 = 0.002;
+/// Fingers stopped this far (m) short of their closed end while told to close hold something
+/// (Baxter's narrow fingers squeeze the cabinet's bar at 1.4 mm), their reading averaged over
+/// [`WINDOW`] against the encoders' noise.
+const HOLD_GAP: f64 = 0.0007;
 /// Fingers moving faster than this (m/s) have not closed on anything yet.
 const FINGER_SPEED: f64 = 0.01;
 /// A drawer moving faster than this (m/s) is being pulled or pushed.
@@ -72,19 +74,26 @@ pub fn label(rec: &Recording, replay: &Replay) -> Vec<Phase> {
     let scene = &replay.scene;
     let g = &scene.tree.dofs[scene.gripper_dof];
     let (g_lo, g_hi) = (g.lower as f64, g.upper as f64);
+    let finger_at = |t: f64| rec.position.hold(t).and_then(|v| v.get(joints).copied()).filter(|x| x.is_finite());
     let holding = |i: usize| -> bool {
         let t = replay.t[i] + t0;
-        let Some(finger) = rec.position.hold(t).and_then(|v| v.get(joints).copied()).filter(|x| x.is_finite()) else {
-            return false;
-        };
-        let told_to_close = match rec.gripper_command.hold(t) {
-            Some(p) => p[0] < 50.0,
-            // Without gripper commands a hand less than half open is taken as closing.
-            None => finger < 0.5 * (g_lo + g_hi),
-        };
-        // Fingers still closing have not met anything yet.
-        let closing = rec.velocity.hold(t).and_then(|v| v.get(joints).copied()).is_some_and(|v| v.abs() > FINGER_SPEED);
-        told_to_close && finger > g_lo + HOLD_GAP && !closing
+        let (a, b) = window(i);
+        let seen: Vec<f64> = (a..b).filter_map(|j| finger_at(replay.t[j] + t0)).collect();
+        let finger = (!seen.is_empty()).then(|| seen.iter().sum::<f64>() / seen.len() as f64);
+        let commanded_closed = rec.gripper_command.hold(t).map(|p| p[0] < 50.0);
+        match (finger, commanded_closed) {
+            // Fingers stopped short of closed while told to close hold something; fingers still
+            // closing have not met anything yet.
+            (Some(x), closed) => {
+                let closing = rec.velocity.hold(t).and_then(|v| v.get(joints).copied()).is_some_and(|v| v.abs() > FINGER_SPEED);
+                // Without gripper commands a hand less than half open is taken as closing.
+                closed.unwrap_or(x < 0.5 * (g_lo + g_hi)) && x > g_lo + HOLD_GAP && !closing
+            }
+            // No finger feedback (deploy's session has the gripper's commands only): a hand told to
+            // close is taken as holding what it closed on.
+            (None, Some(closed)) => closed,
+            (None, None) => false,
+        }
     };
     // The drawer's speed from the means of the first and last tenth of a second of a half-second
     // window: a difference of single samples would be mostly the sensor's noise.
