@@ -114,7 +114,11 @@ fn excite_then_diagnose_names_the_hidden_effect() {
     let seconds = started.elapsed().as_secs_f64();
     let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
     let first = &report["effects"][0];
-    assert_eq!((first["name"].as_str(), first["joint"].as_str()), (Some("joint_viscous_damping"), Some("right_e1")), "{report:#}");
+    assert_eq!(
+        (first["name"].as_str(), first["joint"].as_str()),
+        (Some("joint_viscous_damping"), Some("right_e1")),
+        "{report:#}"
+    );
     let d = first["params"]["damping"].as_f64().unwrap();
     assert!((d - 6.0).abs() < 0.2 * 6.0, "damping {d} for 6");
     println!("excite + diagnose: damping {d} for 6 in {seconds:.1} s");

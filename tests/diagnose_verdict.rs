@@ -94,8 +94,7 @@ fn an_excitation_sweep_is_segmented_and_diagnosed() {
         Reality::from_toml_str(&format!("seed = 31\n{NOISE}\n[[effect]]\nname = \"payload\"\nmass = 1.2\n"), "payload").unwrap();
     let rec = record_commands(&cfg, &reality, &commands, &RecordConfig::default(), &|| {}).unwrap();
     let report = diagnose("sweep-payload", &cfg, &rec);
-    let segments: Vec<&str> =
-        report["segments"].as_array().unwrap().iter().map(|s| s["phase"].as_str().unwrap()).collect();
+    let segments: Vec<&str> = report["segments"].as_array().unwrap().iter().map(|s| s["phase"].as_str().unwrap()).collect();
     assert_eq!(segments.first(), Some(&"rest"), "{segments:?}");
     assert_eq!(segments.last(), Some(&"rest"), "{segments:?}");
     assert!(segments.contains(&"motion") && !segments.contains(&"contact"), "{segments:?}");

@@ -62,13 +62,11 @@ pub struct Excitation {
 pub fn excitation(cfg: &Config, ex: &ExciteConfig) -> anyhow::Result<Excitation> {
     let (scene, p) = cfg.build()?;
     let arm = &scene.arm_dofs;
+    anyhow::ensure!(ex.amplitude.len() == arm.len(), "excite: {} amplitudes for {} arm joints", ex.amplitude.len(), arm.len());
     anyhow::ensure!(
-        ex.amplitude.len() == arm.len(),
-        "excite: {} amplitudes for {} arm joints",
-        ex.amplitude.len(),
-        arm.len()
+        ex.rate > 0.0 && ex.sweep > 2.0 * ex.fade && ex.rest >= 0.0,
+        "excite: the sweep must be longer than its fades"
     );
-    anyhow::ensure!(ex.rate > 0.0 && ex.sweep > 2.0 * ex.fade && ex.rest >= 0.0, "excite: the sweep must be longer than its fades");
     let frames = TaskFrames::new(&scene)?;
     // The hand's distance from the drawer's front plane, on the robot's side (positive there).
     let plane = |q: &[f32]| -> f32 {
@@ -82,9 +80,8 @@ pub fn excitation(cfg: &Config, ex: &ExciteConfig) -> anyhow::Result<Excitation>
     let side = plane(&reset).signum();
     let centre = back_off(&scene, &reset, |q| side * plane(q), 2.0 * ex.clearance);
     let n = ((2.0 * ex.rest + ex.sweep) * ex.rate).round() as usize + 1;
-    let freqs: Vec<f64> = (0..ex.sines.max(1) + 2)
-        .map(|k| ex.band.0 + (ex.band.1 - ex.band.0) * k as f64 / (ex.sines.max(1) + 1) as f64)
-        .collect();
+    let freqs: Vec<f64> =
+        (0..ex.sines.max(1) + 2).map(|k| ex.band.0 + (ex.band.1 - ex.band.0) * k as f64 / (ex.sines.max(1) + 1) as f64).collect();
     // Its own counter block: the diagnosis's ensemble draws from environment indices 0, 1, ...
     let mut draw = Draws::new(ex.seed, u32::MAX, 0, Stream::Diagnose);
     // Per joint: a unit-peak multi-sine over the sweep, times the fade envelope.
@@ -142,9 +139,8 @@ pub fn excitation(cfg: &Config, ex: &ExciteConfig) -> anyhow::Result<Excitation>
     while clear(scale) < ex.clearance {
         scale *= 0.8;
     }
-    let commands = (0..n)
-        .map(|i| arm.iter().enumerate().map(|(j, &d)| centre[d] as f64 + scale * amp[j] * shape[i][j]).collect())
-        .collect();
+    let commands =
+        (0..n).map(|i| arm.iter().enumerate().map(|(j, &d)| centre[d] as f64 + scale * amp[j] * shape[i][j]).collect()).collect();
     Ok(Excitation { commands, rate: ex.rate, clearance: clear(scale) })
 }
 

@@ -743,7 +743,7 @@ impl<'a> Searcher<'a> {
                 criterion: self.criterion(chi2_held, k),
                 predicted,
                 cross_validated_gain: None,
-            fold_gains: None,
+                fold_gains: None,
             });
         }
         out.sort_by(|a, b| a.criterion.total_cmp(&b.criterion));

@@ -102,12 +102,15 @@ impl Reality {
         let file: RealityFile = toml::from_str(text).map_err(|e| anyhow::anyhow!("{name}: {}", e.to_string().trim_end()))?;
         let err = |m: String| anyhow::anyhow!("{name}: {m}");
         let n = file.noise;
-        for (k, x) in [("position", n.position), ("velocity", n.velocity), ("effort", n.effort), ("wrench", n.wrench), ("drawer", n.drawer)] {
+        for (k, x) in
+            [("position", n.position), ("velocity", n.velocity), ("effort", n.effort), ("wrench", n.wrench), ("drawer", n.drawer)]
+        {
             if !(x >= 0.0) || !x.is_finite() {
                 return Err(err(format!("noise.{k} = {x} is a standard deviation and must be >= 0 and finite")));
             }
         }
-        let effects = file.effect.into_iter().enumerate().map(|(i, e)| e.resolve(i).map_err(err)).collect::<anyhow::Result<_>>()?;
+        let effects =
+            file.effect.into_iter().enumerate().map(|(i, e)| e.resolve(i).map_err(err)).collect::<anyhow::Result<_>>()?;
         Ok(Reality { effects, noise: n, seed: file.seed })
     }
 
@@ -199,7 +202,9 @@ impl EffectFile {
             (Scope::ArmJoint, None) => {
                 return Err(format!("effect {name} is per joint: give `joint = \"right_e1\"` (an arm joint)"))
             }
-            (Scope::Global, Some(_)) => return Err(format!("effect {name} acts on the whole robot or scene and takes no `joint`")),
+            (Scope::Global, Some(_)) => {
+                return Err(format!("effect {name} acts on the whole robot or scene and takes no `joint`"))
+            }
             (Scope::Global, None) => None,
         };
         let specs = e.params();
@@ -211,7 +216,10 @@ impl EffectFile {
         }
         let mut values = Vec::new();
         for p in specs {
-            let v = self.params.get(p.name).ok_or_else(|| format!("effect {name}: parameter `{}` ({}) is missing", p.name, p.unit))?;
+            let v = self
+                .params
+                .get(p.name)
+                .ok_or_else(|| format!("effect {name}: parameter `{}` ({}) is missing", p.name, p.unit))?;
             let x = match v {
                 toml::Value::Float(f) => *f,
                 toml::Value::Integer(i) => *i as f64,

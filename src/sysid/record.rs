@@ -236,7 +236,8 @@ pub fn record_commands(
     // A robot is recorded settled at its first command, not released there: hold it for a while
     // first (a load the model does not know sags the arm).
     for _ in 0..(SETTLE / h).round() as usize {
-        control_step(&scene, &p, &mut s, h as f32, 1).map_err(|e| anyhow::anyhow!("the recorded robot's solver failed settling: {e}"))?;
+        control_step(&scene, &p, &mut s, h as f32, 1)
+            .map_err(|e| anyhow::anyhow!("the recorded robot's solver failed settling: {e}"))?;
     }
     let mut kin = Kinematics::default();
     let per_sample = 1.0 / (rc.rate * h);
@@ -257,7 +258,10 @@ pub fn record_commands(
         let until = ((k + 1) as f64 * per_sample).round() as usize;
         while step < until {
             control_step(&scene, &p, &mut s, h as f32, 1).map_err(|e| {
-                anyhow::anyhow!("the recorded robot's solver failed at t = {:.3} s: {e}; check the reality's effects", step as f64 * h)
+                anyhow::anyhow!(
+                    "the recorded robot's solver failed at t = {:.3} s: {e}; check the reality's effects",
+                    step as f64 * h
+                )
             })?;
             step += 1;
         }

@@ -263,15 +263,7 @@ pub fn write(
         worst.iter().take(4).map(|&c| signature(replay, c, &residual(&search.baseline.predicted, c))).collect();
 
     let named = search.model.effects.len() - search.baseline.effects.len();
-    let v = verdict::assess(
-        replay,
-        &search.model.predicted,
-        &search.sigma,
-        search.spread_var.as_ref(),
-        &search.held,
-        &ph,
-        named,
-    );
+    let v = verdict::assess(replay, &search.model.predicted, &search.sigma, search.spread_var.as_ref(), &search.held, &ph, named);
     let remaining: Vec<Value> = v
         .remaining()
         .map(|r| {

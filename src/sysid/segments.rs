@@ -120,9 +120,11 @@ pub fn label(rec: &Recording, replay: &Replay) -> Vec<Phase> {
             let v: f64 = replay.measured[a..b].iter().map(|s| s[joints + k]).filter(|x| x.is_finite()).sum::<f64>() / m;
             v.abs() < REST_SPEED
         });
-        let held = rec.command.hold(replay.t[a] + t0).zip(rec.command.hold(replay.t[b - 1] + t0)).is_none_or(|(x, y)| {
-            x.iter().zip(y).all(|(p, q)| (p - q).abs() < COMMAND_STILL)
-        });
+        let held = rec
+            .command
+            .hold(replay.t[a] + t0)
+            .zip(rec.command.hold(replay.t[b - 1] + t0))
+            .is_none_or(|(x, y)| x.iter().zip(y).all(|(p, q)| (p - q).abs() < COMMAND_STILL));
         slow && held
     };
     let mut phases: Vec<Phase> = (0..n)
@@ -178,11 +180,10 @@ mod tests {
         let p = [Phase::Rest, Phase::Rest, Phase::Motion, Phase::Contact, Phase::Contact];
         let t: Vec<f64> = (0..5).map(|i| i as f64 * 0.01).collect();
         let s = segments(&p, &t);
-        assert_eq!(s.iter().map(|s| (s.phase, s.from, s.to)).collect::<Vec<_>>(), vec![
-            (Phase::Rest, 0, 2),
-            (Phase::Motion, 2, 3),
-            (Phase::Contact, 3, 5)
-        ]);
+        assert_eq!(
+            s.iter().map(|s| (s.phase, s.from, s.to)).collect::<Vec<_>>(),
+            vec![(Phase::Rest, 0, 2), (Phase::Motion, 2, 3), (Phase::Contact, 3, 5)]
+        );
         assert!((s[2].t_to - 0.05).abs() < 1e-12);
     }
 }
