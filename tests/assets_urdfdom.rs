@@ -2,6 +2,9 @@
 //! `liburdfdom-tools`), not only in urdf-rs. CI installs it and a missing tool fails there; elsewhere the
 //! test says that it was skipped and why.
 
+#[path = "common/ci.rs"]
+mod ci;
+
 use std::process::Command;
 
 #[test]
@@ -9,8 +12,7 @@ fn shipped_urdfs_pass_urdfdom() {
     let root = env!("CARGO_MANIFEST_DIR");
     let probe = Command::new("check_urdf").arg("--help").output();
     if probe.is_err() {
-        assert!(std::env::var_os("CI").is_none(), "CI must install liburdfdom-tools (check_urdf)");
-        eprintln!("SKIPPED: check_urdf not found (apt-get install liburdfdom-tools to run this check)");
+        ci::missing("shipped_urdfs_pass_urdfdom", "no `check_urdf` on PATH", "apt-get install liburdfdom-tools");
         return;
     }
     for (file, root_link, links) in [("assets/baxter/baxter.urdf", "base", 14), ("assets/cabinet/cabinet.urdf", "sektion", 3)] {

@@ -1,10 +1,13 @@
 //! ROS 1 bags: a bag written by the project reads back to the same numbers (every compression); the
 //! message sums are ROS's; the bad inputs (truncated bag, missing topic, unknown joint, stamps going
-//! back) give errors that name the file, the topic and the time.
+//! back, a topic of another type) give errors that name the file, the topic and the time; CSV
+//! recordings as spreadsheets export them (byte-order mark, quoted cells, CRLF) read to the same numbers.
 
 use simtwin::io::bag::{Bag, BagError, BagWriter, Compression, Time};
 use simtwin::io::recording::{topics, Channels, Recording, Series};
-use simtwin::io::rosmsg::{EndpointState, JointCommand, JointState, RosMessage};
+use simtwin::io::rosmsg::baxter_core_msgs::{EndpointState, JointCommand};
+use simtwin::io::rosmsg::sensor_msgs::JointState;
+use simtwin::io::rosmsg::{std_msgs, RosMessage};
 use std::path::PathBuf;
 
 const ARM: [&str; 7] = ["right_s0", "right_s1", "right_e0", "right_e1", "right_w0", "right_w1", "right_w2"];
@@ -88,17 +91,16 @@ fn several_chunks_and_joints_out_of_order() {
     // Joint states list the joints in another order and carry the left arm too; small chunks.
     let path = tmp("order.bag");
     let mut w = BagWriter::new(&path, Compression::Lz4).with_chunk_bytes(2000);
-    let js = w.add_connection(topics::JOINT_STATES, JointState::TYPE, &JointState::md5sum(), &JointState::definition());
-    let jc = w.add_connection(topics::JOINT_COMMAND, JointCommand::TYPE, &JointCommand::md5sum(), &JointCommand::definition());
-    let ep =
-        w.add_connection(topics::ENDPOINT_STATE, EndpointState::TYPE, &EndpointState::md5sum(), &EndpointState::definition());
+    let js = w.add_topic::<JointState>(topics::JOINT_STATES);
+    let jc = w.add_topic::<JointCommand>(topics::JOINT_COMMAND);
+    let ep = w.add_topic::<EndpointState>(topics::ENDPOINT_STATE);
     let mut names: Vec<String> = ARM.iter().rev().map(|s| s.to_string()).collect();
     names.insert(3, "left_s0".into());
     for i in 0..100u32 {
         let t = Time { sec: 50, nsec: i * 10_000_000 };
         let pos: Vec<f64> = names.iter().map(|n| n.len() as f64 + i as f64 * 0.001).collect();
         let m = JointState {
-            header: simtwin::io::rosmsg::Header { seq: i, stamp: t, frame_id: String::new() },
+            header: std_msgs::Header { seq: i, stamp: t.into(), frame_id: String::new() },
             name: names.clone(),
             position: pos.clone(),
             velocity: pos.clone(),
@@ -107,10 +109,7 @@ fn several_chunks_and_joints_out_of_order() {
         w.write(js, t, m.encode());
         let c = JointCommand { mode: 1, command: vec![0.5; 7], names: ARM.iter().rev().map(|s| s.to_string()).collect() };
         w.write(jc, t, c.encode());
-        let e = EndpointState {
-            header: simtwin::io::rosmsg::Header { seq: i, stamp: t, frame_id: String::new() },
-            ..Default::default()
-        };
+        let e = EndpointState { header: std_msgs::Header { seq: i, stamp: t.into(), frame_id: String::new() }, ..Default::default() };
         w.write(ep, t, e.encode());
     }
     w.finish().unwrap();
@@ -184,6 +183,42 @@ fn missing_topic_unknown_joint_and_stamps_going_back() {
 }
 
 #[test]
+fn a_topic_of_another_type_or_definition_is_named() {
+    let commands = |w: &mut BagWriter, conn: u32| {
+        for i in 0..10u32 {
+            let c = JointCommand { mode: 1, command: vec![0.5; 7], names: ARM.iter().map(|s| s.to_string()).collect() };
+            w.write(conn, Time { sec: 50, nsec: i * 10_000_000 }, c.encode());
+        }
+    };
+    // Joint commands on the joint-state topic, its connection claiming JointState with JointCommand's
+    // definition: the sums differ, and the reader says so before it decodes anything.
+    let path = tmp("other_definition.bag");
+    let mut w = BagWriter::new(&path, Compression::None);
+    let js = w.add_connection(topics::JOINT_STATES, JointState::TYPE, &JointCommand::md5sum(), &JointCommand::definition());
+    let jc = w.add_topic::<JointCommand>(topics::JOINT_COMMAND);
+    let ep = w.add_topic::<EndpointState>(topics::ENDPOINT_STATE);
+    commands(&mut w, js);
+    commands(&mut w, jc);
+    w.write(ep, Time { sec: 50, nsec: 0 }, EndpointState::default().encode());
+    w.finish().unwrap();
+    let e = Recording::read(&path, &channels()).unwrap_err().to_string();
+    assert!(e.contains("other_definition.bag") && e.contains(topics::JOINT_STATES) && e.contains("MD5"), "{e}");
+
+    // The right sum but another message's bytes: decoding fails and names the topic.
+    let path = tmp("other_payload.bag");
+    let mut w = BagWriter::new(&path, Compression::None);
+    let js = w.add_topic::<JointState>(topics::JOINT_STATES);
+    let jc = w.add_topic::<JointCommand>(topics::JOINT_COMMAND);
+    let ep = w.add_topic::<EndpointState>(topics::ENDPOINT_STATE);
+    w.write(js, Time { sec: 50, nsec: 0 }, std_msgs::Float64 { data: 1.0 }.encode());
+    commands(&mut w, jc);
+    w.write(ep, Time { sec: 50, nsec: 0 }, EndpointState::default().encode());
+    w.finish().unwrap();
+    let e = Recording::read(&path, &channels()).unwrap_err().to_string();
+    assert!(e.contains("other_payload.bag") && e.contains(topics::JOINT_STATES) && e.contains("sensor_msgs/JointState"), "{e}");
+}
+
+#[test]
 fn csv_with_documented_columns() {
     let mut text = String::from("t");
     for j in ARM {
@@ -212,6 +247,36 @@ fn csv_with_documented_columns() {
     let bad = text.replace("q.right_e1", "q.left_e1");
     let e = error_of(bad.as_bytes(), "bad.csv");
     assert!(e.contains("bad.csv") && e.contains("q.right_e1"), "{e}");
+
+    // The same table as a spreadsheet exports it: a byte-order mark, every header cell and some
+    // numbers quoted, CRLF line ends, a trailing empty row of delimiters.
+    let quote_every_other = |line: &str| -> String {
+        let cells: Vec<String> =
+            line.split(',').enumerate().map(|(k, c)| if k % 2 == 0 { format!("\"{c}\"") } else { c.to_string() }).collect();
+        cells.join(",")
+    };
+    let mut lines = text.lines();
+    let header: Vec<String> = lines.next().unwrap().split(',').map(|c| format!("\"{c}\"")).collect();
+    let mut exported = format!("\u{feff}{}\r\n", header.join(","));
+    for line in lines {
+        exported += &format!("{}\r\n", quote_every_other(line));
+    }
+    exported += &",".repeat(header.len() - 1);
+    exported += "\r\n";
+    let path = tmp("exported.csv");
+    std::fs::write(&path, &exported).unwrap();
+    let x = Recording::read(&path, &channels()).unwrap();
+    // Compared as text: the gripper's columns are absent, NaN, and NaN equals nothing.
+    let series = |r: &Recording| format!("{:?}", (&r.command, &r.position, &r.velocity, &r.wrench, &r.drawer));
+    assert_eq!(series(&x), series(&r));
+
+    // A quoted cell holds the delimiter as text: here the time of the second row, named by its line.
+    let broken = exported.replacen("\r\n\"0.01\",", "\r\n\"0.01,x\",", 1);
+    assert_ne!(broken, exported);
+    let e = error_of(broken.as_bytes(), "quoted.csv");
+    assert!(e.contains("quoted.csv") && e.contains("line 3") && e.contains("`0.01,x`"), "{e}");
+    let e = error_of("t;cmd.right_s0\n0;1\n".as_bytes(), "semicolons.csv");
+    assert!(e.contains("semicolons.csv") && e.contains("commas"), "{e}");
 }
 
 /// Bags written by another implementation (the Python `rosbags` package, from a half-second recording

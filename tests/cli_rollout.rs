@@ -1,6 +1,9 @@
 //! `simtwin rollout`: the CSV it writes (header from the model's joints), the same trajectories from the
 //! CPU and the GPU backend for the same seed and actions, and clear errors for a bad actions file.
 
+#[path = "common/ci.rs"]
+mod ci;
+
 use std::path::PathBuf;
 use std::process::Command;
 
@@ -74,8 +77,8 @@ fn cpu_and_gpu_rollouts_agree() {
     let r = rollout(&["--backend", "gpu", "--adapter", "software"], &b, actions.to_str().unwrap());
     if !r.status.success() {
         let err = String::from_utf8_lossy(&r.stderr);
-        assert!(std::env::var_os("CI").is_none() && err.contains("no software wgpu adapter"), "{err}");
-        eprintln!("SKIPPED: {err}");
+        assert!(err.contains("no software wgpu adapter"), "{err}");
+        ci::missing("cpu_and_gpu_rollouts_agree", &err, "apt-get install mesa-vulkan-drivers");
         return;
     }
     let ((ha, ra), (hb, rb)) = (table(&a), table(&b));
@@ -106,4 +109,41 @@ fn a_bad_actions_file_is_named_with_its_line() {
     std::fs::write(&actions, "step,x\n").unwrap();
     let r = rollout(&["--backend", "cpu"], &out, actions.to_str().unwrap());
     assert!(String::from_utf8_lossy(&r.stderr).contains("header"), "{}", String::from_utf8_lossy(&r.stderr));
+}
+
+#[test]
+fn an_actions_file_as_a_spreadsheet_exports_it() {
+    // A byte-order mark, quoted cells, CRLF line ends: the same actions as the plain file.
+    let plain = tmp("plain-actions.csv");
+    let mut text = String::from("step,a0,a1,a2,a3,a4,a5,a6,a7\n");
+    for step in 0..60 {
+        text += &format!("{step},{:.3},0,0,{:.3},0,0,0,-1\n", 0.3 * (0.1 * step as f64).sin(), -0.2 * (0.1 * step as f64).cos());
+    }
+    std::fs::write(&plain, &text).unwrap();
+    let exported: String = text
+        .lines()
+        .enumerate()
+        .map(|(i, l)| {
+            let cells: Vec<String> = l.split(',').map(|c| format!("\"{c}\"")).collect();
+            format!("{}{}\r\n", if i == 0 { "\u{feff}" } else { "" }, cells.join(","))
+        })
+        .collect();
+    let path = tmp("exported-actions.csv");
+    std::fs::write(&path, exported).unwrap();
+    let (a, b) = (tmp("plain-out.csv"), tmp("exported-out.csv"));
+    let r = rollout(&["--backend", "cpu"], &a, plain.to_str().unwrap());
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let r = rollout(&["--backend", "cpu"], &b, path.to_str().unwrap());
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+}
+
+#[test]
+fn a_bag_is_not_recorded_on_the_gpu_without_saying_so() {
+    let bag = tmp("refused.bag");
+    let r = bin().args(["rollout", "--bag"]).arg(&bag).args(["--duration", "0.1", "--backend", "gpu"]).output().unwrap();
+    assert!(!r.status.success());
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(err.contains("CPU reference solver") && err.contains("--backend gpu"), "{err}");
+    assert!(!bag.exists());
 }

@@ -208,12 +208,21 @@ fn assert_mix(st: &Stats, what: &str, min_separated: usize, min_penetrating: usi
     assert!(st.witness_slides <= N / 50, "{what}: {} witness pairs slid", st.witness_slides);
 }
 
+/// The model's primitive as parry3d's, the oracle (parry3d is a test-only dependency).
+fn to_parry(shape: Shape) -> SharedShape {
+    match shape {
+        Shape::Box { half_extents: h } => SharedShape::cuboid(h.x as f32, h.y as f32, h.z as f32),
+        Shape::Capsule { radius, half_length } => SharedShape::capsule_z(half_length as f32, radius as f32),
+        Shape::Sphere { radius } => SharedShape::ball(radius as f32),
+    }
+}
+
 fn cuboid(h: DVec3) -> SharedShape {
-    Shape::Box { half_extents: h * SCALE }.to_parry()
+    to_parry(Shape::Box { half_extents: h * SCALE })
 }
 
 fn sphere(radius: f64) -> SharedShape {
-    Shape::Sphere { radius: radius * SCALE }.to_parry()
+    to_parry(Shape::Sphere { radius: radius * SCALE })
 }
 
 /// A capsule's core: the segment along local z that the radius inflates.
@@ -325,7 +334,7 @@ fn capsule_box_run(seed: u64, spread: f64, flip: bool, what: &str) -> Regimes {
             (false, true) => rg.deep += 1,
         }
         if ours.distance > 0.0 {
-            let rounded = Shape::Capsule { radius: r * SCALE, half_length: hl * SCALE }.to_parry();
+            let rounded = to_parry(Shape::Capsule { radius: r * SCALE, half_length: hl * SCALE });
             let d = query::distance(&cp.parry, &*rounded, &bx.parry, &*cube).unwrap().distance as f64 / SCALE;
             rg.gap_above_rounded = rg.gap_above_rounded.max(ours.distance - d);
         }

@@ -1,5 +1,6 @@
 //! The generated messages carry ROS's MD5 sums (those roscpp, rospy and rosbag compute from the same
-//! definitions), so Baxter, rostopic and rosbag accept them; and a message survives encoding.
+//! definitions), so Baxter, rostopic and rosbag accept them; a message survives encoding; and bags use
+//! the same types, sums and definitions.
 
 use rosrust::Message;
 use simtwin::ros::msgs::{baxter_core_msgs, geometry_msgs, sensor_msgs, std_msgs};
@@ -56,4 +57,47 @@ fn joint_command_round_trips_in_ros_wire_format() {
     let back = baxter_core_msgs::JointCommand::decode(std::io::Cursor::new(payload)).unwrap();
     assert_eq!(back, m);
     assert_eq!(baxter_core_msgs::JointCommand::decode_slice(&framed).unwrap(), m);
+}
+
+/// Bags hold the bridge's own types: the type names a bag's connection records are the generator's,
+/// the definitions carry the nested types, and a payload is the wire format without its length prefix.
+#[test]
+fn bags_and_the_bridge_share_one_definition() {
+    use simtwin::io::rosmsg::RosMessage;
+    fn same<M: RosMessage + Message>() {
+        assert_eq!(<M as RosMessage>::TYPE, <M as Message>::msg_type());
+    }
+    same::<baxter_core_msgs::JointCommand>();
+    same::<baxter_core_msgs::EndpointState>();
+    same::<baxter_core_msgs::EndEffectorCommand>();
+    same::<baxter_core_msgs::EndEffectorState>();
+    same::<sensor_msgs::JointState>();
+    same::<std_msgs::Float64>();
+    same::<std_msgs::Bool>();
+    assert!(<baxter_core_msgs::EndpointState as RosMessage>::definition().contains("MSG: geometry_msgs/Wrench"));
+    let m = sensor_msgs::JointState { name: vec!["right_s0".into()], position: vec![0.25], ..Default::default() };
+    use rosrust::RosMsg;
+    assert_eq!(RosMessage::encode(&m), m.encode_vec().unwrap()[4..].to_vec());
+    assert_eq!(simtwin::io::rosmsg::decode::<sensor_msgs::JointState>(&RosMessage::encode(&m)).unwrap(), m);
+}
+
+/// `cli/deploy.rs` writes its session bag from flat shapes; their bytes are the generated types'.
+#[test]
+fn the_flat_session_shapes_encode_as_the_generated_types() {
+    use simtwin::io::bag::Time;
+    use simtwin::io::rosmsg::{self, RosMessage};
+    let header = rosmsg::Header { seq: 7, stamp: Time { sec: 3, nsec: 5 }, frame_id: "base".into() };
+    let flat = rosmsg::EndpointState {
+        header: header.clone(),
+        position: [0.1, 0.2, 0.3],
+        orientation: [0.0, 0.0, 0.0, 1.0],
+        twist: [1.0, 2.0, 3.0, 4.0, 5.0, 6.0],
+        wrench: [-1.0, -2.0, -3.0, -4.0, -5.0, -6.0],
+    };
+    let m: baxter_core_msgs::EndpointState = rosmsg::decode(&flat.encode()).unwrap();
+    assert_eq!((m.header.seq, m.header.stamp.sec, m.header.stamp.nsec, m.header.frame_id.as_str()), (7, 3, 5, "base"));
+    assert_eq!((m.pose.position.z, m.pose.orientation.w, m.twist.angular.x, m.wrench.torque.z), (0.3, 1.0, 4.0, -6.0));
+    let flat = rosmsg::JointState { header, name: vec!["right_s0".into()], position: vec![0.5], velocity: vec![], effort: vec![] };
+    let m: sensor_msgs::JointState = rosmsg::decode(&flat.encode()).unwrap();
+    assert_eq!((m.name, m.position, m.header.stamp.sec), (vec!["right_s0".to_string()], vec![0.5], 3));
 }

@@ -174,9 +174,11 @@ fn a_short_run_learns_to_reach_the_handle() {
     }
     // Judged on the mean over the seeds, each printed above: a short run does not improve every seed
     // (one of three often stays level), but on average it must clearly move toward the handle.
+    // The gain must be a quarter of the untrained return's size or more, whatever its sign
+    // (`after > 1.25 * before` would pass a worse policy whenever the return is negative).
     let before: f64 = gains.iter().map(|g| g.1).sum::<f64>() / gains.len() as f64;
     let after: f64 = gains.iter().map(|g| g.2).sum::<f64>() / gains.len() as f64;
-    assert!(after > 1.25 * before, "mean over seeds {before:.2} -> {after:.2}: {gains:?}");
+    assert!(after - before > 0.25 * before.abs(), "mean over seeds {before:.2} -> {after:.2}: {gains:?}");
 }
 
 #[test]

@@ -2,6 +2,12 @@
 //! environments, for each backend, in one run (so the figures are comparable), with the gripper closed on
 //! the handle (contacts active) and random joint-velocity actions. Writes a table, CSV, JSON and a PNG
 //! plot to the run folder.
+//!
+//! Memory comes two ways, named apart: `record_bytes_per_env` is computed from the sizes of the
+//! per-environment records (what the solver needs at the least), `measured_bytes_per_env` is measured:
+//! on a GPU the bytes wgpu's allocator holds on the engine's device, on the CPU the growth of this
+//! process's resident set while the engine is built and stepped (Linux only; page-granular and subject
+//! to the allocator's reuse of freed memory, so read it at thousands of environments).
 
 use crate::backend::layout::Soa;
 use crate::backend::random::{Draws, Stream};
@@ -62,15 +68,30 @@ pub struct Measurement {
     pub envs: usize,
     pub env_steps_per_s: f64,
     pub all: Vec<f64>,
-    pub memory_per_env_bytes: usize,
+    pub record_bytes_per_env: usize,
+    pub measured_bytes_per_env: Option<f64>,
     pub mean_active_contacts: f64,
     pub guard_resets: u32,
 }
 
-/// Bytes of device or host memory one environment takes: its state and parameter records and the three
-/// per-environment words (status, reset mask, guard count).
-pub fn memory_per_env() -> usize {
+/// Bytes one environment's records take: its state and parameter records and the three
+/// per-environment words (status, reset mask, guard count). Computed, not measured.
+pub fn record_bytes_per_env() -> usize {
     (Soa::<State<f32>>::WORDS + Soa::<Params<f32>>::WORDS + 3) * 4
+}
+
+/// This process's resident set in bytes (Linux), for the CPU engine's measured memory.
+fn resident_bytes() -> Option<u64> {
+    let statm = std::fs::read_to_string("/proc/self/statm").ok()?;
+    let pages: u64 = statm.split_whitespace().nth(1)?.parse().ok()?;
+    // SAFETY: sysconf has no preconditions.
+    let page = unsafe { libc::sysconf(libc::_SC_PAGESIZE) };
+    (page > 0).then(|| pages * page as u64)
+}
+
+/// Bytes the engine's device allocator holds (GPU engines on backends that report it).
+fn device_bytes(engine: &dyn crate::backend::Engine) -> Option<u64> {
+    Some(engine.as_gpu()?.ctx.device.generate_allocator_report()?.total_allocated_bytes)
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -87,8 +108,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let start = grasped_state(&scene, &params, &cfg.physics)?;
     if !args.json {
         println!(
-            "{:<44} {:>6} {:>14} {:>16} {:>10} {:>9}",
-            "backend", "envs", "env-steps/s", "physics-steps/s", "contacts", "bytes/env"
+            "{:<44} {:>6} {:>14} {:>16} {:>10} {:>11} {:>12}",
+            "backend", "envs", "env-steps/s", "physics-steps/s", "contacts", "record B/env", "measured B/env"
         );
     }
     let mut results: Vec<Measurement> = Vec::new();
@@ -100,6 +121,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         for envs in sizes {
             anyhow::ensure!(envs > 0, "--envs must be at least 1");
             let spec = EngineSpec::new(scene.clone(), &params, &start, envs, &cfg.physics);
+            let rss_before = resident_bytes();
             let mut engine = match create(kind, args.adapter, spec) {
                 Ok(e) => e,
                 // Too many environments for this device's buffers: the sweep ends here for it.
@@ -157,6 +179,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     rates.push((envs * args.steps) as f64 / t0.elapsed().as_secs_f64());
                 }
             }
+            let measured = match device_bytes(engine.as_ref()) {
+                Some(b) => Some(b as f64 / envs as f64),
+                None if engine.as_gpu().is_none() => {
+                    resident_bytes().zip(rss_before).map(|(after, before)| after.saturating_sub(before) as f64 / envs as f64)
+                }
+                None => None,
+            };
             let forces =
                 engine.read_words(std::mem::offset_of!(State<f32>, contact_force) / 4, crate::physics::scene::MAX_CONTACTS)?;
             let contacts = forces.iter().filter(|f| **f > 0.0).count() as f64 / envs as f64;
@@ -169,7 +198,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 envs,
                 env_steps_per_s: sorted[sorted.len() / 2],
                 all: rates,
-                memory_per_env_bytes: memory_per_env(),
+                record_bytes_per_env: record_bytes_per_env(),
+                measured_bytes_per_env: measured,
                 mean_active_contacts: contacts,
                 guard_resets,
             };
@@ -177,13 +207,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 println!("{}", json(&m, &args, &cfg));
             } else {
                 println!(
-                    "{:<44} {:>6} {:>14.0} {:>16.0} {:>10.2} {:>9}",
+                    "{:<44} {:>6} {:>14.0} {:>16.0} {:>10.2} {:>11} {:>12}",
                     m.adapter.chars().take(44).collect::<String>(),
                     envs,
                     m.env_steps_per_s,
                     m.env_steps_per_s * cfg.physics.substeps as f64,
                     m.mean_active_contacts,
-                    m.memory_per_env_bytes
+                    m.record_bytes_per_env,
+                    m.measured_bytes_per_env.map_or("-".to_string(), |b| format!("{b:.0}"))
                 );
             }
             anyhow::ensure!(guard_resets == 0, "{guard_resets} solver failures during the benchmark on {}", m.adapter);
@@ -213,22 +244,25 @@ fn json(m: &Measurement, args: &Args, cfg: &Config) -> serde_json::Value {
         "substeps": cfg.physics.substeps,
         "threads": rayon::current_num_threads(),
         "episode_steps": args.episode_steps,
-        "memory_per_env_bytes": m.memory_per_env_bytes,
+        "record_bytes_per_env": m.record_bytes_per_env,
+        "measured_bytes_per_env": m.measured_bytes_per_env,
         "mean_active_contacts": m.mean_active_contacts,
         "guard_resets": m.guard_resets,
     })
 }
 
 fn write_run(out: &std::path::Path, results: &[Measurement], args: &Args, cfg: &Config) -> anyhow::Result<()> {
-    let mut csv = String::from("backend,adapter,envs,env_steps_per_s,memory_per_env_bytes,mean_active_contacts\n");
+    let mut csv =
+        String::from("backend,adapter,envs,env_steps_per_s,record_bytes_per_env,measured_bytes_per_env,mean_active_contacts\n");
     for m in results {
         csv += &format!(
-            "{},\"{}\",{},{},{},{}\n",
+            "{},\"{}\",{},{},{},{},{}\n",
             m.backend,
             m.adapter.replace('"', "'"),
             m.envs,
             m.env_steps_per_s,
-            m.memory_per_env_bytes,
+            m.record_bytes_per_env,
+            m.measured_bytes_per_env.map_or(String::new(), |b| format!("{b:.0}")),
             m.mean_active_contacts
         );
     }
@@ -248,10 +282,56 @@ fn write_run(out: &std::path::Path, results: &[Measurement], args: &Args, cfg: &
     Ok(())
 }
 
+/// SAC updates on a replay of random transitions, networks as `[sac]` configures them: the learner's
+/// speed, for `bench --learner` and the main job's estimate of its own time.
+pub struct LearnerBench {
+    sac: crate::rl::Sac,
+    replay: crate::rl::replay::Replay,
+    batch: usize,
+    draw: u64,
+}
+
+impl LearnerBench {
+    pub fn new(cfg: &Config, device: &burn::tensor::Device, action_dim: usize, batch: usize, seed: u64) -> LearnerBench {
+        use crate::rl::replay::{Replay, Transition};
+        let obs_dim = crate::task::OBS_DIM;
+        let sac = crate::rl::Sac::new(&cfg.sac, obs_dim, action_dim, device, seed);
+        let rows = 4 * batch.max(1024);
+        let mut replay = Replay::new(device, obs_dim, action_dim, rows, None, seed);
+        let mut d = Draws::new(seed, 0, 0, Stream::Test);
+        let mut u = |n: usize| (0..n).map(|_| 2.0 * d.uniform() - 1.0).collect::<Vec<f32>>();
+        let fill: Vec<Transition> = (0..rows)
+            .map(|_| Transition { obs: u(obs_dim), action: u(action_dim), ret: u(1)[0], next_obs: u(obs_dim), discount: 0.99 })
+            .collect();
+        replay.push(&fill);
+        LearnerBench { sac, replay, batch, draw: 0 }
+    }
+
+    /// Wall seconds per update over `steps` updates (the first block also warms the device up).
+    pub fn seconds_per_update(&mut self, steps: usize) -> anyhow::Result<f64> {
+        let t0 = Instant::now();
+        let mut last = None;
+        for _ in 0..steps {
+            let b = self.replay.sample(self.batch, self.draw);
+            last = Some(self.sac.update(&b, self.draw));
+            self.draw += 1;
+        }
+        // Reading a loss waits for the device to finish the block.
+        if let Some(l) = last {
+            l.to_host()?;
+        }
+        Ok(t0.elapsed().as_secs_f64() / steps.max(1) as f64)
+    }
+
+    /// The networks being trained, as a policy to act with.
+    pub fn sac(&self) -> &crate::rl::Sac {
+        &self.sac
+    }
+}
+
 /// SAC updates per second (median of `repeats` timed blocks of `steps` updates, after one untimed
 /// block) for each backend's learner device and batch size, networks as `[sac]` configures them.
 fn run_learner(args: &Args, batches: &[usize]) -> anyhow::Result<()> {
-    use crate::rl::replay::{Replay, Transition};
     let cfg = Config::load(args.config.as_deref())?;
     let mut rows = Vec::new();
     if !args.json {
@@ -260,34 +340,13 @@ fn run_learner(args: &Args, batches: &[usize]) -> anyhow::Result<()> {
     for &kind in &args.backend {
         let env = crate::task::CabinetEnv::new(&cfg, kind, args.adapter, 1, args.seed)?;
         let (device, name) = crate::rl::device::learner_device(&env)?;
-        let (obs_dim, k) = (crate::task::OBS_DIM, env.action_dim());
         for &batch in batches {
             anyhow::ensure!(batch > 0, "--learner: batch sizes must be positive");
-            let mut sac = crate::rl::Sac::new(&cfg.sac, obs_dim, k, &device, args.seed);
-            let mut replay = Replay::new(&device, obs_dim, k, 4 * batch.max(1024), None, args.seed);
-            let mut d = Draws::new(args.seed, 0, 0, Stream::Test);
-            let mut u = |n: usize| (0..n).map(|_| 2.0 * d.uniform() - 1.0).collect::<Vec<f32>>();
-            let fill: Vec<Transition> = (0..4 * batch.max(1024))
-                .map(|_| Transition { obs: u(obs_dim), action: u(k), ret: u(1)[0], next_obs: u(obs_dim), discount: 0.99 })
-                .collect();
-            replay.push(&fill);
+            let mut bench = LearnerBench::new(&cfg, &device, env.action_dim(), batch, args.seed);
+            bench.seconds_per_update(args.steps)?;
             let mut rates = Vec::new();
-            let mut draw = 0u64;
-            for repeat in 0..=args.repeats {
-                let t0 = Instant::now();
-                let mut last = None;
-                for _ in 0..args.steps {
-                    let b = replay.sample(batch, draw);
-                    last = Some(sac.update(&b, draw));
-                    draw += 1;
-                }
-                // Reading a loss waits for the device to finish the block.
-                if let Some(l) = last {
-                    l.to_host()?;
-                }
-                if repeat > 0 {
-                    rates.push(args.steps as f64 / t0.elapsed().as_secs_f64());
-                }
+            for _ in 0..args.repeats {
+                rates.push(1.0 / bench.seconds_per_update(args.steps)?);
             }
             let mut sorted = rates.clone();
             sorted.sort_by(|a, b| a.partial_cmp(b).unwrap());

@@ -3,9 +3,12 @@
 //! randomised episodes, train the Twin-Net, print one summary table and leave `summary.json` in the
 //! run folder.
 
+use crate::cli::bench::LearnerBench;
 use crate::cli::common::DeviceArgs;
 use crate::cli::eval::{evaluate_sac, summarize};
 use crate::cli::train::{run_training, Args as TrainArgs};
+use crate::config::Config;
+use crate::rl::train::TrainSetup;
 use crate::rl::train::{load_policy, training_plot};
 use std::path::PathBuf;
 use std::time::Instant;
@@ -56,6 +59,87 @@ pub struct Summary {
     /// The Twin-Net's accuracy per class (not grasping, grasping, pulling back) on held-out episodes.
     pub twin_per_class_accuracy: Vec<f64>,
     pub twin_wall_time_s: f64,
+    /// What the job estimated before it started (see [`estimate`]), against `wall_time_s`.
+    pub estimated_wall_time_s: f64,
+    pub estimate_calibration_s: f64,
+}
+
+/// The job's wall time on this machine, measured before it starts.
+pub struct Estimate {
+    /// Training and the final evaluation.
+    pub sac_s: f64,
+    pub twin_s: f64,
+    /// Seconds the measurement itself took (part of the job's wall time).
+    pub calibration_s: f64,
+}
+
+/// Seconds per control step of `env` with `sac`'s actor choosing the actions, after two untimed steps.
+fn seconds_per_step(env: &mut crate::task::CabinetEnv, sac: &crate::rl::Sac, steps: usize) -> anyhow::Result<f64> {
+    let mut obs = env.reset_all()?;
+    let mut t0 = Instant::now();
+    for k in 0..steps + 2 {
+        if k == 2 {
+            t0 = Instant::now();
+        }
+        let flat: Vec<f32> = obs.iter().flatten().copied().collect();
+        let actions = sac.act(&flat, false, k as u64)?;
+        obs = env.step(&actions)?.obs;
+    }
+    Ok(t0.elapsed().as_secs_f64() / steps as f64)
+}
+
+/// Times the parts of the job on this machine and scales them to the job's sizes: control steps of the
+/// training environments, of the held-out evaluations' and of the final evaluation's (`final_envs`, one
+/// episode each) with the actor acting, SAC updates at the regime's batch size,
+/// and the Twin-Net pipeline run end to end at a fraction of its size (fewer environments, one episode
+/// each, epochs chosen so that simulation and training shrink alike), a few seconds in all. A machine
+/// that is busier during the run than during these seconds takes longer.
+pub fn estimate(
+    setup: &TrainSetup,
+    twin_cfg: &Config,
+    device: DeviceArgs,
+    seed: u64,
+    final_envs: usize,
+) -> anyhow::Result<Estimate> {
+    let t0 = Instant::now();
+    let cfg = &setup.cfg;
+    let regime = cfg.sac.regime(&setup.regime)?;
+    let episode_steps = cfg.task.episode_steps;
+    let mut env = crate::task::CabinetEnv::new(cfg, device.backend, device.adapter, regime.envs, seed)?;
+    let (learner_device, _) = crate::rl::device::learner_device(&env)?;
+    let mut learner = LearnerBench::new(cfg, &learner_device, env.action_dim(), regime.batch_size, seed);
+    learner.seconds_per_update(3)?;
+    let update_s = learner.seconds_per_update(20)?;
+    let step_s = seconds_per_step(&mut env, learner.sac(), 10)?;
+    drop(env);
+    let total = regime.total_env_steps;
+    let demo_rounds = if cfg.sac.demo.episodes > 0 { cfg.sac.demo.episodes.div_ceil(regime.envs) } else { 0 };
+    let vector_steps = total.div_ceil(regime.envs) + demo_rounds * episode_steps;
+    let updates = total.saturating_sub(regime.random_steps) as f64 * regime.updates_per_env_step;
+    let every = cfg.sac.eval.every_env_steps;
+    let evals = if every > 0 { total / every + 1 } else { 0 };
+    let episode_s = |envs: usize| -> anyhow::Result<f64> {
+        let mut e = crate::task::CabinetEnv::new(cfg, device.backend, device.adapter, envs, seed)?;
+        Ok(episode_steps as f64 * seconds_per_step(&mut e, learner.sac(), 5)?)
+    };
+    let held_out_s = if evals > 0 { evals as f64 * episode_s(cfg.sac.eval.episodes)? } else { 0.0 };
+    let sac_s = vector_steps as f64 * step_s + updates * update_s + held_out_s + episode_s(final_envs)?;
+
+    let (mut mini, d, net) = (twin_cfg.clone(), &twin_cfg.twin.dataset, &twin_cfg.twin.net);
+    let envs = d.envs.min(16);
+    // The pipeline simulates its training and held-out episodes and trains over the training samples:
+    // the miniature keeps the ratio of the two, so that its time scales by one factor.
+    let scale = (d.envs * (d.episodes + d.episodes.div_ceil(4))) as f64 / (envs * 2) as f64;
+    let epochs = ((d.envs * d.episodes * net.epochs) as f64 / (envs as f64 * scale)).round().max(1.0) as usize;
+    (mini.twin.dataset.envs, mini.twin.dataset.episodes, mini.twin.net.epochs) = (envs, 1, epochs);
+    let dir = setup.out.join("estimate-twin");
+    std::fs::create_dir_all(&dir)?;
+    let t_twin = Instant::now();
+    let mut act = |obs: &[f32]| learner.sac().act(obs, true, 0);
+    crate::twin::training::train_twin(&mini, device.backend, device.adapter, seed, Some(&mut act), &dir)?;
+    let twin_s = t_twin.elapsed().as_secs_f64() * scale;
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(Estimate { sac_s, twin_s, calibration_s: t0.elapsed().as_secs_f64() })
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -80,15 +164,23 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "SimTwin main job: SAC from demonstrations, `{}` regime, {} environments, {} environment steps, then {} evaluation episodes.",
         setup.regime, regime.envs, regime.total_env_steps, args.eval_episodes
     );
-    println!(
-        "{}",
-        if args.quick {
-            "--quick: a smoke-sized run (about a minute); the policy will not have learned the task."
-        } else {
-            "On a 2-core CPU this takes about 13 minutes (measured: 11 for SAC, 1 to 2 for the Twin-Net; the default is sized to finish within 30)."
-        }
-    );
+    if args.quick {
+        println!("--quick: a smoke-sized run; the policy will not have learned the task.");
+    }
     println!("run folder: {}", setup.out.display());
+    let mut twin_cfg = setup.cfg.clone();
+    if args.quick {
+        (twin_cfg.twin.dataset.envs, twin_cfg.twin.dataset.episodes, twin_cfg.twin.net.epochs) = (32, 2, 5);
+    }
+    let est = estimate(&setup, &twin_cfg, args.device, args.seed, args.eval_episodes.clamp(1, 256))?;
+    let estimated = est.calibration_s + est.sac_s + est.twin_s;
+    println!(
+        "Estimated on this machine: {} in all (SAC {:.0} s, Twin-Net {:.0} s), from {:.1} s of timing its parts here.",
+        minutes(estimated),
+        est.sac_s,
+        est.twin_s,
+        est.calibration_s
+    );
     let trained = run_training(&setup, false)?;
     anyhow::ensure!(trained.finished, "training was stopped; continue with: simtwin train --resume {}", setup.out.display());
 
@@ -110,10 +202,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     // `simtwin deploy --run RUN` finds it).
     let twin_dir = setup.out.join("twin");
     std::fs::create_dir_all(&twin_dir)?;
-    let mut twin_cfg = setup.cfg.clone();
-    if args.quick {
-        (twin_cfg.twin.dataset.envs, twin_cfg.twin.dataset.episodes, twin_cfg.twin.net.epochs) = (32, 2, 5);
-    }
     println!(
         "Twin-Net: {} environments x {} episodes, {} epochs",
         twin_cfg.twin.dataset.envs, twin_cfg.twin.dataset.episodes, twin_cfg.twin.net.epochs
@@ -151,6 +239,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         quick: args.quick,
         twin_per_class_accuracy: twin.per_class_accuracy.clone(),
         twin_wall_time_s: twin.wall_time_s,
+        estimated_wall_time_s: estimated,
+        estimate_calibration_s: est.calibration_s,
     };
     crate::io::write_atomic(&setup.out.join("summary.json"), serde_json::to_string_pretty(&summary)?.as_bytes())?;
     crate::io::write_atomic(&setup.out.join("eval.json"), serde_json::to_string_pretty(&e)?.as_bytes())?;
@@ -188,6 +278,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         acc.join(" / "),
         summary.twin_wall_time_s
     );
+    println!("wall time {:.0} s against the {:.0} s estimated at the start", summary.wall_time_s, estimated);
     println!("run folder: {} (evaluate again: simtwin eval --run {} --seed S)", setup.out.display(), setup.out.display());
     Ok(())
+}
+
+/// `about 14 min`, or seconds under two minutes.
+fn minutes(s: f64) -> String {
+    if s < 120.0 {
+        format!("about {s:.0} s")
+    } else {
+        format!("about {:.0} min", s / 60.0)
+    }
 }

@@ -41,6 +41,7 @@ pub struct Args {
     /// Record the scripted demonstration on one robot as a ROS 1 bag with Baxter's topics at 100 Hz
     /// (joint states, position commands, endpoint state, gripper commands, the drawer on
     /// /cabinet/joint_states) instead of the CSV (replaces --envs, --steps, --actions and --policy).
+    /// Always on the CPU reference solver, the one `diagnose` replays on: `--backend gpu` is refused.
     #[arg(long)]
     pub bag: Option<PathBuf>,
     /// With --bag: a TOML of effects the recorded robot has and the model does not, sensor noise and a
@@ -64,7 +65,15 @@ pub enum BagCompression {
 
 /// `--bag`: the demonstration on a robot with a hidden reality, as the robot would record it.
 fn record_bag(args: &Args, bag: &Path) -> anyhow::Result<()> {
+    use crate::backend::{AdapterKind, BackendKind};
     use crate::io::bag::Compression;
+    // One robot on the reference solver: a GPU would not be used, and saying nothing would let a user
+    // believe the shaders made the recording.
+    anyhow::ensure!(
+        args.device.backend != BackendKind::Gpu && args.device.adapter == AdapterKind::Hardware,
+        "--bag records one robot on the CPU reference solver (the one `diagnose` replays on); --backend gpu and \
+         --adapter software do not apply: leave them out"
+    );
     let cfg = Config::load(args.config.as_deref())?;
     let reality = match &args.reality {
         Some(p) => crate::sysid::Reality::from_file(p)?,
@@ -88,7 +97,7 @@ fn record_bag(args: &Args, bag: &Path) -> anyhow::Result<()> {
     rec.write_bag(bag, compression, &cfg.scene.drawer_joint)?;
     let opening = rec.drawer.values.last().map(|v| v[0]).unwrap_or(0.0);
     eprintln!(
-        "wrote {} ({:.1} s at {} Hz, {} effects hidden, final opening {opening:.3} m)",
+        "wrote {} (CPU reference solver, {:.1} s at {} Hz, {} effects hidden, final opening {opening:.3} m)",
         bag.display(),
         rec.duration(),
         rc.rate,
@@ -114,23 +123,22 @@ enum Actions {
 }
 
 fn read_actions(path: &Path) -> anyhow::Result<Vec<(usize, Option<usize>, [f32; ACTION_DIM])>> {
-    let text = std::fs::read_to_string(path).map_err(|e| anyhow::anyhow!("--actions {}: cannot read: {e}", path.display()))?;
-    let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
-    let (_, header) = lines.next().ok_or_else(|| anyhow::anyhow!("--actions {}: the file is empty", path.display()))?;
-    let cols: Vec<&str> = header.split(',').map(str::trim).collect();
-    let with_env = cols.get(1) == Some(&"env");
+    let bytes = std::fs::read(path).map_err(|e| anyhow::anyhow!("--actions {}: cannot read: {e}", path.display()))?;
+    let table = crate::io::table::parse(&bytes).map_err(|e| anyhow::anyhow!("--actions {}: {e}", path.display()))?;
+    let cols = &table.header;
+    let with_env = cols.get(1).is_some_and(|c| c == "env");
     let first_action = if with_env { 2 } else { 1 };
     let expected: Vec<String> = (0..ACTION_DIM).map(|i| format!("a{i}")).collect();
     anyhow::ensure!(
-        cols.first() == Some(&"step") && cols[first_action..] == expected.iter().map(String::as_str).collect::<Vec<_>>()[..],
-        "--actions {}: the header must be `step,a0,..,a7` or `step,env,a0,..,a7`, not `{header}`",
-        path.display()
+        cols.first().is_some_and(|c| c == "step") && cols.get(first_action..) == Some(&expected[..]),
+        "--actions {}: the header must be `step,a0,..,a7` or `step,env,a0,..,a7`, not `{}`",
+        path.display(),
+        table.header_line()
     );
     let mut out = Vec::new();
-    for (i, line) in lines {
-        let f: Vec<&str> = line.split(',').map(str::trim).collect();
-        let bad = |what: String| anyhow::anyhow!("--actions {} line {}: {what}", path.display(), i + 1);
-        anyhow::ensure!(f.len() == cols.len(), bad(format!("{} fields, the header has {}", f.len(), cols.len())));
+    for row in &table.rows {
+        let f = &row.cells;
+        let bad = |what: String| anyhow::anyhow!("--actions {} line {}: {what}", path.display(), row.line);
         let step = f[0].parse::<usize>().map_err(|e| bad(format!("step `{}`: {e}", f[0])))?;
         let env = if with_env { Some(f[1].parse::<usize>().map_err(|e| bad(format!("env `{}`: {e}", f[1])))?) } else { None };
         let mut a = [0.0f32; ACTION_DIM];

@@ -474,6 +474,11 @@ impl BagWriter {
         id
     }
 
+    /// A connection for messages of type `M` on `topic`, with the type's sum and full definition.
+    pub fn add_topic<M: super::rosmsg::RosMessage>(&mut self, topic: &str) -> u32 {
+        self.add_connection(topic, M::TYPE, &M::md5sum(), &M::definition())
+    }
+
     pub fn write(&mut self, conn: u32, time: Time, data: Vec<u8>) {
         self.messages.push(Message { conn, time, data });
     }

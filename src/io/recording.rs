@@ -3,7 +3,8 @@
 //! left arm or the head, which are ignored); samples are dated by their header stamp, commands (which
 //! have no header) by the time the recorder received them.
 //!
-//! CSV columns (one row per sample, a header line naming them, empty cells where a channel has no value):
+//! CSV columns (one row per sample, a header line naming them, empty cells where a channel has no value;
+//! quoted cells and a byte-order mark, as spreadsheets export them, are read as [`super::table`] says):
 //!
 //! | column | meaning |
 //! |---|---|
@@ -18,7 +19,9 @@
 //! must have `cmd.`, `q.` and `qd.` columns.
 
 use super::bag::{Bag, BagError, BagWriter, Compression, Time};
-use super::rosmsg::{EndEffectorCommand, EndpointState, JointCommand, JointState, RosMessage};
+use super::rosmsg::baxter_core_msgs::{EndEffectorCommand, EndpointState, JointCommand};
+use super::rosmsg::sensor_msgs::JointState;
+use super::rosmsg::{decode, geometry_msgs, pose, std_msgs, vector3, RosMessage};
 use std::path::{Path, PathBuf};
 
 /// Baxter's topics for the right arm, and the rig's drawer.
@@ -152,7 +155,7 @@ impl Recording {
             let bag = Bag::parse(path, &bytes)?;
             Recording::from_bag(&bag, ch)
         } else {
-            Recording::from_csv(path, &String::from_utf8_lossy(&bytes), ch)
+            Recording::from_csv(path, &bytes, ch)
         }
     }
 
@@ -170,19 +173,33 @@ impl Recording {
         need(topics::ENDPOINT_STATE)?;
         let bad =
             |topic: &str, time: f64, what: String| RecordingError::Bad { file: file.clone(), topic: topic.into(), time, what };
-        let check_type = |topic: &str, ty: &str| -> Result<(), RecordingError> {
-            if let Some(c) = bag.connection(topic) {
-                if c.msg_type != ty {
-                    return Err(bad(topic, 0.0, format!("carries {}, expected {ty}", c.msg_type)));
-                }
+        // The same type under another definition has another layout: ROS refuses to connect such a
+        // publisher, and decoding it would read garbage.
+        fn check_type<M: RosMessage>(bag: &Bag, topic: &str) -> Result<(), String> {
+            let Some(c) = bag.connection(topic) else { return Ok(()) };
+            if c.msg_type != M::TYPE {
+                return Err(format!("carries {}, expected {}", c.msg_type, M::TYPE));
+            }
+            let ours = M::md5sum();
+            if c.md5sum != ours {
+                return Err(format!(
+                    "{} with MD5 {}, but the definition in this project's msg/ has {ours}: the recorder had another \
+                     version of the message; record with the definitions in msg/ (Baxter's own)",
+                    M::TYPE,
+                    c.md5sum
+                ));
             }
             Ok(())
-        };
-        check_type(topics::JOINT_COMMAND, JointCommand::TYPE)?;
-        check_type(topics::JOINT_STATES, JointState::TYPE)?;
-        check_type(topics::ENDPOINT_STATE, EndpointState::TYPE)?;
-        check_type(topics::GRIPPER_COMMAND, EndEffectorCommand::TYPE)?;
-        check_type(topics::CABINET_JOINT_STATES, JointState::TYPE)?;
+        }
+        for (topic, check) in [
+            (topics::JOINT_COMMAND, check_type::<JointCommand> as fn(&Bag, &str) -> Result<(), String>),
+            (topics::JOINT_STATES, check_type::<JointState>),
+            (topics::ENDPOINT_STATE, check_type::<EndpointState>),
+            (topics::GRIPPER_COMMAND, check_type::<EndEffectorCommand>),
+            (topics::CABINET_JOINT_STATES, check_type::<JointState>),
+        ] {
+            check(bag, topic).map_err(|what| bad(topic, 0.0, what))?;
+        }
 
         let arm: Vec<&str> = ch.arm_joints.iter().map(String::as_str).collect();
         let mut joints = arm.clone();
@@ -191,7 +208,7 @@ impl Recording {
 
         for m in bag.on_topic(topics::JOINT_COMMAND) {
             let t = m.time.as_secs();
-            let c = JointCommand::decode(&m.data).map_err(|e| bad(topics::JOINT_COMMAND, t, e))?;
+            let c: JointCommand = decode(&m.data).map_err(|e| bad(topics::JOINT_COMMAND, t, e))?;
             if c.mode != JointCommand::POSITION_MODE {
                 return Err(bad(
                     topics::JOINT_COMMAND,
@@ -229,15 +246,15 @@ impl Recording {
 
         for m in bag.on_topic(topics::GRIPPER_COMMAND) {
             let t = m.time.as_secs();
-            let c = EndEffectorCommand::decode(&m.data).map_err(|e| bad(topics::GRIPPER_COMMAND, t, e))?;
+            let c: EndEffectorCommand = decode(&m.data).map_err(|e| bad(topics::GRIPPER_COMMAND, t, e))?;
             if let Some(p) = c.go_position() {
                 rec.gripper_command.push(t, vec![p]);
             }
         }
 
         for m in bag.on_topic(topics::JOINT_STATES) {
-            let s = JointState::decode(&m.data).map_err(|e| bad(topics::JOINT_STATES, m.time.as_secs(), e))?;
-            let t = s.header.stamp.as_secs();
+            let s: JointState = decode(&m.data).map_err(|e| bad(topics::JOINT_STATES, m.time.as_secs(), e))?;
+            let t = Time::from(s.header.stamp).as_secs();
             let topic = topics::JOINT_STATES;
             let n = s.name.len();
             for (what, arr) in [("position", &s.position), ("velocity", &s.velocity), ("effort", &s.effort)] {
@@ -278,14 +295,16 @@ impl Recording {
         }
 
         for m in bag.on_topic(topics::ENDPOINT_STATE) {
-            let s = EndpointState::decode(&m.data).map_err(|e| bad(topics::ENDPOINT_STATE, m.time.as_secs(), e))?;
-            rec.wrench.push(s.header.stamp.as_secs(), s.wrench.to_vec());
-            rec.pose.push(s.header.stamp.as_secs(), s.position.iter().chain(&s.orientation).copied().collect());
+            let s: EndpointState = decode(&m.data).map_err(|e| bad(topics::ENDPOINT_STATE, m.time.as_secs(), e))?;
+            let t = Time::from(s.header.stamp).as_secs();
+            let (f, tq, p, q) = (&s.wrench.force, &s.wrench.torque, &s.pose.position, &s.pose.orientation);
+            rec.wrench.push(t, vec![f.x, f.y, f.z, tq.x, tq.y, tq.z]);
+            rec.pose.push(t, vec![p.x, p.y, p.z, q.x, q.y, q.z, q.w]);
         }
 
         for m in bag.on_topic(topics::CABINET_JOINT_STATES) {
-            let s = JointState::decode(&m.data).map_err(|e| bad(topics::CABINET_JOINT_STATES, m.time.as_secs(), e))?;
-            let t = s.header.stamp.as_secs();
+            let s: JointState = decode(&m.data).map_err(|e| bad(topics::CABINET_JOINT_STATES, m.time.as_secs(), e))?;
+            let t = Time::from(s.header.stamp).as_secs();
             let i = s.name.iter().position(|x| *x == ch.drawer_joint).ok_or_else(|| {
                 bad(
                     topics::CABINET_JOINT_STATES,
@@ -362,13 +381,14 @@ fn check_times(file: &Path, series: &[(&str, &Vec<f64>)]) -> Result<Vec<String>,
 }
 
 impl Recording {
-    pub fn from_csv(path: &Path, text: &str, ch: &Channels) -> Result<Recording, RecordingError> {
+    /// A recording from CSV `bytes` (columns in the module's documentation), as spreadsheets export it:
+    /// see [`super::table`].
+    pub fn from_csv(path: &Path, bytes: &[u8], ch: &Channels) -> Result<Recording, RecordingError> {
         let err = |what: String| RecordingError::Csv { file: path.into(), what };
-        let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
-        let (_, header) =
-            lines.next().ok_or_else(|| err("the file is empty; see the columns in `simtwin diagnose --help`".into()))?;
-        let cols: Vec<&str> = header.split(',').map(str::trim).collect();
-        let col = |name: &str| cols.iter().position(|c| *c == name);
+        let table = super::table::parse(bytes).map_err(|e| err(format!("{e}; see the columns in `simtwin diagnose --help`")))?;
+        let header = table.header_line();
+        let cols = &table.header;
+        let col = |name: &str| table.column(name);
         let arm: Vec<&str> = ch.arm_joints.iter().map(String::as_str).collect();
         let mut joints = arm.clone();
         joints.push(&ch.gripper_joint);
@@ -392,12 +412,9 @@ impl Recording {
         let wrench: Vec<Option<usize>> = WRENCH.iter().map(|w| col(w)).collect();
         let (grip, drawer) = (col("gripper_cmd"), col("drawer"));
         let mut rec = Recording::empty(path.into(), &arm, &joints);
-        for (i, line) in lines {
-            let f: Vec<&str> = line.split(',').map(str::trim).collect();
-            let lerr = |what: String| err(format!("line {}: {what}", i + 1));
-            if f.len() != cols.len() {
-                return Err(lerr(format!("{} fields, the header has {}", f.len(), cols.len())));
-            }
+        for row in &table.rows {
+            let f = &row.cells;
+            let lerr = |what: String| err(format!("line {}: {what}", row.line));
             let num = |c: Option<usize>| -> Result<f64, RecordingError> {
                 match c {
                     None => Ok(f64::NAN),
@@ -472,25 +489,17 @@ impl Recording {
                 })
                 .collect()
         };
-        let js = w.add_connection(topics::JOINT_STATES, JointState::TYPE, &JointState::md5sum(), &JointState::definition());
-        let jc =
-            w.add_connection(topics::JOINT_COMMAND, JointCommand::TYPE, &JointCommand::md5sum(), &JointCommand::definition());
-        let ep =
-            w.add_connection(topics::ENDPOINT_STATE, EndpointState::TYPE, &EndpointState::md5sum(), &EndpointState::definition());
-        let gc = w.add_connection(
-            topics::GRIPPER_COMMAND,
-            EndEffectorCommand::TYPE,
-            &EndEffectorCommand::md5sum(),
-            &EndEffectorCommand::definition(),
-        );
-        let cab = (!self.drawer.is_empty()).then(|| {
-            w.add_connection(topics::CABINET_JOINT_STATES, JointState::TYPE, &JointState::md5sum(), &JointState::definition())
-        });
+        let js = w.add_topic::<JointState>(topics::JOINT_STATES);
+        let jc = w.add_topic::<JointCommand>(topics::JOINT_COMMAND);
+        let ep = w.add_topic::<EndpointState>(topics::ENDPOINT_STATE);
+        let gc = w.add_topic::<EndEffectorCommand>(topics::GRIPPER_COMMAND);
+        let cab = (!self.drawer.is_empty()).then(|| w.add_topic::<JointState>(topics::CABINET_JOINT_STATES));
+        let header =
+            |i: usize, t: f64, frame: &str| std_msgs::Header { seq: i as u32, stamp: Time::from_secs(t).into(), frame_id: frame.into() };
         let rx = received(&self.position.t);
         for (i, (&t, &received_at)) in self.position.t.iter().zip(&rx).enumerate() {
-            let header = super::rosmsg::Header { seq: i as u32, stamp: Time::from_secs(t), frame_id: String::new() };
             let m = JointState {
-                header: header.clone(),
+                header: header(i, t, ""),
                 name: self.position.names.clone(),
                 position: self.position.values[i].clone(),
                 velocity: self.velocity.values.get(i).cloned().unwrap_or_default(),
@@ -509,7 +518,7 @@ impl Recording {
         for i in 0..self.gripper_command.len() {
             let m = EndEffectorCommand {
                 id: 65538,
-                command: "go".into(),
+                command: EndEffectorCommand::CMD_GO.into(),
                 args: format!("{{\"position\": {}}}", self.gripper_command.values[i][0]),
                 sender: "simtwin".into(),
                 sequence: i as u32,
@@ -518,16 +527,14 @@ impl Recording {
         }
         let rx = received(&self.wrench.t);
         for (i, (&t, &received_at)) in self.wrench.t.iter().zip(&rx).enumerate() {
-            let pose = self.pose.values.get(i).cloned().unwrap_or_else(|| vec![0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]);
+            let p = self.pose.values.get(i).cloned().unwrap_or_else(|| vec![0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]);
+            let w6 = &self.wrench.values[i];
+            anyhow::ensure!(w6.len() == 6, "a wrench sample is not 6 values");
             let m = EndpointState {
-                header: super::rosmsg::Header { seq: i as u32, stamp: Time::from_secs(t), frame_id: "base".into() },
-                position: [pose[0], pose[1], pose[2]],
-                orientation: [pose[3], pose[4], pose[5], pose[6]],
-                twist: [0.0; 6],
-                wrench: self.wrench.values[i]
-                    .clone()
-                    .try_into()
-                    .map_err(|_| anyhow::anyhow!("a wrench sample is not 6 values"))?,
+                header: header(i, t, "base"),
+                pose: pose(&p),
+                twist: Default::default(),
+                wrench: geometry_msgs::Wrench { force: vector3(&w6[..3]), torque: vector3(&w6[3..]) },
             };
             w.write(ep, received_at, m.encode());
         }
@@ -535,7 +542,7 @@ impl Recording {
             for i in 0..self.drawer.len() {
                 let t = self.drawer.t[i];
                 let m = JointState {
-                    header: super::rosmsg::Header { seq: i as u32, stamp: Time::from_secs(t), frame_id: String::new() },
+                    header: header(i, t, ""),
                     name: vec![drawer_joint.to_string()],
                     position: vec![self.drawer.values[i][0]],
                     velocity: vec![],

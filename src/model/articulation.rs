@@ -133,18 +133,6 @@ pub enum Shape {
     Sphere { radius: f64 },
 }
 
-impl Shape {
-    /// The same primitive for parry3d, the geometry oracle of the tests.
-    pub fn to_parry(&self) -> parry3d::shape::SharedShape {
-        use parry3d::shape::SharedShape;
-        match *self {
-            Shape::Box { half_extents: h } => SharedShape::cuboid(h.x as f32, h.y as f32, h.z as f32),
-            Shape::Capsule { radius, half_length } => SharedShape::capsule_z(half_length as f32, radius as f32),
-            Shape::Sphere { radius } => SharedShape::ball(radius as f32),
-        }
-    }
-}
-
 #[derive(Clone, Debug, PartialEq)]
 pub struct Collider {
     /// The URDF `<collision name>` if given, else `<link>/<index>`.

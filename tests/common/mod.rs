@@ -62,15 +62,18 @@ impl World {
     }
 }
 
-/// A software adapter for the shader tests; CI must have one (with `CI` set a missing one fails),
-/// elsewhere the caller skips and says so.
+pub mod ci;
+
+/// A software adapter for the shader tests; without one the caller returns ([`ci::missing`]: a
+/// failure under CI).
+#[track_caller]
 pub fn software() -> Option<std::sync::Arc<simtwin::backend::gpu::GpuContext>> {
     use simtwin::backend::gpu::{AdapterChoice, GpuContext};
     match GpuContext::new(AdapterChoice::Software) {
         Ok(c) => Some(c),
         Err(e) => {
-            assert!(std::env::var_os("CI").is_none(), "CI must provide a software Vulkan adapter (mesa-vulkan-drivers): {e}");
-            eprintln!("SKIPPED: no software adapter: {e}");
+            let test = std::thread::current().name().unwrap_or("shader test").to_string();
+            ci::missing(&test, &format!("no software Vulkan adapter ({e})"), "apt-get install mesa-vulkan-drivers");
             None
         }
     }

@@ -1,7 +1,10 @@
 //! A private ROS master per test run (Debian's `rosmaster --core` on a free loopback port) and the
-//! environment that points ROS processes at it. Without `rosmaster`, the ROS tests print SKIPPED, except
-//! under CI=true, where they fail: CI installs it (`.ci/run`).
+//! environment that points ROS processes at it. Without `rosmaster` the ROS tests follow the rule of
+//! [`ci`]: SKIPPED, and a failure under CI (`.ci/run` installs it).
 #![allow(dead_code)]
+
+#[path = "../common/ci.rs"]
+pub mod ci;
 
 use std::net::{TcpListener, TcpStream};
 use std::path::{Path, PathBuf};
@@ -30,13 +33,10 @@ fn on_path(program: &str) -> bool {
     std::env::var_os("PATH").is_some_and(|p| std::env::split_paths(&p).any(|d| d.join(program).is_file()))
 }
 
-/// `Some(master)`, or `None` after printing SKIPPED where ROS is not installed (a failure under CI).
+/// `Some(master)`, or `None` where ROS is not installed (see [`ci::missing`]).
 pub fn master(test: &str) -> Option<Master> {
     if !on_path("rosmaster") {
-        if std::env::var("CI").is_ok_and(|v| v == "true") {
-            panic!("{test}: `rosmaster` is not installed; .ci/run installs python3-rosmaster");
-        }
-        eprintln!("SKIPPED {test}: no `rosmaster` (Debian: apt-get install python3-rosmaster)");
+        ci::missing(test, "no `rosmaster` on PATH", "apt-get install python3-rosmaster");
         return None;
     }
     let serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
