@@ -41,7 +41,7 @@ fn gpu_and_cpu_trajectories_agree_with_contacts() {
     gpu.set_params(&params).unwrap();
     let n = w.scene.n_dofs();
     let steps = 300;
-    let (mut worst_q, mut worst_drawer, mut worst_wrench) = (0.0f32, 0.0f32, 0.0f32);
+    let (mut worst_q, mut worst_drawer, mut worst_wrench, mut peak_wrench) = (0.0f32, 0.0f32, 0.0f32, 0.0f32);
     let t0 = std::time::Instant::now();
     for k in 0..steps {
         // The same open-loop actions on both: a slow pull back with a wiggle per environment.
@@ -69,12 +69,13 @@ fn gpu_and_cpu_trajectories_agree_with_contacts() {
                 worst_drawer = worst_drawer.max((a.q[w.scene.drawer_dof] - b.q[w.scene.drawer_dof]).abs());
                 for i in 0..3 {
                     worst_wrench = worst_wrench.max((a.contact_wrench[i] - b.contact_wrench[i]).abs());
+                    peak_wrench = peak_wrench.max(a.contact_wrench[i].abs());
                 }
             }
         }
     }
     eprintln!(
-        "{steps} steps of {envs} envs in {:?}: worst |q_cpu - q_gpu| {worst_q:.2e} rad, drawer {worst_drawer:.2e} m, contact force {worst_wrench:.2e} N",
+        "{steps} steps of {envs} envs in {:?}: worst |q_cpu - q_gpu| {worst_q:.2e} rad, drawer {worst_drawer:.2e} m, contact force {worst_wrench:.2e} N of {peak_wrench:.2e} N at most",
         t0.elapsed()
     );
     assert_eq!(gpu.guard_resets().unwrap(), vec![0; envs], "no GPU environment may fail");
@@ -86,6 +87,14 @@ fn gpu_and_cpu_trajectories_agree_with_contacts() {
     assert!(opened > 0.005, "the pull should open the drawers a little (max {opened} m)");
     assert!(worst_q < 1e-3, "joint trajectories differ by {worst_q} rad");
     assert!(worst_drawer < 1e-4, "drawer openings differ by {worst_drawer} m");
+    // The stiff contacts turn the small trajectory difference into a force difference: measured 0.30 N
+    // of a 51 N peak on lavapipe (0.6%). 3% of the peak keeps about the joints' bound's margin over
+    // what was measured (1e-3 rad against 1.8e-4), and a contact stage that disagrees fails it.
+    assert!(peak_wrench > 1.0, "the pads must press on the bar (largest contact force {peak_wrench} N)");
+    assert!(
+        worst_wrench < 0.03 * peak_wrench,
+        "contact forces differ by {worst_wrench} N against a largest contact force of {peak_wrench} N"
+    );
 }
 
 #[test]

@@ -80,24 +80,3 @@ fn bags_and_the_bridge_share_one_definition() {
     assert_eq!(RosMessage::encode(&m), m.encode_vec().unwrap()[4..].to_vec());
     assert_eq!(simtwin::io::rosmsg::decode::<sensor_msgs::JointState>(&RosMessage::encode(&m)).unwrap(), m);
 }
-
-/// `cli/deploy.rs` writes its session bag from flat shapes; their bytes are the generated types'.
-#[test]
-fn the_flat_session_shapes_encode_as_the_generated_types() {
-    use simtwin::io::bag::Time;
-    use simtwin::io::rosmsg::{self, RosMessage};
-    let header = rosmsg::Header { seq: 7, stamp: Time { sec: 3, nsec: 5 }, frame_id: "base".into() };
-    let flat = rosmsg::EndpointState {
-        header: header.clone(),
-        position: [0.1, 0.2, 0.3],
-        orientation: [0.0, 0.0, 0.0, 1.0],
-        twist: [1.0, 2.0, 3.0, 4.0, 5.0, 6.0],
-        wrench: [-1.0, -2.0, -3.0, -4.0, -5.0, -6.0],
-    };
-    let m: baxter_core_msgs::EndpointState = rosmsg::decode(&flat.encode()).unwrap();
-    assert_eq!((m.header.seq, m.header.stamp.sec, m.header.stamp.nsec, m.header.frame_id.as_str()), (7, 3, 5, "base"));
-    assert_eq!((m.pose.position.z, m.pose.orientation.w, m.twist.angular.x, m.wrench.torque.z), (0.3, 1.0, 4.0, -6.0));
-    let flat = rosmsg::JointState { header, name: vec!["right_s0".into()], position: vec![0.5], velocity: vec![], effort: vec![] };
-    let m: sensor_msgs::JointState = rosmsg::decode(&flat.encode()).unwrap();
-    assert_eq!((m.name, m.position, m.header.stamp.sec), (vec!["right_s0".to_string()], vec![0.5], 3));
-}

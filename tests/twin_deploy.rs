@@ -34,6 +34,14 @@ fn deploy_writes_a_session_bag_that_diagnose_reads() {
     assert_eq!(rec.wrench.len() as u64, report["endpoint_states"]["received"].as_u64().unwrap());
     // The gripper opened, then closed on the handle.
     assert!(rec.gripper_command.len() >= 2, "{} gripper commands", rec.gripper_command.len());
+    // The gripper's own state is in the bag too, as received: it reported holding the bar.
+    let bag = simtwin::io::bag::Bag::read(&dir.join("session.bag")).unwrap();
+    let states: Vec<simtwin::io::rosmsg::baxter_core_msgs::EndEffectorState> = bag
+        .on_topic(simtwin::io::recording::topics::GRIPPER_STATE)
+        .map(|m| simtwin::io::rosmsg::decode(&m.data).unwrap())
+        .collect();
+    assert_eq!(states.len() as u64, report["joint_states"]["received"].as_u64().unwrap(), "one gripper state per period");
+    assert!(states.iter().any(|g| g.gripping == 1) && states.iter().all(|g| (0.0..=100.0).contains(&g.position)));
     assert!(
         (rec.duration() - report["approach_seconds"].as_f64().unwrap() - report["policy_seconds"].as_f64().unwrap()).abs() < 0.05
     );

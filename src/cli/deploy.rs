@@ -219,66 +219,77 @@ pub struct BagClock {
 }
 
 /// The session as a ROS 1 bag with Baxter's topics, as `rosbag record` would have written it on the
-/// robot's network: every command sent (bag time: when it was sent) and every joint state and endpoint
-/// state received (bag time: when it arrived; header sequence numbers and stamps as received), so that
-/// `simtwin diagnose --measured session.bag` replays it.
+/// robot's network: every command sent (bag time: when it was sent) and every joint state, endpoint
+/// state and gripper state received (bag time: when it arrived; header sequence numbers and stamps as
+/// received), so that `simtwin diagnose --measured session.bag` replays it.
 pub fn write_session_bag(path: &Path, log: &SessionLog, clock: &BagClock) -> anyhow::Result<()> {
     use crate::io::bag::{BagWriter, Compression, Time};
     use crate::io::recording::topics;
-    use crate::io::rosmsg::{EndEffectorCommand, EndpointState, Header, JointCommand, JointState, RosMessage};
+    use crate::io::rosmsg::{baxter_core_msgs as baxter, geometry_msgs, sensor_msgs, std_msgs, vector3, RosMessage};
     use crate::twin::observer::Event;
     use crate::twin::robot::Feedback;
     let mut w = BagWriter::new(path, Compression::None);
-    let js = w.add_connection(topics::JOINT_STATES, JointState::TYPE, &JointState::md5sum(), &JointState::definition());
-    let jc = w.add_connection(topics::JOINT_COMMAND, JointCommand::TYPE, &JointCommand::md5sum(), &JointCommand::definition());
-    let ep =
-        w.add_connection(topics::ENDPOINT_STATE, EndpointState::TYPE, &EndpointState::md5sum(), &EndpointState::definition());
-    let gc = w.add_connection(
-        topics::GRIPPER_COMMAND,
-        EndEffectorCommand::TYPE,
-        &EndEffectorCommand::md5sum(),
-        &EndEffectorCommand::definition(),
-    );
+    let js = w.add_topic::<sensor_msgs::JointState>(topics::JOINT_STATES);
+    let jc = w.add_topic::<baxter::JointCommand>(topics::JOINT_COMMAND);
+    let ep = w.add_topic::<baxter::EndpointState>(topics::ENDPOINT_STATE);
+    let gc = w.add_topic::<baxter::EndEffectorCommand>(topics::GRIPPER_COMMAND);
+    let gs = w.add_topic::<baxter::EndEffectorState>(topics::GRIPPER_STATE);
     let at = |t: f64| Time::from_secs(t + clock.offset);
-    let stamp = |t: f64| Time::from_secs(t + clock.stamps_offset);
+    let stamp = |t: f64| rosrust::Time::from(Time::from_secs(t + clock.stamps_offset));
     let mut gripper_sequence = 0;
     for e in &log.events {
         match e {
             Event::Command { t, names, positions } => {
-                let m = JointCommand { mode: JointCommand::POSITION_MODE, command: positions.clone(), names: names.clone() };
-                w.write(jc, at(*t), m.encode());
+                let m = baxter::JointCommand { mode: baxter::JointCommand::POSITION_MODE, command: positions.clone(), names: names.clone() };
+                w.write(jc, at(*t), RosMessage::encode(&m));
             }
             Event::Gripper { t, percent } => {
                 gripper_sequence += 1;
-                let m = EndEffectorCommand {
+                let m = baxter::EndEffectorCommand {
                     id: crate::ros::topics::GRIPPER_ID,
-                    command: "go".into(),
+                    command: baxter::EndEffectorCommand::CMD_GO.into(),
                     args: format!("{{\"position\": {percent:.1}}}"),
                     sender: "simtwin".into(),
                     sequence: gripper_sequence,
                 };
-                w.write(gc, at(*t), m.encode());
+                w.write(gc, at(*t), RosMessage::encode(&m));
             }
             Event::Feedback(Feedback::Joints(j)) => {
-                let m = JointState {
-                    header: Header { seq: j.seq, stamp: stamp(j.stamp), frame_id: String::new() },
+                let m = sensor_msgs::JointState {
+                    header: std_msgs::Header { seq: j.seq, stamp: stamp(j.stamp), frame_id: String::new() },
                     name: j.names.clone(),
                     position: j.position.clone(),
                     velocity: j.velocity.clone(),
                     effort: j.effort.clone(),
                 };
-                w.write(js, at(j.received), m.encode());
+                w.write(js, at(j.received), RosMessage::encode(&m));
             }
             Event::Feedback(Feedback::Wrench(x)) => {
-                let m = EndpointState {
-                    header: Header { seq: x.seq, stamp: stamp(x.stamp), frame_id: "base".into() },
-                    orientation: [0.0, 0.0, 0.0, 1.0],
-                    wrench: [x.force[0], x.force[1], x.force[2], x.torque[0], x.torque[1], x.torque[2]],
+                let m = baxter::EndpointState {
+                    header: std_msgs::Header { seq: x.seq, stamp: stamp(x.stamp), frame_id: "base".into() },
+                    pose: geometry_msgs::Pose {
+                        orientation: geometry_msgs::Quaternion { w: 1.0, ..Default::default() },
+                        ..Default::default()
+                    },
+                    wrench: geometry_msgs::Wrench { force: vector3(&x.force), torque: vector3(&x.torque) },
                     ..Default::default()
                 };
-                w.write(ep, at(x.received), m.encode());
+                w.write(ep, at(x.received), RosMessage::encode(&m));
             }
-            Event::Feedback(Feedback::Gripper(_)) => {}
+            Event::Feedback(Feedback::Gripper(g)) => {
+                let m = baxter::EndEffectorState {
+                    timestamp: stamp(g.stamp),
+                    id: crate::ros::topics::GRIPPER_ID,
+                    enabled: 1,
+                    calibrated: 1,
+                    ready: 1,
+                    gripping: g.gripping as u8,
+                    missed: g.missed as u8,
+                    position: g.position_percent as f32,
+                    ..Default::default()
+                };
+                w.write(gs, at(g.received), RosMessage::encode(&m));
+            }
         }
     }
     w.finish()

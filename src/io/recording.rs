@@ -30,6 +30,7 @@ pub mod topics {
     pub const JOINT_STATES: &str = "/robot/joint_states";
     pub const ENDPOINT_STATE: &str = "/robot/limb/right/endpoint_state";
     pub const GRIPPER_COMMAND: &str = "/robot/end_effector/right_gripper/command";
+    pub const GRIPPER_STATE: &str = "/robot/end_effector/right_gripper/state";
     pub const CABINET_JOINT_STATES: &str = "/cabinet/joint_states";
 }
 

@@ -21,9 +21,6 @@ rosrust::rosmsg_include!(
     std_msgs / Header
 );
 
-// By their short names for `cli/deploy.rs`, beside the flat shapes at the end of this file.
-pub use baxter_core_msgs::{EndEffectorCommand, JointCommand};
-
 /// A message type as a bag holds it.
 pub trait RosMessage: Sized {
     /// `package/Name`, as in a bag's connection record.
@@ -107,58 +104,6 @@ impl From<Time> for rosrust::Time {
     }
 }
 
-/// `std_msgs/Header` with a bag [`Time`], as `cli/deploy.rs` builds it.
-///
-/// This and the two types below are the flat shapes `write_session_bag` in `cli/deploy.rs` was written
-/// against; they hold no definition of their own (sums, definitions and bytes are the generated
-/// types'). Delete them once that function builds `sensor_msgs::JointState` and
-/// `baxter_core_msgs::EndpointState` itself.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct Header {
-    pub seq: u32,
-    pub stamp: Time,
-    pub frame_id: String,
-}
-
-impl From<Header> for std_msgs::Header {
-    fn from(h: Header) -> std_msgs::Header {
-        std_msgs::Header { seq: h.seq, stamp: h.stamp.into(), frame_id: h.frame_id }
-    }
-}
-
-/// `sensor_msgs/JointState` with a [`Header`]; see there.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct JointState {
-    pub header: Header,
-    pub name: Vec<String>,
-    pub position: Vec<f64>,
-    pub velocity: Vec<f64>,
-    pub effort: Vec<f64>,
-}
-
-impl From<JointState> for sensor_msgs::JointState {
-    fn from(m: JointState) -> sensor_msgs::JointState {
-        sensor_msgs::JointState {
-            header: m.header.into(),
-            name: m.name,
-            position: m.position,
-            velocity: m.velocity,
-            effort: m.effort,
-        }
-    }
-}
-
-/// `baxter_core_msgs/EndpointState` as arrays (position; orientation x y z w; twist and wrench, linear
-/// then angular; robot base frame), with a [`Header`]; see there.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct EndpointState {
-    pub header: Header,
-    pub position: [f64; 3],
-    pub orientation: [f64; 4],
-    pub twist: [f64; 6],
-    pub wrench: [f64; 6],
-}
-
 /// The first three values as a vector.
 pub fn vector3(v: &[f64]) -> geometry_msgs::Vector3 {
     geometry_msgs::Vector3 { x: v[0], y: v[1], z: v[2] }
@@ -171,33 +116,3 @@ pub fn pose(p: &[f64]) -> geometry_msgs::Pose {
         orientation: geometry_msgs::Quaternion { x: p[3], y: p[4], z: p[5], w: p[6] },
     }
 }
-
-impl From<EndpointState> for baxter_core_msgs::EndpointState {
-    fn from(m: EndpointState) -> baxter_core_msgs::EndpointState {
-        baxter_core_msgs::EndpointState {
-            header: m.header.into(),
-            pose: pose(&[m.position.as_slice(), m.orientation.as_slice()].concat()),
-            twist: geometry_msgs::Twist { linear: vector3(&m.twist[..3]), angular: vector3(&m.twist[3..]) },
-            wrench: geometry_msgs::Wrench { force: vector3(&m.wrench[..3]), torque: vector3(&m.wrench[3..]) },
-        }
-    }
-}
-
-macro_rules! flat_message {
-    ($($flat:ident => $wire:ty),* $(,)?) => {$(
-        impl RosMessage for $flat {
-            const TYPE: &'static str = <$wire as RosMessage>::TYPE;
-            fn md5sum() -> String {
-                <$wire as RosMessage>::md5sum()
-            }
-            fn definition() -> String {
-                <$wire as RosMessage>::definition()
-            }
-            fn encode(&self) -> Vec<u8> {
-                <$wire>::from(self.clone()).encode()
-            }
-        }
-    )*};
-}
-
-flat_message!(JointState => sensor_msgs::JointState, EndpointState => baxter_core_msgs::EndpointState);
