@@ -55,6 +55,27 @@ impl Default for RecordConfig {
 
 /// Records the demonstration on the robot `reality` describes (one environment, the config's nominal
 /// cabinet moved only by the reality's effects). `tick` is called once per recorded sample.
+/// A recording with no samples yet, on the channels the recorders fill: the arm's commands, the
+/// gripper's command, the arm and gripper joints, the wrench, the drawer and the endpoint's pose.
+fn empty_recording(scene: &crate::physics::Scene<f32>, file: &str) -> Recording {
+    let arm: Vec<&str> = scene.arm_dofs.iter().map(|&d| scene.tree.dofs[d].name.as_str()).collect();
+    let gripper = scene.tree.dofs[scene.gripper_dof].name.clone();
+    let mut joints = arm.clone();
+    joints.push(&gripper);
+    Recording {
+        file: file.into(),
+        command: Series::new(&arm),
+        gripper_command: Series::new(&["percent"]),
+        position: Series::new(&joints),
+        velocity: Series::new(&joints),
+        effort: Series::new(&joints),
+        wrench: Series::new(&["fx", "fy", "fz", "tx", "ty", "tz"]),
+        drawer: Series::new(&["opening"]),
+        pose: Series::new(&["px", "py", "pz", "qx", "qy", "qz", "qw"]),
+        warnings: Vec::new(),
+    }
+}
+
 pub fn record_demo(cfg: &Config, reality: &Reality, rc: &RecordConfig, tick: &dyn Fn()) -> anyhow::Result<Recording> {
     anyhow::ensure!(
         cfg.task.preset == Preset::Released,
@@ -73,22 +94,7 @@ pub fn record_demo(cfg: &Config, reality: &Reality, rc: &RecordConfig, tick: &dy
     let scale = dt * cfg.task.action_speed as f32;
     let mut plan = s.q_target;
 
-    let arm: Vec<&str> = scene.arm_dofs.iter().map(|&d| scene.tree.dofs[d].name.as_str()).collect();
-    let gripper = scene.tree.dofs[scene.gripper_dof].name.clone();
-    let mut joints = arm.clone();
-    joints.push(&gripper);
-    let mut rec = Recording {
-        file: "(recorded demonstration)".into(),
-        command: Series::new(&arm),
-        gripper_command: Series::new(&["percent"]),
-        position: Series::new(&joints),
-        velocity: Series::new(&joints),
-        effort: Series::new(&joints),
-        wrench: Series::new(&["fx", "fy", "fz", "tx", "ty", "tz"]),
-        drawer: Series::new(&["opening"]),
-        pose: Series::new(&["px", "py", "pz", "qx", "qy", "qz", "qw"]),
-        warnings: Vec::new(),
-    };
+    let mut rec = empty_recording(&scene, "(recorded demonstration)");
     let g = &scene.tree.dofs[scene.gripper_dof];
     let (g_lo, g_hi) = (g.lower, g.upper);
     let steps = (rc.duration / h).round() as usize;
@@ -217,22 +223,7 @@ pub fn record_commands(
     let mut s = State::at_rest(&q);
     s.q_target = s.q;
     let roots = [base_transform(&p.robot_base), base_transform(&p.cabinet_base)];
-    let arm: Vec<&str> = scene.arm_dofs.iter().map(|&d| scene.tree.dofs[d].name.as_str()).collect();
-    let gripper = scene.tree.dofs[scene.gripper_dof].name.clone();
-    let mut joints = arm.clone();
-    joints.push(&gripper);
-    let mut rec = Recording {
-        file: "(recorded commands)".into(),
-        command: Series::new(&arm),
-        gripper_command: Series::new(&["percent"]),
-        position: Series::new(&joints),
-        velocity: Series::new(&joints),
-        effort: Series::new(&joints),
-        wrench: Series::new(&["fx", "fy", "fz", "tx", "ty", "tz"]),
-        drawer: Series::new(&["opening"]),
-        pose: Series::new(&["px", "py", "pz", "qx", "qy", "qz", "qw"]),
-        warnings: Vec::new(),
-    };
+    let mut rec = empty_recording(&scene, "(recorded commands)");
     // A robot is recorded settled at its first command, not released there: hold it for a while
     // first (a load the model does not know sags the arm).
     for _ in 0..(SETTLE / h).round() as usize {
