@@ -109,7 +109,8 @@ fn several_chunks_and_joints_out_of_order() {
         w.write(js, t, m.encode());
         let c = JointCommand { mode: 1, command: vec![0.5; 7], names: ARM.iter().rev().map(|s| s.to_string()).collect() };
         w.write(jc, t, c.encode());
-        let e = EndpointState { header: std_msgs::Header { seq: i, stamp: t.into(), frame_id: String::new() }, ..Default::default() };
+        let e =
+            EndpointState { header: std_msgs::Header { seq: i, stamp: t.into(), frame_id: String::new() }, ..Default::default() };
         w.write(ep, t, e.encode());
     }
     w.finish().unwrap();

@@ -233,12 +233,11 @@ fn without_the_grippers_flags_a_miss_is_left_to_the_net() {
     use simtwin::twin::emulator::{BaxterEmulator, EmulatedRobot, EmulatorConfig, SensorModel};
     let cfg = Config::default_embedded();
     let t = TransferConfig::sweep(false, 1, 11, cfg.task.success_opening);
-    let reality = simtwin::sysid::reality::Reality::from_toml_str(
-        &simtwin::twin::transfer::reality_toml(&t, [-0.06, 0.0], 11),
-        "reality",
-    )
-    .unwrap();
-    let ecfg = EmulatorConfig { sensor: SensorModel { gripper_flags: false, ..SensorModel::default() }, ..EmulatorConfig::default() };
+    let reality =
+        simtwin::sysid::reality::Reality::from_toml_str(&simtwin::twin::transfer::reality_toml(&t, [-0.06, 0.0], 11), "reality")
+            .unwrap();
+    let ecfg =
+        EmulatorConfig { sensor: SensorModel { gripper_flags: false, ..SensorModel::default() }, ..EmulatorConfig::default() };
     let mut robot = EmulatedRobot::new(BaxterEmulator::new(&cfg, &reality, ecfg).unwrap());
     robot.latency = t.latency;
     let mut twin = TwinSim::new(&cfg).unwrap();

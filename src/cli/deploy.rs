@@ -240,7 +240,11 @@ pub fn write_session_bag(path: &Path, log: &SessionLog, clock: &BagClock) -> any
     for e in &log.events {
         match e {
             Event::Command { t, names, positions } => {
-                let m = baxter::JointCommand { mode: baxter::JointCommand::POSITION_MODE, command: positions.clone(), names: names.clone() };
+                let m = baxter::JointCommand {
+                    mode: baxter::JointCommand::POSITION_MODE,
+                    command: positions.clone(),
+                    names: names.clone(),
+                };
                 w.write(jc, at(*t), RosMessage::encode(&m));
             }
             Event::Gripper { t, percent } => {

@@ -495,8 +495,11 @@ impl Recording {
         let ep = w.add_topic::<EndpointState>(topics::ENDPOINT_STATE);
         let gc = w.add_topic::<EndEffectorCommand>(topics::GRIPPER_COMMAND);
         let cab = (!self.drawer.is_empty()).then(|| w.add_topic::<JointState>(topics::CABINET_JOINT_STATES));
-        let header =
-            |i: usize, t: f64, frame: &str| std_msgs::Header { seq: i as u32, stamp: Time::from_secs(t).into(), frame_id: frame.into() };
+        let header = |i: usize, t: f64, frame: &str| std_msgs::Header {
+            seq: i as u32,
+            stamp: Time::from_secs(t).into(),
+            frame_id: frame.into(),
+        };
         let rx = received(&self.position.t);
         for (i, (&t, &received_at)) in self.position.t.iter().zip(&rx).enumerate() {
             let m = JointState {

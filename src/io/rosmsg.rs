@@ -44,8 +44,9 @@ fn encode_payload<M: rosrust::RosMsg>(m: &M) -> Vec<u8> {
 pub fn decode<M: RosMessage + rosrust::RosMsg>(b: &[u8]) -> Result<M, String> {
     let ty = M::TYPE;
     let mut r = std::io::Cursor::new(b);
-    let m = M::decode(&mut r)
-        .map_err(|e| format!("{} bytes do not hold a {ty} ({e}): the message is cut short or the topic carries another type", b.len()))?;
+    let m = M::decode(&mut r).map_err(|e| {
+        format!("{} bytes do not hold a {ty} ({e}): the message is cut short or the topic carries another type", b.len())
+    })?;
     let left = b.len() - r.position() as usize;
     if left != 0 {
         return Err(format!("{left} bytes left after a {ty}: the topic carries another type"));

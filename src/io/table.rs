@@ -34,8 +34,7 @@ pub fn parse(bytes: &[u8]) -> Result<Table, String> {
     if bytes.starts_with(&[0xff, 0xfe]) || bytes.starts_with(&[0xfe, 0xff]) {
         return Err("the file is UTF-16 text; save it as CSV in UTF-8 (in a spreadsheet: \"CSV UTF-8\")".into());
     }
-    let mut reader =
-        csv::ReaderBuilder::new().has_headers(false).flexible(true).trim(csv::Trim::All).from_reader(bytes);
+    let mut reader = csv::ReaderBuilder::new().has_headers(false).flexible(true).trim(csv::Trim::All).from_reader(bytes);
     let mut records = reader.records();
     // From the record's byte offset: the csv crate's own line count is one short after a CRLF line end,
     // where a record's start is reported at the line feed.

@@ -422,13 +422,7 @@ impl BaxterEmulator {
                 *f += sensor.force_noise * self.sensor_draws.normal() as f64;
             }
         }
-        let wf = WrenchFeedback {
-            seq: self.endpoint_seq,
-            stamp,
-            received: stamp,
-            force,
-            torque: [ws[3], ws[4], ws[5]],
-        };
+        let wf = WrenchFeedback { seq: self.endpoint_seq, stamp, received: stamp, force, torque: [ws[3], ws[4], ws[5]] };
         (js, wf)
     }
 

@@ -468,8 +468,7 @@ impl TwinModule {
             touch_threshold: (self.cfg.evidence_sigmas * noise).max(self.cfg.min_touch_force),
             net_readings: n,
             net_free_space_max_touch: self.free_space_touch.iter().copied().fold(0.0f32, f32::max) as f64,
-            net_free_space_touch_share: self.free_space_touch.iter().filter(|&&p| p as f64 >= self.cfg.confidence).count()
-                as f64
+            net_free_space_touch_share: self.free_space_touch.iter().filter(|&&p| p as f64 >= self.cfg.confidence).count() as f64
                 / n.max(1) as f64,
         }
     }
@@ -556,8 +555,9 @@ impl TwinModule {
 
     /// `readings` as CSV.
     pub fn readings_csv(&self) -> String {
-        let mut s =
-            String::from("t,sim_step,measured,simulated,p_not_grasping,p_grasping,p_pulling_back,force_change_n,force_evidence\n");
+        let mut s = String::from(
+            "t,sim_step,measured,simulated,p_not_grasping,p_grasping,p_pulling_back,force_change_n,force_evidence\n",
+        );
         for r in &self.readings {
             s += &format!(
                 "{:.4},{},{},{},{:.4},{:.4},{:.4},{:.3},{}\n",
@@ -600,8 +600,7 @@ impl Observer for TwinModule {
         // same inertia and gravity model, so their estimates share those terms, and a contact of the
         // twin's own is expected on the robot too.
         let twin_force = &sim.estimated_wrench;
-        let force_change =
-            (0..3).map(|i| (wrench.force[i] - cal.force_bias[i] - twin_force[i]).powi(2)).sum::<f64>().sqrt();
+        let force_change = (0..3).map(|i| (wrench.force[i] - cal.force_bias[i] - twin_force[i]).powi(2)).sum::<f64>().sqrt();
         let force_evidence = force_change > cal.touch_threshold;
         // A contact at all, shared with the twin or not: confirms a correction, and its end releases
         // the contact that made one.
@@ -610,7 +609,8 @@ impl Observer for TwinModule {
         let felt = contact_force > cal.touch_threshold;
         let (measured, probabilities) = self.net.classify(&self.history)?;
         let simulated = sim.abstract_state;
-        let reading = Reading { t: sample.t, sim_step: sim.step, measured, simulated, probabilities, force_change, force_evidence };
+        let reading =
+            Reading { t: sample.t, sim_step: sim.step, measured, simulated, probabilities, force_change, force_evidence };
         self.readings.push(reading.clone());
         let gripping = sample.gripper.is_some_and(|g| g.gripping) && sample.gripper_percent < 50.0;
         self.contact_free = if felt || gripping { 0 } else { self.contact_free + 1 };
@@ -638,8 +638,7 @@ impl Observer for TwinModule {
                 simulated == AbstractState::PullingBack && g.missed && !g.gripping
             }
             _ => {
-                let half =
-                    |r: std::ops::Range<usize>| r.clone().map(|i| self.history[i][6]).sum::<f32>() / r.len() as f32;
+                let half = |r: std::ops::Range<usize>| r.clone().map(|i| self.history[i][6]).sum::<f32>() / r.len() as f32;
                 let gripper_moving = (half(HISTORY / 2..HISTORY) - half(0..HISTORY / 2)).abs() > GRIPPER_SETTLED;
                 sure && missed_candidate && !gripper_moving
             }
@@ -647,7 +646,11 @@ impl Observer for TwinModule {
         let answered = !self.released || self.pending.as_ref().is_some_and(|p| p.placed_by_touch);
         let believed = (sure && early_touch && force_evidence && !answered) || missed;
         if sure && early_touch && !force_evidence {
-            self.doubt(&reading, cal.touch_threshold, "a touch the twin lacks, without a force change above the calibrated noise");
+            self.doubt(
+                &reading,
+                cal.touch_threshold,
+                "a touch the twin lacks, without a force change above the calibrated noise",
+            );
         } else if sure && early_touch && answered {
             self.doubt(
                 &reading,

@@ -37,12 +37,8 @@ pub struct Ablation {
 }
 
 /// The condensed observation's inputs, by group (indices into it).
-pub const INPUT_GROUPS: [(&str, &[usize]); 4] = [
-    ("force", &[0, 1, 2]),
-    ("end-effector velocity", &[3, 4, 5]),
-    ("gripper opening", &[6]),
-    ("gripper command", &[7]),
-];
+pub const INPUT_GROUPS: [(&str, &[usize]); 4] =
+    [("force", &[0, 1, 2]), ("end-effector velocity", &[3, 4, 5]), ("gripper opening", &[6]), ("gripper command", &[7])];
 
 /// Held-out accuracy per class with each input group replaced by its mean over the held-out set: an
 /// input whose loss costs a class much carries that class.
