@@ -284,7 +284,7 @@ struct Pending {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum GripperSource {
     EndEffectorState,
-    FingerJoint(usize),
+    FingerJoint,
 }
 
 pub struct TwinModule {
@@ -391,7 +391,7 @@ impl TwinModule {
         }
         let joints = sample.joints.expect("checked by the caller");
         match joints.names.iter().position(|n| *n == self.finger_joint) {
-            Some(i) => Ok((self.condenser.gripper_fraction(joints.position[i]), GripperSource::FingerJoint(i))),
+            Some(i) => Ok((self.condenser.gripper_fraction(joints.position[i]), GripperSource::FingerJoint)),
             None => anyhow::bail!(
                 "the Twin module needs the gripper's opening: no gripper state has arrived (Baxter's \
                  /robot/end_effector/<side>_gripper/state) and the joint states lack the finger joint '{}'; \
