@@ -150,25 +150,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if let Some(m) = module.as_mut() {
         observers.push(m);
     }
-    // The bag is dated in wall-clock time: the loop's clock plus this offset.
-    let unix_now = || std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0);
     let (report, emulated, clock) = match args.robot {
         RobotKind::Ros => {
-            // The simulator's thread pool starts now, on the normal scheduler: its workers spin while
-            // they look for work, which must not happen at real-time priority.
-            let _ = rayon::current_num_threads();
-            if !args.no_realtime {
-                if let Err(e) = crate::ros::topics::realtime(crate::ros::topics::REALTIME_PRIORITY) {
-                    eprintln!("deploy: {e}; running on the normal scheduler");
-                }
-            }
-            crate::ros::topics::init(&args.node_name)?;
-            let i = interrupt.clone();
-            ctrlc::set_handler(move || i.store(true, Ordering::Relaxed))
-                .map_err(|e| anyhow::anyhow!("cannot install the Ctrl-C handler: {e}"))?;
-            let mut robot = crate::ros::robot::RosRobot::new(&args.side)?;
+            let (mut robot, clock) = ros_robot(&args.side, &args.node_name, args.no_realtime, &interrupt)?;
             eprintln!("deploy: {} with policy {}", robot.describe(), policy.name());
-            let clock = BagClock { offset: unix_now() - robot.now(), stamps_offset: 0.0 };
             (run_loop(&mut robot, &mut twin, policy.as_mut(), &mut observers, &loop_cfg, &interrupt)?, None, clock)
         }
         RobotKind::Emulated => {
@@ -210,6 +195,36 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         None => Ok(()),
         Some(stop) => anyhow::bail!("deploy stopped: {stop}"),
     }
+}
+
+/// Seconds since the Unix epoch: the bag is dated in wall-clock time, the loop's clock plus an offset.
+fn unix_now() -> f64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0)
+}
+
+/// Baxter over ROS for the twin loop: the node asks for real-time scheduling (unless `no_realtime`;
+/// it goes on without it if refused), Ctrl-C sets `interrupt`, and the clock dates the session's bag.
+pub fn ros_robot(
+    side: &str,
+    node_name: &str,
+    no_realtime: bool,
+    interrupt: &Arc<AtomicBool>,
+) -> anyhow::Result<(crate::ros::robot::RosRobot, BagClock)> {
+    // The simulator's thread pool starts now, on the normal scheduler: its workers spin while they
+    // look for work, which must not happen at real-time priority.
+    let _ = rayon::current_num_threads();
+    if !no_realtime {
+        if let Err(e) = crate::ros::topics::realtime(crate::ros::topics::REALTIME_PRIORITY) {
+            eprintln!("{node_name}: {e}; running on the normal scheduler");
+        }
+    }
+    crate::ros::topics::init(node_name)?;
+    let i = interrupt.clone();
+    ctrlc::set_handler(move || i.store(true, Ordering::Relaxed))
+        .map_err(|e| anyhow::anyhow!("cannot install the Ctrl-C handler: {e}"))?;
+    let robot = crate::ros::robot::RosRobot::new(side)?;
+    let clock = BagClock { offset: unix_now() - robot.now(), stamps_offset: 0.0 };
+    Ok((robot, clock))
 }
 
 /// Converts the loop's clock (and the robot's stamps) to wall-clock time for the bag.

@@ -5,6 +5,8 @@
 //! would start it outside what it learned. Every command passes the safety clamps and every sample the
 //! safety checks; a failed check ends the loop at once, with nothing more sent. The task ends when the
 //! twin's drawer is fully open: the arm then holds still rather than pull against the drawer's stop.
+//! The same loop plays a command file instead of a policy ([`play_script`]: `simtwin excite`'s
+//! identification trajectory on the robot, through the same approach, clamps and stops).
 
 use super::metrics::{Timing, TimingReport};
 use super::observer::{Observer, Phase, Sample};
@@ -120,6 +122,41 @@ impl Latest {
     }
 }
 
+/// Arm position commands at a fixed rate, played instead of a policy: the arm approaches the first
+/// command, rests there, then follows the commands (linearly interpolated to the loop's ticks) to the
+/// last one. The twin is not stepped meanwhile; the gripper holds the twin's start opening.
+#[derive(Clone, Debug)]
+pub struct Script {
+    /// Positions (rad) for the twin's arm joints, in their order.
+    pub commands: Vec<Vec<f64>>,
+    /// Commands per second.
+    pub rate: f64,
+}
+
+impl Script {
+    /// The script's length (s).
+    pub fn duration(&self) -> f64 {
+        self.commands.len().saturating_sub(1) as f64 / self.rate
+    }
+
+    /// The commanded positions `t` seconds in (held at the ends).
+    pub fn at(&self, t: f64) -> Vec<f64> {
+        let x = (t * self.rate).clamp(0.0, self.commands.len().saturating_sub(1) as f64);
+        let i = (x.floor() as usize).min(self.commands.len().saturating_sub(2));
+        let w = x - i as f64;
+        let (a, b) = (&self.commands[i], &self.commands[(i + 1).min(self.commands.len() - 1)]);
+        a.iter().zip(b).map(|(a, b)| a + w * (b - a)).collect()
+    }
+}
+
+/// What moves the arm in the loop's second phase.
+enum Driver<'a> {
+    /// A policy in the twin simulator; the arm follows the simulated arm.
+    Policy(&'a mut dyn Policy),
+    /// A command file; the arm follows it.
+    Script(&'a Script),
+}
+
 /// Runs the loop to its end or to a safety stop; `robot.finish()` is called either way. An `Err` is a
 /// failure of the machinery (the simulator, the transport), not a safety stop.
 pub fn run_loop(
@@ -130,8 +167,41 @@ pub fn run_loop(
     cfg: &LoopConfig,
     interrupt: &AtomicBool,
 ) -> anyhow::Result<LoopReport> {
+    run_driven(robot, twin, Driver::Policy(policy), observers, cfg, interrupt)
+}
+
+/// The loop with `script` in the policy's place (its phase is [`Phase::Policy`] in the samples), to the
+/// script's end or a safety stop. `twin` gives the arm's joint names, limits and the gripper opening.
+pub fn play_script(
+    robot: &mut dyn Robot,
+    twin: &mut TwinSim,
+    script: &Script,
+    observers: &mut [&mut dyn Observer],
+    cfg: &LoopConfig,
+    interrupt: &AtomicBool,
+) -> anyhow::Result<LoopReport> {
+    anyhow::ensure!(
+        script.rate > 0.0 && !script.commands.is_empty() && script.commands.iter().all(|c| c.len() == twin.arm_names.len()),
+        "the script needs at least one command of {} arm positions and a positive rate",
+        twin.arm_names.len()
+    );
+    anyhow::ensure!(
+        script.commands.iter().flatten().all(|x| x.is_finite()),
+        "the script's commands must be finite numbers"
+    );
+    run_driven(robot, twin, Driver::Script(script), observers, cfg, interrupt)
+}
+
+fn run_driven(
+    robot: &mut dyn Robot,
+    twin: &mut TwinSim,
+    driver: Driver,
+    observers: &mut [&mut dyn Observer],
+    cfg: &LoopConfig,
+    interrupt: &AtomicBool,
+) -> anyhow::Result<LoopReport> {
     robot.start(&cfg.settings)?;
-    let result = run_inner(robot, twin, policy, observers, cfg, interrupt);
+    let result = run_inner(robot, twin, driver, observers, cfg, interrupt);
     let finished = robot.finish();
     let report = result?;
     finished?;
@@ -141,7 +211,7 @@ pub fn run_loop(
 fn run_inner(
     robot: &mut dyn Robot,
     twin: &mut TwinSim,
-    policy: &mut dyn Policy,
+    mut driver: Driver,
     observers: &mut [&mut dyn Observer],
     cfg: &LoopConfig,
     interrupt: &AtomicBool,
@@ -165,7 +235,10 @@ fn run_inner(
     let mut timing = Timing::default();
     let mut report = LoopReport {
         robot: robot.describe(),
-        policy: policy.name(),
+        policy: match &driver {
+            Driver::Policy(p) => p.name(),
+            Driver::Script(s) => format!("script ({} commands at {} Hz)", s.commands.len(), s.rate),
+        },
         stop: None,
         approach_seconds: 0.0,
         policy_seconds: 0.0,
@@ -211,7 +284,10 @@ fn run_inner(
         robot.wait_until(t)?;
     }
 
-    let start_pose = twin.start_pose();
+    let start_pose = match &driver {
+        Driver::Policy(_) => twin.start_pose(),
+        Driver::Script(s) => s.commands[0].clone(),
+    };
     let mut previous = latest.q.clone();
     let mut phase = Phase::Approach;
     let t0 = robot.now();
@@ -240,7 +316,10 @@ fn run_inner(
                     phase = Phase::Policy;
                     policy_start = now;
                     report.approach_seconds = now - t0;
-                    twin.arm_positions_at(0.0)
+                    match &driver {
+                        Driver::Policy(_) => twin.arm_positions_at(0.0),
+                        Driver::Script(s) => s.at(0.0),
+                    }
                 } else if now - t0 > cfg.safety.approach_timeout {
                     report.stop = Some(Stop::Start {
                         detail: format!(
@@ -257,23 +336,34 @@ fn run_inner(
             }
             Phase::Policy => {
                 let tp = now - policy_start;
-                // Once the twin's drawer is fully open the policy stops and the arm holds where the
-                // task ended: for `DONE_HOLD` seconds, then the loop ends (with a set duration, until
-                // it runs out).
-                if cfg.hold_when_done && report.task_done_at.is_none() && twin.drawer_fully_open() {
-                    report.task_done_at = Some(tp);
+                match &mut driver {
+                    Driver::Script(s) => {
+                        if tp > s.duration() {
+                            report.policy_seconds = tp;
+                            break;
+                        }
+                        s.at(tp)
+                    }
+                    Driver::Policy(policy) => {
+                        // Once the twin's drawer is fully open the policy stops and the arm holds
+                        // where the task ended: for `DONE_HOLD` seconds, then the loop ends (with a
+                        // set duration, until it runs out).
+                        if cfg.hold_when_done && report.task_done_at.is_none() && twin.drawer_fully_open() {
+                            report.task_done_at = Some(tp);
+                        }
+                        let held_long_enough = report.task_done_at.is_some_and(|t| tp - t >= DONE_HOLD);
+                        // Without a set duration, the policy's episode ends the loop; a replan after a
+                        // correction gives it a new one.
+                        if cfg.duration.map_or(twin.finished() || held_long_enough, |d| tp >= d) {
+                            report.policy_seconds = tp;
+                            break;
+                        }
+                        if report.task_done_at.is_none() {
+                            twin.advance_to(tp, &mut **policy)?;
+                        }
+                        twin.arm_positions_at(tp)
+                    }
                 }
-                let held_long_enough = report.task_done_at.is_some_and(|t| tp - t >= DONE_HOLD);
-                // Without a set duration, the policy's episode ends the loop; a replan after a
-                // correction gives it a new one.
-                if cfg.duration.map_or(twin.finished() || held_long_enough, |d| tp >= d) {
-                    report.policy_seconds = tp;
-                    break;
-                }
-                if report.task_done_at.is_none() {
-                    twin.advance_to(tp, policy)?;
-                }
-                twin.arm_positions_at(tp)
             }
         };
         let command = match limiter.limit(&wanted, &previous, cfg.safety.max_joint_speed * period) {

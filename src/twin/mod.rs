@@ -34,5 +34,5 @@ pub mod sim;
 pub mod training;
 pub mod transfer;
 
-pub use looper::{run_loop, LoopConfig, LoopReport};
+pub use looper::{play_script, run_loop, LoopConfig, LoopReport, Script};
 pub use robot::Robot;

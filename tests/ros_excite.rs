@@ -1,0 +1,75 @@
+//! The identification loop over a real ROS master: `simtwin emulate` stands in for Baxter with an
+//! effect hidden in its reality, `simtwin excite --play ros` plays the identification trajectory
+//! through the twin loop and records session.bag, and `simtwin diagnose` names the effect from it.
+
+mod ros_support;
+
+use ros_support::{master, read_json, temp_dir, wait};
+use std::process::Stdio;
+use std::time::Duration;
+
+#[test]
+fn excite_over_ros_then_diagnose_names_the_hidden_damping() {
+    let Some(m) = master("ros_excite") else { return };
+    let dir = temp_dir("ros_excite");
+    let reality = dir.join("reality.toml");
+    std::fs::write(
+        &reality,
+        "seed = 21\n[noise]\nposition = 0.0005\nvelocity = 0.005\neffort = 0.05\nwrench = 0.3\n\n[[effect]]\nname = \"joint_viscous_damping\"\njoint = \"right_e1\"\ndamping = 5.0\n",
+    )
+    .unwrap();
+    let emulate = m
+        .simtwin()
+        .args(["emulate", "--exit-after-idle", "1.0", "--duration", "90", "--reality"])
+        .arg(&reality)
+        .arg("--out")
+        .arg(dir.join("emulate"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let excite = m
+        .simtwin()
+        .args(["excite", "--seed", "5", "--play", "ros", "--out"])
+        .arg(dir.join("excite"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let x = wait(excite, Duration::from_secs(90), "simtwin excite");
+    let e = wait(emulate, Duration::from_secs(30), "simtwin emulate");
+    let log = format!("{}\n{}", String::from_utf8_lossy(&x.stderr), String::from_utf8_lossy(&e.stderr));
+    assert!(x.status.success() && e.status.success(), "{log}");
+    let report = read_json(&dir.join("excite/report.json"));
+    assert!(report["stop"].is_null(), "{report:#}\n{log}");
+    // The whole script was played at the loop's rate: 2 s rests around the 8 s sweep.
+    let played = report["policy_seconds"].as_f64().unwrap();
+    assert!((played - 12.0).abs() < 0.1, "played {played:.2} s of a 12 s script\n{log}");
+    let emu = read_json(&dir.join("emulate/emulate.json"));
+    assert_eq!(emu["commands_refused"].as_u64(), Some(0), "{emu:#}");
+
+    let out = dir.join("diagnose");
+    let d = m
+        .simtwin()
+        .args(["diagnose", "--measured"])
+        .arg(dir.join("excite/session.bag"))
+        .arg("--out")
+        .arg(&out)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let d = wait(d, Duration::from_secs(300), "simtwin diagnose");
+    assert!(d.status.success(), "{}", String::from_utf8_lossy(&d.stderr));
+    let diag = read_json(&out.join("report.json"));
+    let first = &diag["effects"][0];
+    assert_eq!(
+        (first["name"].as_str(), first["joint"].as_str()),
+        (Some("joint_viscous_damping"), Some("right_e1")),
+        "{:#}",
+        diag["effects"]
+    );
+    let damping = first["params"]["damping"].as_f64().unwrap();
+    assert!((damping - 5.0).abs() < 0.2 * 5.0, "damping {damping} for 5\n{:#}", diag["effects"]);
+    println!("excite over ROS + diagnose: damping {damping:.3} for 5");
+}
