@@ -62,14 +62,26 @@ fn excite_over_ros_then_diagnose_names_the_hidden_damping() {
     let d = wait(d, Duration::from_secs(300), "simtwin diagnose");
     assert!(d.status.success(), "{}", String::from_utf8_lossy(&d.stderr));
     let diag = read_json(&out.join("report.json"));
-    let first = &diag["effects"][0];
-    assert_eq!(
-        (first["name"].as_str(), first["joint"].as_str()),
-        (Some("joint_viscous_damping"), Some("right_e1")),
-        "{:#}",
-        diag["effects"]
-    );
-    let damping = first["params"]["damping"].as_f64().unwrap();
+    let effects = diag["effects"].as_array().unwrap();
+    let damping = effects
+        .iter()
+        .find(|e| e["name"] == "joint_viscous_damping" && e["joint"] == "right_e1")
+        .unwrap_or_else(|| panic!("the hidden damping at e1 is not named: {:#}", diag["effects"]))["params"]["damping"]
+        .as_f64()
+        .unwrap();
     assert!((damping - 5.0).abs() < 0.2 * 5.0, "damping {damping} for 5\n{:#}", diag["effects"]);
-    println!("excite over ROS + diagnose: damping {damping:.3} for 5");
+    // Over ROS the commands reach the robot late (transport, and the robot's own control tick): a
+    // real delay of the loop, which diagnose may name beside the damping. Nothing else is hidden.
+    for e in effects {
+        let ok = match e["name"].as_str() {
+            Some("joint_viscous_damping") => e["joint"] == "right_e1",
+            Some("actuator_delay") => e["params"]["delay"].as_f64().is_some_and(|d| d < 0.03),
+            _ => false,
+        };
+        assert!(ok, "named an effect that was not hidden: {e:#}");
+    }
+    println!(
+        "excite over ROS + diagnose: damping {damping:.3} for 5; named {:?}",
+        effects.iter().map(|e| format!("{} {}", e["name"], e["params"])).collect::<Vec<_>>()
+    );
 }

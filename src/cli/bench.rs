@@ -43,9 +43,6 @@ pub struct Args {
     /// Reset every environment to the grasp every N control steps (0: never), so contacts stay active.
     #[arg(long, default_value_t = 100)]
     pub episode_steps: usize,
-    /// Worker threads of the CPU backend (default: one per core).
-    #[arg(long)]
-    pub threads: Option<usize>,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     #[arg(long)]
@@ -98,9 +95,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     anyhow::ensure!(args.steps > 0 && args.repeats > 0, "--steps and --repeats must be at least 1");
     if let Some(batches) = args.learner.clone() {
         return run_learner(&args, &batches);
-    }
-    if let Some(t) = args.threads {
-        rayon::ThreadPoolBuilder::new().num_threads(t).build_global().map_err(|e| anyhow::anyhow!("--threads {t}: {e}"))?;
     }
     let cfg = Config::load(args.config.as_deref())?;
     let (scene, params) = cfg.build()?;
@@ -329,6 +323,9 @@ impl LearnerBench {
     }
 }
 
+/// Set in the child process that measures the learner on one thread.
+const ONE_THREAD_CHILD: &str = "SIMTWIN_BENCH_ONE_THREAD";
+
 /// SAC updates per second (median of `repeats` timed blocks of `steps` updates, after one untimed
 /// block) for each backend's learner device and batch size, networks as `[sac]` configures them.
 fn run_learner(args: &Args, batches: &[usize]) -> anyhow::Result<()> {
@@ -360,6 +357,44 @@ fn run_learner(args: &Args, batches: &[usize]) -> anyhow::Result<()> {
                 println!("{:<50} {:>7} {:>12.1}", name.chars().take(50).collect::<String>(), batch, median);
             }
             rows.push(serde_json::json!({"learner": name, "batch": batch, "updates_per_s": median, "all": rates, "hidden": cfg.sac.hidden}));
+        }
+    }
+    // The same measurement on one thread, in a child process (matrixmultiply sizes its pool once per
+    // process), so that the table says what the threads bring on this machine, now.
+    let threads = rayon::current_num_threads();
+    if threads > 1 && std::env::var_os(ONE_THREAD_CHILD).is_none() {
+        let mut child = std::process::Command::new(std::env::current_exe()?);
+        child.env(ONE_THREAD_CHILD, "1").args(["bench", "--threads", "1", "--json", "--steps"]).arg(args.steps.to_string());
+        child.arg("--repeats").arg(args.repeats.to_string()).arg("--seed").arg(args.seed.to_string());
+        child.arg("--learner").arg(batches.iter().map(|b| b.to_string()).collect::<Vec<_>>().join(","));
+        child.arg("--backend").arg(args.backend.iter().map(|b| format!("{b:?}").to_lowercase()).collect::<Vec<_>>().join(","));
+        child.arg("--adapter").arg(format!("{:?}", args.adapter).to_lowercase());
+        if let Some(c) = &args.config {
+            child.arg("--config").arg(c);
+        }
+        let dir = std::env::temp_dir().join(format!("simtwin-bench-one-thread-{}", std::process::id()));
+        child.arg("--out").arg(&dir);
+        let output = child.output()?;
+        anyhow::ensure!(output.status.success(), "the one-thread baseline failed: {}", String::from_utf8_lossy(&output.stderr));
+        let _ = std::fs::remove_dir_all(&dir);
+        let one: Vec<serde_json::Value> =
+            String::from_utf8_lossy(&output.stdout).lines().filter_map(|l| serde_json::from_str(l).ok()).collect();
+        for row in rows.iter_mut() {
+            let base = one.iter().find(|o| o["learner"] == row["learner"] && o["batch"] == row["batch"]);
+            if let Some(b) = base.and_then(|b| b["updates_per_s"].as_f64()) {
+                let speedup = row["updates_per_s"].as_f64().unwrap_or(0.0) / b;
+                row["threads"] = threads.into();
+                row["one_thread_updates_per_s"] = b.into();
+                row["speedup_over_one_thread"] = speedup.into();
+                if !args.json {
+                    println!(
+                        "{:<50} {:>7} {:>12.1}  one thread: {b:.1} ({speedup:.2}x with {threads})",
+                        row["learner"].as_str().unwrap_or("").chars().take(50).collect::<String>(),
+                        row["batch"],
+                        row["updates_per_s"].as_f64().unwrap_or(0.0)
+                    );
+                }
+            }
         }
     }
     let out = crate::io::run_folder("bench", args.out.clone())?;

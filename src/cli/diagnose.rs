@@ -39,6 +39,10 @@ pub struct Args {
     /// gain repeats on all three folds.
     #[arg(long)]
     pub share_rule_only: bool,
+    /// Per-joint effects (damping, friction, offsets, gains) are fitted at this many joints each
+    /// round: the joints where most of the residual sits.
+    #[arg(long, default_value_t = FitConfig::default().joints_per_effect)]
+    pub joints_per_effect: usize,
     /// Print report.json to stdout as well.
     #[arg(long)]
     pub json: bool,
@@ -67,6 +71,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         calibrate_efforts: !args.no_effort_calibration,
         wrench_offset_nuisance: args.wrench_offset_nuisance,
         consistent_folds: !args.share_rule_only,
+        joints_per_effect: args.joints_per_effect,
         ..FitConfig::default()
     };
     let bar = ProgressBar::new_spinner();

@@ -28,6 +28,10 @@ use std::process::ExitCode;
 pub struct Cli {
     #[command(subcommand)]
     pub command: Option<Command>,
+    /// CPU threads for the simulator's batches and the CPU learner's matrix products (default: every
+    /// core this process may use).
+    #[arg(long, global = true)]
+    pub threads: Option<usize>,
     #[command(flatten)]
     pub main: main_job::Args,
 }
@@ -62,6 +66,10 @@ pub enum Command {
 
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
+    if let Err(e) = set_threads(cli.threads) {
+        eprintln!("error: {e:#}");
+        return ExitCode::FAILURE;
+    }
     let result = match cli.command {
         Some(Command::Dynamics(a)) => dynamics::run(a),
         Some(Command::Bench(a)) => bench::run(a),
@@ -85,4 +93,25 @@ pub fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+/// Sizes the two thread pools the CPU work runs on, before either starts: rayon's (the simulator's
+/// environments, burn-ndarray's element-wise work) and matrixmultiply's (the learner's matrix
+/// products; it reads `MATMUL_NUM_THREADS` once and otherwise counts physical cores, which a virtual
+/// machine may report as one).
+fn set_threads(threads: Option<usize>) -> anyhow::Result<()> {
+    let available = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    let n = match threads {
+        Some(0) => anyhow::bail!("--threads 0: give at least 1"),
+        Some(n) => n,
+        None => std::env::var("RAYON_NUM_THREADS").ok().and_then(|v| v.parse().ok()).filter(|n| *n > 0).unwrap_or(available),
+    };
+    if threads.is_some() || std::env::var_os("MATMUL_NUM_THREADS").is_none() {
+        // No other thread runs yet, so nothing reads the environment meanwhile.
+        std::env::set_var("MATMUL_NUM_THREADS", n.to_string());
+    }
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(n)
+        .build_global()
+        .map_err(|e| anyhow::anyhow!("cannot start {n} worker threads: {e}"))
 }

@@ -38,6 +38,10 @@ pub struct Args {
     /// Feedback latency of the emulated robot (s).
     #[arg(long, default_value_t = 0.02)]
     pub latency: f64,
+    /// The twin waits for the arm: its clock slows while the arm is more than this from the last
+    /// command (rad) and stops at twice it (see `deploy --help`).
+    #[arg(long)]
+    pub wait_for_arm: Option<f64>,
     /// Baxter's sensor noise on the emulated robot, times this.
     #[arg(long, default_value_t = 1.0)]
     pub noise_scale: f64,
@@ -63,6 +67,7 @@ struct Summary {
     success_with_twin: Vec<f64>,
     success_without_twin: Vec<f64>,
     robot_model: crate::twin::emulator::RobotModel,
+    wait_for_arm: Option<f64>,
     tolerable_with_twin_m: Option<[f64; 2]>,
     tolerable_without_twin_m: Option<[f64; 2]>,
     /// A tolerable range that ends at the sweep's last offset is only a lower bound.
@@ -86,6 +91,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let mut t = TransferConfig::sweep(a.lateral, a.episodes, a.seed, cfg.task.success_opening);
     t.latency = a.latency;
     t.robot = a.robot_model;
+    anyhow::ensure!(a.wait_for_arm.is_none_or(|w| w > 0.0), "--wait-for-arm must be positive (rad)");
+    t.wait_for_arm = a.wait_for_arm;
     t.noise_scale = a.noise_scale;
     if let Some(r) = a.handle_radius_mm {
         t.handle_radius = r / 1000.0;
@@ -125,6 +132,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let nominal: Vec<_> = twin_cases.iter().filter(|r| r.offset == [0.0, 0.0]).collect();
     let summary = Summary {
         robot_model: a.robot_model,
+        wait_for_arm: a.wait_for_arm,
         tolerable_with_twin_capped_by_sweep: with_range.is_some_and(|[l, h]| l <= lo_end || h >= hi_end),
         lost_to_the_module: lost_to_the_module(&results),
         corrections_at_nominal: nominal.iter().map(|r| r.corrections.len()).sum(),

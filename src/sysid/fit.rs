@@ -974,7 +974,7 @@ impl<'a> Searcher<'a> {
             start_criterion.push(model.criterion);
             // A sensor effect needs no simulation, so later rounds try every one whatever its rank
             // before: one that explained little beside a larger effect can be what remains after it.
-            let only: Option<Vec<String>> = rounds.last().map(|r: &Vec<Candidate>| {
+            let mut only: Option<Vec<String>> = rounds.last().map(|r: &Vec<Candidate>| {
                 r.iter()
                     .enumerate()
                     .filter(|(i, c)| {
@@ -983,6 +983,19 @@ impl<'a> Searcher<'a> {
                     .map(|(_, c)| c.effect.label())
                     .collect()
             });
+            // Where the residual sits moves once an effect is in the model (a delay's lag at the
+            // shoulders hid a damping at the elbow, whose joint the first round never searched), so
+            // the per-joint candidates at the new model's worst joints come again whatever their rank.
+            if let Some(o) = only.as_mut() {
+                for joint in self.worst_joints(&model).into_iter().take(self.cfg.joints_per_effect) {
+                    for e in library().into_iter().filter(|e| e.searched() && matches!(e.scope(), Scope::ArmJoint)) {
+                        let label = EffectInstance { name: e.name().into(), joint: Some(joint.clone()), values: Vec::new() }.label();
+                        if !o.contains(&label) {
+                            o.push(label);
+                        }
+                    }
+                }
+            }
             let mut ranked = self.round(&model, only.as_deref())?;
             let best = if self.cfg.cross_validated > 0 {
                 self.cross_validate(&model, &mut ranked)?

@@ -37,6 +37,11 @@ pub struct LoopConfig {
     /// How long the arm rests at the start pose before the policy starts (s): free-space feedback at
     /// rest, on which observers calibrate (the Twin module's force bias and noise).
     pub rest_before_policy: f64,
+    /// The twin waits for the arm (rad): the twin's clock runs with the loop's while the arm's largest
+    /// joint error from the last command is within this, slows as the error grows and stops at twice
+    /// it, so that on a robot whose servos lag more than the twin's the simulated hand does not close
+    /// on a handle the real hand has not reached. `None`: the twin runs on the loop's clock.
+    pub wait_for_arm: Option<f64>,
 }
 
 impl Default for LoopConfig {
@@ -49,6 +54,7 @@ impl Default for LoopConfig {
             first_feedback_timeout: 5.0,
             hold_when_done: true,
             rest_before_policy: 1.0,
+            wait_for_arm: None,
         }
     }
 }
@@ -73,6 +79,9 @@ pub struct LoopReport {
     /// When the twin's drawer was first fully open (s into the policy phase): from then on the arm
     /// held still.
     pub task_done_at: Option<f64>,
+    /// How far the twin's clock fell behind the loop's while it waited for the arm (s; see
+    /// [`LoopConfig::wait_for_arm`]).
+    pub twin_waited_s: f64,
     pub timing: TimingReport,
 }
 
@@ -251,6 +260,7 @@ fn run_inner(
         joint_states: SequenceTracker::default(),
         endpoint_states: SequenceTracker::default(),
         max_measured_force: 0.0,
+        twin_waited_s: 0.0,
         timing: timing.report(period),
     };
 
@@ -293,6 +303,8 @@ fn run_inner(
     let t0 = robot.now();
     let mut policy_start = f64::NAN;
     let mut at_start_since: Option<f64> = None;
+    // The twin's time into the policy phase and the loop time it was last advanced at.
+    let (mut twin_clock, mut twin_clock_at) = (0.0, f64::NAN);
     let mut tick: u64 = 0;
     loop {
         let now = robot.now();
@@ -315,6 +327,7 @@ fn run_inner(
                 } else if at_start {
                     phase = Phase::Policy;
                     policy_start = now;
+                    twin_clock_at = now;
                     report.approach_seconds = now - t0;
                     match &driver {
                         Driver::Policy(_) => twin.arm_positions_at(0.0),
@@ -345,6 +358,13 @@ fn run_inner(
                         s.at(tp)
                     }
                     Driver::Policy(policy) => {
+                        let pace = cfg.wait_for_arm.map_or(1.0, |tolerance| {
+                            let error = latest.q.iter().zip(&previous).map(|(q, c)| (q - c).abs()).fold(0.0, f64::max);
+                            pace(error, tolerance)
+                        });
+                        twin_clock += (now - twin_clock_at) * pace;
+                        twin_clock_at = now;
+                        report.twin_waited_s = tp - twin_clock;
                         // Once the twin's drawer is fully open the policy stops and the arm holds
                         // where the task ended: for `DONE_HOLD` seconds, then the loop ends (with a
                         // set duration, until it runs out).
@@ -359,9 +379,9 @@ fn run_inner(
                             break;
                         }
                         if report.task_done_at.is_none() {
-                            twin.advance_to(tp, &mut **policy)?;
+                            twin.advance_to(twin_clock, &mut **policy)?;
                         }
-                        twin.arm_positions_at(tp)
+                        twin.arm_positions_at(twin_clock)
                     }
                 }
             }
@@ -423,6 +443,12 @@ fn run_inner(
         report.policy_seconds = robot.now() - policy_start;
     }
     Ok(finish(report, &latest, &limiter, &timing, twin, period))
+}
+
+/// How fast the twin's clock runs (0..1) with the arm `error` rad from the last command: in step up to
+/// `tolerance`, slowing linearly to a stop at twice it.
+fn pace(error: f64, tolerance: f64) -> f64 {
+    (2.0 - error / tolerance).clamp(0.0, 1.0)
 }
 
 fn finish(

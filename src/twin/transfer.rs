@@ -37,6 +37,8 @@ pub struct TransferConfig {
     pub seed: u64,
     /// The emulated robot: the twin's own servo and sensor model, or one that differs from it.
     pub robot: RobotModel,
+    /// [`LoopConfig::wait_for_arm`].
+    pub wait_for_arm: Option<f64>,
 }
 
 impl TransferConfig {
@@ -54,6 +56,7 @@ impl TransferConfig {
             success_opening,
             seed,
             robot: RobotModel::Baxter,
+            wait_for_arm: None,
         }
     }
 }
@@ -124,8 +127,8 @@ pub fn run_case(
     if let Some(m) = twin_module.as_mut() {
         observers.push(m);
     }
-    let report =
-        run_loop(&mut robot, &mut twin, policy.as_mut(), &mut observers, &LoopConfig::default(), &AtomicBool::new(false))?;
+    let loop_cfg = LoopConfig { wait_for_arm: t.wait_for_arm, ..LoopConfig::default() };
+    let report = run_loop(&mut robot, &mut twin, policy.as_mut(), &mut observers, &loop_cfg, &AtomicBool::new(false))?;
     let opening = robot.emulator.opening();
     Ok(CaseResult {
         offset,
