@@ -331,9 +331,6 @@ const ONE_THREAD_CHILD: &str = "SIMTWIN_BENCH_ONE_THREAD";
 fn run_learner(args: &Args, batches: &[usize]) -> anyhow::Result<()> {
     let cfg = Config::load(args.config.as_deref())?;
     let mut rows = Vec::new();
-    if !args.json {
-        println!("{:<50} {:>7} {:>12}", "learner", "batch", "updates/s");
-    }
     for &kind in &args.backend {
         let env = crate::task::CabinetEnv::new(&cfg, kind, args.adapter, 1, args.seed)?;
         let (device, name) = crate::rl::device::learner_device(&env)?;
@@ -348,14 +345,6 @@ fn run_learner(args: &Args, batches: &[usize]) -> anyhow::Result<()> {
             let mut sorted = rates.clone();
             sorted.sort_by(|a, b| a.partial_cmp(b).unwrap());
             let median = sorted[sorted.len() / 2];
-            if args.json {
-                println!(
-                    "{}",
-                    serde_json::json!({"learner": name, "batch": batch, "updates_per_s": median, "all": rates, "hidden": cfg.sac.hidden})
-                );
-            } else {
-                println!("{:<50} {:>7} {:>12.1}", name.chars().take(50).collect::<String>(), batch, median);
-            }
             rows.push(serde_json::json!({"learner": name, "batch": batch, "updates_per_s": median, "all": rates, "hidden": cfg.sac.hidden}));
         }
     }
@@ -382,20 +371,31 @@ fn run_learner(args: &Args, batches: &[usize]) -> anyhow::Result<()> {
         for row in rows.iter_mut() {
             let base = one.iter().find(|o| o["learner"] == row["learner"] && o["batch"] == row["batch"]);
             if let Some(b) = base.and_then(|b| b["updates_per_s"].as_f64()) {
-                let speedup = row["updates_per_s"].as_f64().unwrap_or(0.0) / b;
                 row["threads"] = threads.into();
                 row["one_thread_updates_per_s"] = b.into();
-                row["speedup_over_one_thread"] = speedup.into();
-                if !args.json {
-                    println!(
-                        "{:<50} {:>7} {:>12.1}  one thread: {b:.1} ({speedup:.2}x with {threads})",
-                        row["learner"].as_str().unwrap_or("").chars().take(50).collect::<String>(),
-                        row["batch"],
-                        row["updates_per_s"].as_f64().unwrap_or(0.0)
-                    );
-                }
+                row["speedup_over_one_thread"] = (row["updates_per_s"].as_f64().unwrap_or(0.0) / b).into();
             }
         }
+    }
+    if !args.json {
+        println!("{:<40} {:>7} {:>12} {:>22}", "learner", "batch", "updates/s", "one thread (speedup)");
+    }
+    for row in &rows {
+        if args.json {
+            println!("{row}");
+            continue;
+        }
+        let one = match (row["one_thread_updates_per_s"].as_f64(), row["speedup_over_one_thread"].as_f64()) {
+            (Some(b), Some(x)) => format!("{b:.1} ({x:.2}x)"),
+            _ => "-".into(),
+        };
+        println!(
+            "{:<40} {:>7} {:>12.1} {:>22}",
+            format!("{} ({threads} threads)", row["learner"].as_str().unwrap_or("")).chars().take(40).collect::<String>(),
+            row["batch"],
+            row["updates_per_s"].as_f64().unwrap_or(0.0),
+            one
+        );
     }
     let out = crate::io::run_folder("bench", args.out.clone())?;
     crate::io::write_atomic(&out.join("learner.json"), serde_json::to_string_pretty(&rows)?.as_bytes())?;

@@ -35,6 +35,10 @@ pub struct Args {
     /// standing offset is unknown.
     #[arg(long)]
     pub wrench_offset_nuisance: bool,
+    /// The endpoint wrench comes from a force-torque sensor of its own, not from the joint torques
+    /// (by default it is Baxter's estimate from them, so the fitted effort calibration moves it too).
+    #[arg(long)]
+    pub wrench_from_sensor: bool,
     /// Support an effect only where it removes `min_share` of the excess over the noise, even when its
     /// gain repeats on all three folds.
     #[arg(long)]
@@ -72,6 +76,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         wrench_offset_nuisance: args.wrench_offset_nuisance,
         consistent_folds: !args.share_rule_only,
         joints_per_effect: args.joints_per_effect,
+        wrench_from_efforts: !args.wrench_from_sensor,
         ..FitConfig::default()
     };
     let bar = ProgressBar::new_spinner();

@@ -175,11 +175,19 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let est = estimate(&setup, &twin_cfg, args.device, args.seed, args.eval_episodes.clamp(1, 256))?;
     let estimated = est.calibration_s + est.sac_s + est.twin_s;
     println!(
-        "Estimated on this machine: {} in all (SAC {:.0} s, Twin-Net {:.0} s), from {:.1} s of timing its parts here.",
+        "Estimated on this machine: at most {} in all (SAC {:.0} s for the whole budget, Twin-Net {:.0} s), from {:.1} s of timing its parts here{}.",
         minutes(estimated),
         est.sac_s,
         est.twin_s,
-        est.calibration_s
+        est.calibration_s,
+        match setup.cfg.sac.eval.stop_at_success {
+            Some(s) => format!(
+                "; training ends sooner once {} held-out evaluations in a row reach {:.0}%",
+                setup.cfg.sac.eval.stop_after,
+                100.0 * s
+            ),
+            None => String::new(),
+        }
     );
     let trained = run_training(&setup, false)?;
     anyhow::ensure!(trained.finished, "training was stopped; continue with: simtwin train --resume {}", setup.out.display());

@@ -93,12 +93,31 @@ pub struct EvalConfig {
     pub every_env_steps: usize,
     /// Episodes per evaluation, one per environment, all stepped together.
     pub episodes: usize,
+    /// Training ends early once `stop_after` evaluations in a row reach this success rate on the
+    /// held-out episodes (the regime's `total_env_steps` still caps it), as an evaluation callback
+    /// with a threshold ends an SB3 run. Absent: train to the budget.
+    #[serde(default)]
+    pub stop_at_success: Option<f64>,
+    #[serde(default)]
+    pub stop_after: usize,
+}
+
+impl EvalConfig {
+    /// Whether the evaluations so far (success rates, oldest first) end the training.
+    pub fn solved(&self, success: &[f64]) -> bool {
+        match self.stop_at_success {
+            Some(target) if self.stop_after > 0 && success.len() >= self.stop_after => {
+                success[success.len() - self.stop_after..].iter().all(|s| *s >= target)
+            }
+            _ => false,
+        }
+    }
 }
 
 impl Default for EvalConfig {
     /// Off: run folders from before the evaluations existed load as they were trained.
     fn default() -> EvalConfig {
-        EvalConfig { every_env_steps: 0, episodes: 0 }
+        EvalConfig { every_env_steps: 0, episodes: 0, stop_at_success: None, stop_after: 0 }
     }
 }
 

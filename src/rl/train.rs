@@ -46,6 +46,8 @@ pub struct TrainOutcome {
     pub envs: usize,
     /// False when a stop request ended the run early.
     pub finished: bool,
+    /// True when the held-out evaluations ended it before the budget (`[sac.eval] stop_at_success`).
+    pub solved: bool,
 }
 
 /// Runs (or, with a checkpoint in `setup.out`, continues) a training run until `total_env_steps` or
@@ -127,6 +129,8 @@ pub fn train(setup: &TrainSetup, resume: bool, stop: &AtomicBool) -> anyhow::Res
     let mut last_host = [0.0f64; 7];
     let (mut rate_steps, mut rate_updates, mut rate_t) = (progress.env_steps, progress.updates, Instant::now());
     let mut finished = true;
+    // Ended by `[sac.eval] stop_at_success` before the budget.
+    let mut solved = false;
 
     while progress.env_steps < regime.total_env_steps as u64 {
         if stop.load(Ordering::SeqCst) {
@@ -209,6 +213,21 @@ pub fn train(setup: &TrainSetup, resume: bool, stop: &AtomicBool) -> anyhow::Res
             let row = evaluate_and_keep(eval_env, &mut sac, &mut progress, wall)?;
             say(&bar, setup.progress_bar, eval_line(&row));
             eval_due = next_eval(progress.env_steps);
+            let success: Vec<f64> = progress.evals.iter().map(|e| e.success_rate).collect();
+            if cfg.sac.eval.solved(&success) {
+                say(
+                    &bar,
+                    setup.progress_bar,
+                    format!(
+                        "solved: {} evaluations in a row at {:.0}% or more; training ends at {} env-steps",
+                        cfg.sac.eval.stop_after,
+                        100.0 * cfg.sac.eval.stop_at_success.unwrap_or(1.0),
+                        progress.env_steps
+                    ),
+                );
+                solved = true;
+                break;
+            }
         }
 
         if progress.updates >= next_checkpoint {
@@ -238,7 +257,7 @@ pub fn train(setup: &TrainSetup, resume: bool, stop: &AtomicBool) -> anyhow::Res
     progress.next_episodes = next_episodes(&env, env.step_in_episode.iter().all(|s| *s == 0));
     checkpoint::save(&ckpt_path, &sac, &replay, &progress)?;
     write_metrics(&setup.out, &progress)?;
-    Ok(TrainOutcome { sac, progress, device: env.describe(), learner, envs: n, finished })
+    Ok(TrainOutcome { sac, progress, device: env.describe(), learner, envs: n, finished, solved })
 }
 
 /// Success rate, mean opening and mean return of the deterministic policy, one episode per environment

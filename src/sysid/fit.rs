@@ -65,6 +65,11 @@ pub struct FitConfig {
     /// Fit the force channels' offsets as a nuisance too (a wrench estimate nobody tared); the
     /// force sensor's bias is then not searched, as no data can tell it from that offset.
     pub wrench_offset_nuisance: bool,
+    /// The wrench is the robot's estimate from its joint torques (Baxter's endpoint state, and the
+    /// model's): the effort calibration then moves the predicted force too, by what the fitted
+    /// effort offsets and scales make of the estimate ([`Replay::effort_to_force`]). False for a
+    /// wrench from a force-torque sensor of its own.
+    pub wrench_from_efforts: bool,
     /// Support an effect whose gain repeats on every fold whatever its share of the excess (see
     /// [`Searcher::supported_by`]).
     pub consistent_folds: bool,
@@ -90,6 +95,7 @@ impl Default for FitConfig {
             cross_validated: 3,
             calibrate_efforts: true,
             wrench_offset_nuisance: false,
+            wrench_from_efforts: true,
             consistent_folds: true,
         }
     }
@@ -240,12 +246,12 @@ const SCALE_RANGE: (f64, f64) = (0.8, 1.25);
 /// that would otherwise dwarf what the effects change in the efforts. Where the model's effort barely
 /// varies the scale is not determined and stays at 1.
 ///
-/// With `wrench`, each force channel also gets an offset (its scale stays 1): the standing offset of
-/// a wrench estimated from joint torques, which a lab would tare, as a nuisance instead of an effect.
-pub fn sensor_calibration(replay: &Replay, predicted: &Signals, held: &[bool], efforts: bool, wrench: bool) -> Vec<Calibration> {
+/// `channels` picks the channel groups fitted. On a force channel only an offset is fitted (its
+/// scale stays 1): the standing offset of a wrench nobody tared, as a nuisance instead of an effect.
+pub fn sensor_calibration(replay: &Replay, predicted: &Signals, held: &[bool], channels: impl Fn(usize) -> bool) -> Vec<Calibration> {
     let mut out = Vec::new();
     for (c, g) in replay.layout.group.iter().enumerate() {
-        if !((*g == 2 && efforts) || (*g == 3 && wrench)) {
+        if !channels(*g) {
             continue;
         }
         let pts: Vec<(f64, f64)> = replay
@@ -265,26 +271,19 @@ pub fn sensor_calibration(replay: &Replay, predicted: &Signals, held: &[bool], e
         let spp: f64 = pts.iter().map(|x| (x.0 - mp).powi(2)).sum();
         let spm: f64 = pts.iter().map(|x| (x.0 - mp) * (x.1 - mm)).sum();
         let sd = (spp / n).sqrt();
-        let scale = if *g == 2 && sd > SCALE_NEEDS { (spm / spp).clamp(SCALE_RANGE.0, SCALE_RANGE.1) } else { 1.0 };
+        let scale = if *g == EFFORT && sd > SCALE_NEEDS { (spm / spp).clamp(SCALE_RANGE.0, SCALE_RANGE.1) } else { 1.0 };
         out.push(Calibration { channel: c, offset: mm - scale * mp, scale });
     }
     out
 }
 
+/// Channel groups of [`super::replay::Layout`] the calibration touches.
+const EFFORT: usize = 2;
+const FORCE: usize = 3;
+
 /// An effort varying by less than this (N m, standard deviation) cannot determine a scale: ten times
 /// a good effort sensor's noise.
 const SCALE_NEEDS: f64 = 0.5;
-
-/// `predicted` with the effort calibrations applied.
-pub fn calibrated(predicted: &Signals, cal: &[Calibration]) -> Signals {
-    let mut out = predicted.clone();
-    for s in out.iter_mut() {
-        for k in cal {
-            s[k.channel] = k.offset + k.scale * s[k.channel];
-        }
-    }
-    out
-}
 
 /// The model's prediction of what the sensors report: simulated signals through the sensor effects.
 fn through_sensors(replay: &Replay, sim: &Signals, effects: &[EffectInstance]) -> Signals {
@@ -374,11 +373,15 @@ pub struct Searcher<'a> {
     /// round's own grids, and a well-determined parameter refines them to the same points.
     memo: std::collections::HashMap<Vec<u8>, Option<Signals>>,
     n_held: usize,
+    /// [`Replay::effort_to_force`] where [`FitConfig::wrench_from_efforts`] and the effort calibration
+    /// are on.
+    effort_to_force: Option<Vec<Vec<[f64; 3]>>>,
     progress: &'a dyn Fn(&str),
 }
 
 impl<'a> Searcher<'a> {
     pub fn new(replay: &'a Replay, nominal: Params<f32>, cfg: FitConfig, progress: &'a dyn Fn(&str)) -> Searcher<'a> {
+        let effort_to_force = (cfg.calibrate_efforts && cfg.wrench_from_efforts).then(|| replay.effort_to_force(&nominal));
         let mut s = Searcher {
             replay,
             nominal,
@@ -392,6 +395,7 @@ impl<'a> Searcher<'a> {
             fixed: Vec::new(),
             memo: Default::default(),
             n_held: 0,
+            effort_to_force,
             progress,
         };
         s.hold_out(MAIN_FOLD);
@@ -411,7 +415,7 @@ impl<'a> Searcher<'a> {
         };
         if self.calibrates() {
             let cal = self.calibration(predicted);
-            return robust_chi2(&self.replay.measured, &calibrated(predicted, &cal), sigma, mask, want);
+            return robust_chi2(&self.replay.measured, &self.calibrated(predicted, &cal), sigma, mask, want);
         }
         robust_chi2(&self.replay.measured, predicted, sigma, mask, want)
     }
@@ -423,7 +427,7 @@ impl<'a> Searcher<'a> {
             return (predicted.clone(), Vec::new());
         }
         let cal = self.calibration(predicted);
-        (calibrated(predicted, &cal), cal)
+        (self.calibrated(predicted, &cal), cal)
     }
 
     fn calibrates(&self) -> bool {
@@ -431,7 +435,39 @@ impl<'a> Searcher<'a> {
     }
 
     fn calibration(&self, predicted: &Signals) -> Vec<Calibration> {
-        sensor_calibration(self.replay, predicted, &self.held, self.cfg.calibrate_efforts, self.cfg.wrench_offset_nuisance)
+        let efforts =
+            sensor_calibration(self.replay, predicted, &self.held, |g| g == EFFORT && self.cfg.calibrate_efforts);
+        if !self.cfg.wrench_offset_nuisance {
+            return efforts;
+        }
+        // The force offsets are fitted to the force as the calibrated efforts make it.
+        let coupled = self.calibrated(predicted, &efforts);
+        let mut all = efforts;
+        all.extend(sensor_calibration(self.replay, &coupled, &self.held, |g| g == FORCE));
+        all
+    }
+
+    /// `predicted` with the calibrations applied: each effort's, then what they make of the force
+    /// estimated from the efforts (where [`FitConfig::wrench_from_efforts`]), then the force offsets.
+    fn calibrated(&self, predicted: &Signals, cal: &[Calibration]) -> Signals {
+        let group = &self.replay.layout.group;
+        let mut out = predicted.clone();
+        let tau: Vec<usize> = (0..group.len()).filter(|c| group[*c] == EFFORT).collect();
+        let force: Vec<usize> = (0..group.len()).filter(|c| group[*c] == FORCE).collect();
+        for (i, s) in out.iter_mut().enumerate() {
+            for k in cal.iter().filter(|k| group[k.channel] == EFFORT) {
+                s[k.channel] = k.offset + k.scale * s[k.channel];
+            }
+            if let Some(map) = &self.effort_to_force {
+                for (f, &c) in force.iter().enumerate().take(3) {
+                    s[c] += tau.iter().enumerate().map(|(j, &t)| map[i][j][f] * (s[t] - predicted[i][t])).sum::<f64>();
+                }
+            }
+            for k in cal.iter().filter(|k| group[k.channel] == FORCE) {
+                s[k.channel] += k.offset;
+            }
+        }
+        out
     }
 
     /// How uncertain the model's own prediction is: replays whose initial state is moved by its

@@ -93,6 +93,44 @@ pub struct Replay {
 }
 
 impl Replay {
+    /// Per sample, how the force the robot estimates from its joint torques moves with each arm
+    /// joint's reported effort: entry `k` is the force change (N, robot base frame) per N m more
+    /// effort at arm joint `k`, at the measured configuration. Baxter's endpoint wrench is that
+    /// estimate (so is the model's, [`crate::physics::sensing::estimated_wrench`]), so a robot whose
+    /// efforts read with an offset or a scale reports a wrench off by this map of the difference.
+    pub fn effort_to_force(&self, p: &Params<f32>) -> Vec<Vec<[f64; 3]>> {
+        use crate::physics::kinematics::{forward_kinematics, Kinematics};
+        use crate::physics::sensing::estimated_wrench;
+        let scene = &self.scene;
+        let roots = [crate::physics::step::base_transform(&p.robot_base), crate::physics::step::base_transform(&p.cabinet_base)];
+        let zero = [0.0f32; MAX_DOFS];
+        self.measured
+            .iter()
+            .map(|m| {
+                let mut q = self.initial.q;
+                for (k, &d) in self.arm.iter().enumerate() {
+                    if m[k].is_finite() {
+                        q[d] = m[k] as f32;
+                    }
+                }
+                let mut kin = Kinematics::default();
+                forward_kinematics(&scene.tree, &roots, &q, &mut kin);
+                let endpoint = kin.x[scene.endpoint_body].point(scene.endpoint_local);
+                self.arm
+                    .iter()
+                    .map(|&d| {
+                        // The estimate is linear in (gravity model - effort): a unit effort alone, no
+                        // gravity, gives minus the column; the change of the estimate is that.
+                        let mut tau = zero;
+                        tau[d] = 1.0;
+                        let w = estimated_wrench(scene, &kin, &roots[0], endpoint, &zero, &tau);
+                        [w[0] as f64, w[1] as f64, w[2] as f64]
+                    })
+                    .collect()
+            })
+            .collect()
+    }
+
     pub fn new(scene: Arc<Scene<f32>>, h: f64, rec: &Recording) -> anyhow::Result<Replay> {
         let arm = scene.arm_dofs.clone();
         let layout = Layout::new(&rec.command.names, !rec.drawer.is_empty());
