@@ -39,9 +39,12 @@ pub struct Args {
     #[arg(long, default_value_t = 0.02)]
     pub latency: f64,
     /// The twin waits for the arm: its clock slows while the arm is more than this from the last
-    /// command (rad) and stops at twice it (see `deploy --help`).
+    /// command (rad) and stops at twice it, and while the gripper is on its way (see `deploy --help`).
+    #[arg(long, default_value_t = crate::twin::looper::WAIT_FOR_ARM)]
+    pub wait_for_arm: f64,
+    /// The twin runs on the loop's clock whatever the arm does (the paper's loop).
     #[arg(long)]
-    pub wait_for_arm: Option<f64>,
+    pub no_wait: bool,
     /// Baxter's sensor noise on the emulated robot, times this.
     #[arg(long, default_value_t = 1.0)]
     pub noise_scale: f64,
@@ -91,8 +94,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let mut t = TransferConfig::sweep(a.lateral, a.episodes, a.seed, cfg.task.success_opening);
     t.latency = a.latency;
     t.robot = a.robot_model;
-    anyhow::ensure!(a.wait_for_arm.is_none_or(|w| w > 0.0), "--wait-for-arm must be positive (rad)");
-    t.wait_for_arm = a.wait_for_arm;
+    anyhow::ensure!(a.wait_for_arm > 0.0, "--wait-for-arm must be positive (rad)");
+    t.wait_for_arm = (!a.no_wait).then_some(a.wait_for_arm);
     t.noise_scale = a.noise_scale;
     if let Some(r) = a.handle_radius_mm {
         t.handle_radius = r / 1000.0;
@@ -132,7 +135,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let nominal: Vec<_> = twin_cases.iter().filter(|r| r.offset == [0.0, 0.0]).collect();
     let summary = Summary {
         robot_model: a.robot_model,
-        wait_for_arm: a.wait_for_arm,
+        wait_for_arm: t.wait_for_arm,
         tolerable_with_twin_capped_by_sweep: with_range.is_some_and(|[l, h]| l <= lo_end || h >= hi_end),
         lost_to_the_module: lost_to_the_module(&results),
         corrections_at_nominal: nominal.iter().map(|r| r.corrections.len()).sum(),

@@ -471,6 +471,9 @@ pub struct Faults {
     pub nan_at: Option<f64>,
     /// From this time on, joint states name `right_e1` as `right_elbow`.
     pub rename_at: Option<f64>,
+    /// From this time on, the joint states report the positions of that moment: an arm that no
+    /// longer follows its commands (held back by something, or stalled), whose feedback still flows.
+    pub stuck_after: Option<f64>,
 }
 
 /// The emulated Baxter inside the process, on simulated time: [`Robot::wait_until`] steps it, so a test
@@ -487,6 +490,8 @@ pub struct EmulatedRobot {
     settings: Option<RobotSettings>,
     /// Commands refused (unknown names and the like), with why.
     pub refusals: Vec<String>,
+    /// The positions [`Faults::stuck_after`] holds the joint states at.
+    stuck_at: Option<Vec<f64>>,
 }
 
 impl EmulatedRobot {
@@ -503,6 +508,7 @@ impl EmulatedRobot {
             inbox: Vec::new(),
             settings: None,
             refusals: Vec::new(),
+            stuck_at: None,
         };
         r.publish();
         r
@@ -518,6 +524,10 @@ impl EmulatedRobot {
         if self.faults.nan_at.is_some_and(|s| (t - s).abs() < 0.5 * self.emulator.period()) {
             let last = js.position.len() - 2;
             js.position[last] = f64::NAN;
+        }
+        if self.faults.stuck_after.is_some_and(|s| t >= s) {
+            let held = self.stuck_at.get_or_insert_with(|| js.position.clone());
+            js.position.clone_from(held);
         }
         if self.faults.rename_at.is_some_and(|s| t >= s) {
             for n in js.names.iter_mut().filter(|n| *n == "right_e1") {

@@ -16,6 +16,11 @@ use super::safety::{arm_state, check_wrench, CommandLimiter, SafetyConfig, Seque
 use super::sim::TwinSim;
 use std::sync::atomic::{AtomicBool, Ordering};
 
+/// The default of [`LoopConfig::wait_for_arm`] (rad): above the twin's own servo's tracking error (the
+/// emulated Baxter, which follows as the twin does, stays within 0.034 rad of the commands of the
+/// demonstration, p99 0.032), so that a robot that follows as the twin expects never waits.
+pub const WAIT_FOR_ARM: f64 = 0.04;
+
 /// How long the arm holds still (s) after the task is done, so the robot settles on the last command.
 pub const DONE_HOLD: f64 = 0.5;
 
@@ -40,7 +45,9 @@ pub struct LoopConfig {
     /// The twin waits for the arm (rad): the twin's clock runs with the loop's while the arm's largest
     /// joint error from the last command is within this, slows as the error grows and stops at twice
     /// it, so that on a robot whose servos lag more than the twin's the simulated hand does not close
-    /// on a handle the real hand has not reached. `None`: the twin runs on the loop's clock.
+    /// on a handle the real hand has not reached; and it stops while the robot's gripper is still on
+    /// its way to its command (see `gripper_moving`), so that the twin does not pull before the real
+    /// fingers have closed. `None`: the twin runs on the loop's clock.
     pub wait_for_arm: Option<f64>,
 }
 
@@ -54,7 +61,7 @@ impl Default for LoopConfig {
             first_feedback_timeout: 5.0,
             hold_when_done: true,
             rest_before_policy: 1.0,
-            wait_for_arm: None,
+            wait_for_arm: Some(WAIT_FOR_ARM),
         }
     }
 }
@@ -305,6 +312,10 @@ fn run_inner(
     let mut at_start_since: Option<f64> = None;
     // The twin's time into the policy phase and the loop time it was last advanced at.
     let (mut twin_clock, mut twin_clock_at) = (0.0, f64::NAN);
+    // The gripper command of the last tick, and the target it last moved to and since when.
+    let mut previous_gripper = twin.gripper_percent();
+    let mut waiting_since: Option<f64> = None;
+    let (mut gripper_target, mut gripper_target_since) = (previous_gripper, f64::NEG_INFINITY);
     let mut tick: u64 = 0;
     loop {
         let now = robot.now();
@@ -358,10 +369,27 @@ fn run_inner(
                         s.at(tp)
                     }
                     Driver::Policy(policy) => {
-                        let pace = cfg.wait_for_arm.map_or(1.0, |tolerance| {
+                        let mut pace = cfg.wait_for_arm.map_or(1.0, |tolerance| {
                             let error = latest.q.iter().zip(&previous).map(|(q, c)| (q - c).abs()).fold(0.0, f64::max);
-                            pace(error, tolerance)
+                            let gripper_behind = latest.gripper.as_ref().is_some_and(|g| {
+                                gripper_moving(g, previous_gripper, now - gripper_target_since)
+                            });
+                            if gripper_behind {
+                                0.0
+                            } else {
+                                pace(error, tolerance)
+                            }
                         });
+                        // An arm held back by what the twin lacks (a cabinet nearer than the twin's)
+                        // never catches up: the twin waits at most `MAX_WAIT` at a stretch, so that
+                        // the touch shows in the force and the Twin module can correct the twin.
+                        if pace < 1.0 {
+                            if now - *waiting_since.get_or_insert(now) > MAX_WAIT {
+                                pace = 1.0;
+                            }
+                        } else {
+                            waiting_since = None;
+                        }
                         twin_clock += (now - twin_clock_at) * pace;
                         twin_clock_at = now;
                         report.twin_waited_s = tp - twin_clock;
@@ -394,6 +422,10 @@ fn run_inner(
             }
         };
         let gripper = twin.gripper_percent();
+        if (gripper - gripper_target).abs() > GRIPPER_TOLERANCE {
+            (gripper_target, gripper_target_since) = (gripper, now);
+        }
+        previous_gripper = gripper;
         robot.send_joint_positions(&names, &command)?;
         robot.send_gripper(gripper)?;
         let sent = robot.now();
@@ -444,6 +476,26 @@ fn run_inner(
     }
     Ok(finish(report, &latest, &limiter, &timing, twin, period))
 }
+
+/// How far (percent of travel) the reported gripper opening may be from its command and count as there:
+/// a robot's reported opening has its own offset and scale (a few percent).
+const GRIPPER_TOLERANCE: f64 = 10.0;
+
+/// The longest the twin waits for the gripper after its command moved (s): a slow gripper's full
+/// stroke, so that a gripper that stalls without saying so does not hold the twin for ever.
+const GRIPPER_WAIT: f64 = 2.0;
+
+/// Whether the robot's gripper is still on its way to `command` (percent), `since` seconds after the
+/// command moved there: its reported opening is off by more than [`GRIPPER_TOLERANCE`], it has not
+/// said that it settled (closed on something, or closed on nothing), and [`GRIPPER_WAIT`] has not
+/// passed. While it is, the twin waits (see [`LoopConfig::wait_for_arm`]): a policy that pulls as it
+/// closes would otherwise pull the real hand away before the real fingers have closed.
+fn gripper_moving(g: &GripperFeedback, command: f64, since: f64) -> bool {
+    (g.position_percent - command).abs() > GRIPPER_TOLERANCE && !g.gripping && !g.missed && since < GRIPPER_WAIT
+}
+
+/// The longest the twin waits at a stretch (s), for the arm or the gripper.
+const MAX_WAIT: f64 = 2.0;
 
 /// How fast the twin's clock runs (0..1) with the arm `error` rad from the last command: in step up to
 /// `tolerance`, slowing linearly to a stop at twice it.

@@ -56,7 +56,7 @@ impl TransferConfig {
             success_opening,
             seed,
             robot: RobotModel::Baxter,
-            wait_for_arm: None,
+            wait_for_arm: Some(super::looper::WAIT_FOR_ARM),
         }
     }
 }
