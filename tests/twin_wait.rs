@@ -50,10 +50,10 @@ fn the_twin_waits_for_a_lagging_robot_and_not_for_its_own() {
     assert_eq!(r.twin_waited_s, 0.0, "without the wait the twin runs on the loop's clock");
 }
 
-/// An arm that stops following (held back by what the twin lacks, or stalled) never reaches its
-/// command: the twin waits a bounded time at a stretch, goes on, and the loop ends with the episode.
+/// An arm that stops following (held back by what the twin lacks, or stalled) is not waited for: the
+/// twin waits only for an arm on its way, so the loop runs as without the wait.
 #[test]
-fn a_stuck_arm_does_not_hold_the_twin_for_ever() {
+fn a_stuck_arm_does_not_hold_the_twin() {
     let cfg = Config::default_embedded();
     let reality = Reality::from_toml_str(NOISY, "test reality").unwrap();
     let stuck = |wait: Option<f64>| {
@@ -67,17 +67,13 @@ fn a_stuck_arm_does_not_hold_the_twin_for_ever() {
     };
     let waited = stuck(LoopConfig::default().wait_for_arm);
     let unwaited = stuck(None);
-    assert!(waited.twin_waited_s > 0.5, "the twin waited {:.2} s for an arm that stopped", waited.twin_waited_s);
-    // The episode ends, later than without the wait by what the twin waited.
-    assert!(waited.sim_steps >= unwaited.sim_steps, "{} against {} steps", waited.sim_steps, unwaited.sim_steps);
+    assert!(waited.twin_waited_s < 0.1, "the twin waited {:.2} s for an arm that stopped", waited.twin_waited_s);
     assert!(
-        (waited.policy_seconds - unwaited.policy_seconds - waited.twin_waited_s).abs() < 0.1,
-        "policy phase {:.2} s with the wait, {:.2} s without, waited {:.2} s",
+        (waited.policy_seconds - unwaited.policy_seconds).abs() < 0.1 + waited.twin_waited_s,
+        "policy phase {:.2} s with the wait, {:.2} s without",
         waited.policy_seconds,
-        unwaited.policy_seconds,
-        waited.twin_waited_s
+        unwaited.policy_seconds
     );
-    eprintln!("stuck arm: waited {:.2} s, policy {:.1} s (without the wait {:.1} s)", waited.twin_waited_s, waited.policy_seconds, unwaited.policy_seconds);
 }
 
 #[test]

@@ -248,7 +248,12 @@ const SCALE_RANGE: (f64, f64) = (0.8, 1.25);
 ///
 /// `channels` picks the channel groups fitted. On a force channel only an offset is fitted (its
 /// scale stays 1): the standing offset of a wrench nobody tared, as a nuisance instead of an effect.
-pub fn sensor_calibration(replay: &Replay, predicted: &Signals, held: &[bool], channels: impl Fn(usize) -> bool) -> Vec<Calibration> {
+pub fn sensor_calibration(
+    replay: &Replay,
+    predicted: &Signals,
+    held: &[bool],
+    channels: impl Fn(usize) -> bool,
+) -> Vec<Calibration> {
     let mut out = Vec::new();
     for (c, g) in replay.layout.group.iter().enumerate() {
         if !channels(*g) {
@@ -435,8 +440,7 @@ impl<'a> Searcher<'a> {
     }
 
     fn calibration(&self, predicted: &Signals) -> Vec<Calibration> {
-        let efforts =
-            sensor_calibration(self.replay, predicted, &self.held, |g| g == EFFORT && self.cfg.calibrate_efforts);
+        let efforts = sensor_calibration(self.replay, predicted, &self.held, |g| g == EFFORT && self.cfg.calibrate_efforts);
         if !self.cfg.wrench_offset_nuisance {
             return efforts;
         }
@@ -1025,7 +1029,8 @@ impl<'a> Searcher<'a> {
             if let Some(o) = only.as_mut() {
                 for joint in self.worst_joints(&model).into_iter().take(self.cfg.joints_per_effect) {
                     for e in library().into_iter().filter(|e| e.searched() && matches!(e.scope(), Scope::ArmJoint)) {
-                        let label = EffectInstance { name: e.name().into(), joint: Some(joint.clone()), values: Vec::new() }.label();
+                        let label =
+                            EffectInstance { name: e.name().into(), joint: Some(joint.clone()), values: Vec::new() }.label();
                         if !o.contains(&label) {
                             o.push(label);
                         }

@@ -471,8 +471,8 @@ pub struct Faults {
     pub nan_at: Option<f64>,
     /// From this time on, joint states name `right_e1` as `right_elbow`.
     pub rename_at: Option<f64>,
-    /// From this time on, the joint states report the positions of that moment: an arm that no
-    /// longer follows its commands (held back by something, or stalled), whose feedback still flows.
+    /// From this time on, the joint states report the positions of that moment and no velocity: an
+    /// arm that no longer follows its commands (held back, or stalled), whose feedback still flows.
     pub stuck_after: Option<f64>,
 }
 
@@ -528,6 +528,7 @@ impl EmulatedRobot {
         if self.faults.stuck_after.is_some_and(|s| t >= s) {
             let held = self.stuck_at.get_or_insert_with(|| js.position.clone());
             js.position.clone_from(held);
+            js.velocity.iter_mut().for_each(|v| *v = 0.0);
         }
         if self.faults.rename_at.is_some_and(|s| t >= s) {
             for n in js.names.iter_mut().filter(|n| *n == "right_e1") {

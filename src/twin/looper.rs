@@ -201,10 +201,7 @@ pub fn play_script(
         "the script needs at least one command of {} arm positions and a positive rate",
         twin.arm_names.len()
     );
-    anyhow::ensure!(
-        script.commands.iter().flatten().all(|x| x.is_finite()),
-        "the script's commands must be finite numbers"
-    );
+    anyhow::ensure!(script.commands.iter().flatten().all(|x| x.is_finite()), "the script's commands must be finite numbers");
     run_driven(robot, twin, Driver::Script(script), observers, cfg, interrupt)
 }
 
@@ -371,18 +368,24 @@ fn run_inner(
                     Driver::Policy(policy) => {
                         let mut pace = cfg.wait_for_arm.map_or(1.0, |tolerance| {
                             let error = latest.q.iter().zip(&previous).map(|(q, c)| (q - c).abs()).fold(0.0, f64::max);
-                            let gripper_behind = latest.gripper.as_ref().is_some_and(|g| {
-                                gripper_moving(g, previous_gripper, now - gripper_target_since)
-                            });
+                            // Waited for only while it is on its way: an arm held back by what the
+                            // twin lacks (a cabinet nearer than the twin's) stands still, and then
+                            // the twin goes on, so that the touch shows and the module can correct.
+                            let toward: f64 =
+                                latest.qd.iter().zip(latest.q.iter().zip(&previous)).map(|(v, (q, c))| v * (c - q)).sum();
+                            let speed = latest.qd.iter().map(|v| v * v).sum::<f64>().sqrt();
+                            let error = if toward > 0.0 && speed > ARM_MOVING { error } else { 0.0 };
+                            let gripper_behind = latest
+                                .gripper
+                                .as_ref()
+                                .is_some_and(|g| gripper_moving(g, previous_gripper, now - gripper_target_since));
                             if gripper_behind {
                                 0.0
                             } else {
                                 pace(error, tolerance)
                             }
                         });
-                        // An arm held back by what the twin lacks (a cabinet nearer than the twin's)
-                        // never catches up: the twin waits at most `MAX_WAIT` at a stretch, so that
-                        // the touch shows in the force and the Twin module can correct the twin.
+                        // Whatever holds the robot back, the twin waits at most `MAX_WAIT` at a stretch.
                         if pace < 1.0 {
                             if now - *waiting_since.get_or_insert(now) > MAX_WAIT {
                                 pace = 1.0;
@@ -493,6 +496,9 @@ const GRIPPER_WAIT: f64 = 2.0;
 fn gripper_moving(g: &GripperFeedback, command: f64, since: f64) -> bool {
     (g.position_percent - command).abs() > GRIPPER_TOLERANCE && !g.gripping && !g.missed && since < GRIPPER_WAIT
 }
+
+/// Below this joint speed (rad/s, the norm over the arm) the arm is not on its way to its command.
+const ARM_MOVING: f64 = 0.05;
 
 /// The longest the twin waits at a stretch (s), for the arm or the gripper.
 const MAX_WAIT: f64 = 2.0;
