@@ -42,12 +42,13 @@ pub struct LoopConfig {
     /// How long the arm rests at the start pose before the policy starts (s): free-space feedback at
     /// rest, on which observers calibrate (the Twin module's force bias and noise).
     pub rest_before_policy: f64,
-    /// The twin waits for the arm (rad): the twin's clock runs with the loop's while the arm's largest
-    /// joint error from the last command is within this, slows as the error grows and stops at twice
-    /// it, so that on a robot whose servos lag more than the twin's the simulated hand does not close
-    /// on a handle the real hand has not reached; and it stops while the robot's gripper is still on
-    /// its way to its command (see `gripper_moving`), so that the twin does not pull before the real
-    /// fingers have closed. `None`: the twin runs on the loop's clock.
+    /// The twin waits for the robot (rad): the twin's clock runs with the loop's while the arm's
+    /// largest joint error from the last command is within this, and while the arm is on its way
+    /// (moving toward the command) slows as the error grows and stops at twice it, so that on a robot
+    /// whose servos lag more than the twin's the simulated hand does not close on a handle the real
+    /// hand has not reached; it also stops while the robot's gripper is still on its way to its
+    /// command (see `gripper_moving`), so that the twin does not pull before the real fingers have
+    /// closed. Never more than `MAX_WAIT` at a stretch. `None`: the twin runs on the loop's clock.
     pub wait_for_arm: Option<f64>,
 }
 
