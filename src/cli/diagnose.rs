@@ -36,7 +36,8 @@ pub struct Args {
     #[arg(long)]
     pub wrench_offset_nuisance: bool,
     /// The endpoint wrench comes from a force-torque sensor of its own, not from the joint torques
-    /// (by default it is Baxter's estimate from them, so the fitted effort calibration moves it too).
+    /// (by default it is Baxter's estimate from them, and is scored against the model's estimate from
+    /// the measured efforts, so that their residual counts once).
     #[arg(long)]
     pub wrench_from_sensor: bool,
     /// Support an effect only where it removes `min_share` of the excess over the noise, even when its

@@ -66,9 +66,9 @@ pub struct FitConfig {
     /// force sensor's bias is then not searched, as no data can tell it from that offset.
     pub wrench_offset_nuisance: bool,
     /// The wrench is the robot's estimate from its joint torques (Baxter's endpoint state, and the
-    /// model's): the effort calibration then moves the predicted force too, by what the fitted
-    /// effort offsets and scales make of the estimate ([`Replay::effort_to_force`]). False for a
-    /// wrench from a force-torque sensor of its own.
+    /// model's): the force is then scored against the model's estimate from the efforts the robot
+    /// measured ([`Replay::effort_to_force`]), so that the efforts' residual is not counted a second
+    /// time in the force channels. False for a wrench from a force-torque sensor of its own.
     pub wrench_from_efforts: bool,
     /// Support an effect whose gain repeats on every fold whatever its share of the excess (see
     /// [`Searcher::supported_by`]).
@@ -444,15 +444,15 @@ impl<'a> Searcher<'a> {
         if !self.cfg.wrench_offset_nuisance {
             return efforts;
         }
-        // The force offsets are fitted to the force as the calibrated efforts make it.
+        // The force offsets are fitted to the force as it is scored.
         let coupled = self.calibrated(predicted, &efforts);
         let mut all = efforts;
         all.extend(sensor_calibration(self.replay, &coupled, &self.held, |g| g == FORCE));
         all
     }
 
-    /// `predicted` with the calibrations applied: each effort's, then what they make of the force
-    /// estimated from the efforts (where [`FitConfig::wrench_from_efforts`]), then the force offsets.
+    /// `predicted` as scored: each effort's calibration applied, the force as the model estimates it
+    /// from the measured efforts (where [`FitConfig::wrench_from_efforts`]), then the force offsets.
     fn calibrated(&self, predicted: &Signals, cal: &[Calibration]) -> Signals {
         let group = &self.replay.layout.group;
         let mut out = predicted.clone();
@@ -462,9 +462,16 @@ impl<'a> Searcher<'a> {
             for k in cal.iter().filter(|k| group[k.channel] == EFFORT) {
                 s[k.channel] = k.offset + k.scale * s[k.channel];
             }
+            // The force the model predicts from the efforts the robot measured, not from its own: the
+            // wrench is a linear map of the efforts, so scored from the model's efforts it would
+            // repeat their residual (weighed by the wrench's noise) and count it twice. What the
+            // force then says beyond the efforts is its sensor's bias and noise.
             if let Some(map) = &self.effort_to_force {
-                for (f, &c) in force.iter().enumerate().take(3) {
-                    s[c] += tau.iter().enumerate().map(|(j, &t)| map[i][j][f] * (s[t] - predicted[i][t])).sum::<f64>();
+                let measured = &self.replay.measured[i];
+                if tau.iter().all(|&t| measured[t].is_finite()) {
+                    for (f, &c) in force.iter().enumerate().take(3) {
+                        s[c] += tau.iter().enumerate().map(|(j, &t)| map[i][j][f] * (measured[t] - predicted[i][t])).sum::<f64>();
+                    }
                 }
             }
             for k in cal.iter().filter(|k| group[k.channel] == FORCE) {

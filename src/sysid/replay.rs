@@ -96,8 +96,9 @@ impl Replay {
     /// Per sample, how the force the robot estimates from its joint torques moves with each arm
     /// joint's reported effort: entry `k` is the force change (N, robot base frame) per N m more
     /// effort at arm joint `k`, at the measured configuration. Baxter's endpoint wrench is that
-    /// estimate (so is the model's, [`crate::physics::sensing::estimated_wrench`]), so a robot whose
-    /// efforts read with an offset or a scale reports a wrench off by this map of the difference.
+    /// estimate (so is the model's, [`crate::physics::sensing::estimated_wrench`]), so the force the
+    /// model predicts from the measured efforts is its own prediction plus this map of the efforts'
+    /// residual.
     pub fn effort_to_force(&self, p: &Params<f32>) -> Vec<Vec<[f64; 3]>> {
         use crate::physics::kinematics::{forward_kinematics, Kinematics};
         use crate::physics::sensing::estimated_wrench;
