@@ -340,3 +340,24 @@ fn the_policy_average_moves_toward_the_actor_by_its_tau_and_is_what_evaluation_u
     sac.actor_average = None;
     assert_eq!(weights(sac.policy()), actor, "without an average the policy is the actor");
 }
+
+/// The stopping rule: `stop_after` evaluations in a row at `stop_at_success` or more, not fewer, not
+/// with one below in between; absent, never.
+#[test]
+fn training_stops_only_after_enough_good_evaluations_in_a_row() {
+    let cfg = Config::default_embedded();
+    let eval = &cfg.sac.eval;
+    let (target, k) = (eval.stop_at_success.expect("the default stops on success"), eval.stop_after);
+    assert!(k >= 2, "one evaluation of 64 episodes is within chance of a worse policy");
+    let good = vec![target; k];
+    assert!(eval.solved(&good));
+    assert!(!eval.solved(&good[1..]), "fewer than {k} evaluations");
+    let mut broken = good.clone();
+    broken[k / 2] = target - 0.01;
+    assert!(!eval.solved(&broken), "one below the target in between");
+    let mut late = vec![0.0, 0.5];
+    late.extend(&good);
+    assert!(eval.solved(&late), "only the last {k} count");
+    let off = simtwin::rl::config::EvalConfig { stop_at_success: None, ..eval.clone() };
+    assert!(!off.solved(&good), "without a target training runs to its budget");
+}
