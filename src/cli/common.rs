@@ -4,6 +4,27 @@ use crate::backend::{AdapterKind, BackendKind};
 use crate::physics::step::base_transform;
 use crate::physics::{control_step, Params, Scene, SolverConfig, State};
 
+/// `--wait-for-arm` and `--no-wait`, for the subcommands that run the twin loop with a policy.
+#[derive(clap::Args, Debug, Clone, Copy)]
+pub struct WaitArgs {
+    /// The twin waits for the robot: its clock slows while the arm is more than this from the last
+    /// command (rad) and on its way, stops at twice it, and stops while the robot's gripper is still
+    /// on its way, so that a robot whose servos or gripper lag the twin's is not left behind.
+    #[arg(long, default_value_t = crate::twin::looper::WAIT_FOR_ARM)]
+    pub wait_for_arm: f64,
+    /// The twin runs on the loop's clock whatever the robot does (the paper's loop).
+    #[arg(long)]
+    pub no_wait: bool,
+}
+
+impl WaitArgs {
+    /// [`crate::twin::LoopConfig::wait_for_arm`].
+    pub fn wait_for_arm(&self) -> anyhow::Result<Option<f64>> {
+        anyhow::ensure!(self.wait_for_arm > 0.0, "--wait-for-arm must be positive (rad)");
+        Ok((!self.no_wait).then_some(self.wait_for_arm))
+    }
+}
+
 /// `--backend` and `--adapter`, for every subcommand that simulates on one device.
 #[derive(clap::Args, Debug, Clone, Copy)]
 pub struct DeviceArgs {

@@ -66,14 +66,8 @@ pub struct Args {
     /// Stop when the measured end-effector force exceeds this (N).
     #[arg(long, default_value_t = SafetyConfig::default().max_force)]
     pub max_force: f64,
-    /// The twin waits for the arm: its clock slows while the arm is more than this from the last
-    /// command (rad) and stops at twice it, and stops while the robot's gripper is still on its way,
-    /// so that a robot whose servos or gripper lag the twin's is not left behind.
-    #[arg(long, default_value_t = crate::twin::looper::WAIT_FOR_ARM)]
-    pub wait_for_arm: f64,
-    /// The twin runs on the loop's clock whatever the arm does (the paper's loop).
-    #[arg(long)]
-    pub no_wait: bool,
+    #[command(flatten)]
+    pub wait: crate::cli::common::WaitArgs,
     /// Largest joint speed a command may ask for (rad/s).
     #[arg(long, default_value_t = SafetyConfig::default().max_joint_speed)]
     pub max_joint_speed: f64,
@@ -141,7 +135,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     anyhow::ensure!((0.0..=1.0).contains(&args.speed_ratio), "--speed-ratio {}: must be in 0..1", args.speed_ratio);
     anyhow::ensure!(args.command_timeout > 0.0, "--command-timeout must be positive");
     anyhow::ensure!(args.duration.is_none_or(|d| d > 0.0), "--duration must be positive");
-    anyhow::ensure!(args.wait_for_arm > 0.0, "--wait-for-arm must be positive (rad)");
     let mut twin = TwinSim::new(&cfg)?;
     let nominal_x = twin.params().cabinet_base[0] as f64;
     let mut policy = policy(&args, &twin)?;
@@ -150,7 +143,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         settings: RobotSettings { command_timeout: args.command_timeout, speed_ratio: args.speed_ratio },
         safety: SafetyConfig { max_force: args.max_force, max_joint_speed: args.max_joint_speed, ..SafetyConfig::default() },
         duration: args.duration,
-        wait_for_arm: (!args.no_wait).then_some(args.wait_for_arm),
+        wait_for_arm: args.wait.wait_for_arm()?,
         ..LoopConfig::default()
     };
     let interrupt = Arc::new(AtomicBool::new(false));

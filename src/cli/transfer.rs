@@ -38,13 +38,8 @@ pub struct Args {
     /// Feedback latency of the emulated robot (s).
     #[arg(long, default_value_t = 0.02)]
     pub latency: f64,
-    /// The twin waits for the arm: its clock slows while the arm is more than this from the last
-    /// command (rad) and stops at twice it, and while the gripper is on its way (see `deploy --help`).
-    #[arg(long, default_value_t = crate::twin::looper::WAIT_FOR_ARM)]
-    pub wait_for_arm: f64,
-    /// The twin runs on the loop's clock whatever the arm does (the paper's loop).
-    #[arg(long)]
-    pub no_wait: bool,
+    #[command(flatten)]
+    pub wait: crate::cli::common::WaitArgs,
     /// Baxter's sensor noise on the emulated robot, times this.
     #[arg(long, default_value_t = 1.0)]
     pub noise_scale: f64,
@@ -94,8 +89,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let mut t = TransferConfig::sweep(a.lateral, a.episodes, a.seed, cfg.task.success_opening);
     t.latency = a.latency;
     t.robot = a.robot_model;
-    anyhow::ensure!(a.wait_for_arm > 0.0, "--wait-for-arm must be positive (rad)");
-    t.wait_for_arm = (!a.no_wait).then_some(a.wait_for_arm);
+    t.wait_for_arm = a.wait.wait_for_arm()?;
     t.noise_scale = a.noise_scale;
     if let Some(r) = a.handle_radius_mm {
         t.handle_radius = r / 1000.0;

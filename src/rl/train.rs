@@ -46,8 +46,6 @@ pub struct TrainOutcome {
     pub envs: usize,
     /// False when a stop request ended the run early.
     pub finished: bool,
-    /// True when the held-out evaluations ended it before the budget (`[sac.eval] stop_at_success`).
-    pub solved: bool,
 }
 
 /// Runs (or, with a checkpoint in `setup.out`, continues) a training run until `total_env_steps` or
@@ -129,8 +127,6 @@ pub fn train(setup: &TrainSetup, resume: bool, stop: &AtomicBool) -> anyhow::Res
     let mut last_host = [0.0f64; 7];
     let (mut rate_steps, mut rate_updates, mut rate_t) = (progress.env_steps, progress.updates, Instant::now());
     let mut finished = true;
-    // Ended by `[sac.eval] stop_at_success` before the budget.
-    let mut solved = false;
 
     while progress.env_steps < regime.total_env_steps as u64 {
         if stop.load(Ordering::SeqCst) {
@@ -225,7 +221,6 @@ pub fn train(setup: &TrainSetup, resume: bool, stop: &AtomicBool) -> anyhow::Res
                         progress.env_steps
                     ),
                 );
-                solved = true;
                 break;
             }
         }
@@ -257,7 +252,7 @@ pub fn train(setup: &TrainSetup, resume: bool, stop: &AtomicBool) -> anyhow::Res
     progress.next_episodes = next_episodes(&env, env.step_in_episode.iter().all(|s| *s == 0));
     checkpoint::save(&ckpt_path, &sac, &replay, &progress)?;
     write_metrics(&setup.out, &progress)?;
-    Ok(TrainOutcome { sac, progress, device: env.describe(), learner, envs: n, finished, solved })
+    Ok(TrainOutcome { sac, progress, device: env.describe(), learner, envs: n, finished })
 }
 
 /// Success rate, mean opening and mean return of the deterministic policy, one episode per environment

@@ -10,7 +10,7 @@
 
 use super::effect::{library, Ctx, Effect, Sample, Scope};
 use super::reality::{joint_dof, EffectInstance};
-use super::replay::{Replay, Signals};
+use super::replay::{Replay, Signals, EFFORT, FORCE};
 use crate::backend::random::{Draws, Stream};
 use crate::physics::{Params, State};
 
@@ -281,10 +281,6 @@ pub fn sensor_calibration(
     }
     out
 }
-
-/// Channel groups of [`super::replay::Layout`] the calibration touches.
-const EFFORT: usize = 2;
-const FORCE: usize = 3;
 
 /// An effort varying by less than this (N m, standard deviation) cannot determine a scale: ten times
 /// a good effort sensor's noise.

@@ -24,6 +24,9 @@ pub struct Layout {
 }
 
 pub const GROUPS: [&str; 5] = ["position", "velocity", "effort", "force", "drawer"];
+/// The effort and force groups' indices in [`GROUPS`].
+pub const EFFORT: usize = 2;
+pub const FORCE: usize = 3;
 
 impl Layout {
     pub fn new(arm: &[String], drawer: bool) -> Layout {
@@ -162,7 +165,7 @@ impl Replay {
         // would put one huge residual at the start of every recording.
         if let Some(first) = measured.first_mut() {
             for (c, g) in layout.group.iter().enumerate() {
-                if *g == 2 || *g == 3 {
+                if *g == EFFORT || *g == FORCE {
                     first[c] = f64::NAN;
                 }
             }
