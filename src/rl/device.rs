@@ -1,23 +1,28 @@
 //! The learner's device: the simulator's own wgpu device when the simulator runs on a GPU (burn
 //! registers the existing device and queue, so observations, replay and networks share one device),
-//! else burn's ndarray backend on the CPU. Always wrapped in autodiff.
+//! else burn's ndarray backend on the CPU. Always wrapped in autodiff. The GPU learner is the
+//! `gpu-learner` cargo feature (it brings in burn's cubecl stack); a build without it learns on the CPU
+//! beside a GPU simulation, and the device's name in every report says so.
 
-use crate::backend::gpu::GpuContext;
 use crate::task::CabinetEnv;
-use burn::tensor::wgpu::WgpuSetup;
 use burn::tensor::Device;
-use std::sync::{Arc, Mutex};
-
-/// Learner devices already registered, by simulator context: burn must see each wgpu setup once.
-static REGISTERED: Mutex<Vec<(Arc<GpuContext>, Device)>> = Mutex::new(Vec::new());
 
 /// The device to learn on beside `env`, and its name for reports.
 pub fn learner_device(env: &CabinetEnv) -> anyhow::Result<(Device, String)> {
     match env.engine.as_gpu() {
-        // burn 0.22 marks ndarray deprecated in favour of its new `flex` backend; ndarray is the mature
-        // one and what the measurements here were made with.
         None => Ok((cpu_device(), "ndarray (CPU)".into())),
+        #[cfg(not(feature = "gpu-learner"))]
+        Some(_) => {
+            Ok((cpu_device(), "ndarray (CPU; this build has no GPU learner: rebuild with `--features gpu-learner`)".into()))
+        }
+        #[cfg(feature = "gpu-learner")]
         Some(gpu) => {
+            use burn::tensor::wgpu::WgpuSetup;
+            use std::sync::{Arc, Mutex};
+            // Learner devices already registered, by simulator context: burn must see each wgpu setup
+            // once.
+            static REGISTERED: Mutex<Vec<(Arc<crate::backend::gpu::GpuContext>, Device)>> = Mutex::new(Vec::new());
+
             let ctx = &gpu.ctx;
             let mut registered = REGISTERED.lock().unwrap_or_else(|p| p.into_inner());
             if let Some((_, d)) = registered.iter().find(|(c, _)| Arc::ptr_eq(c, ctx)) {
