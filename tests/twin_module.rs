@@ -123,6 +123,8 @@ fn a_touch_the_twin_does_not_feel_moves_the_cabinet_to_where_it_was_felt() {
         simulated,
         probabilities: [0.0, 1.0, 0.0],
         measured_q: arm.clone(),
+        // No direction: whichever contact comes first.
+        force_change: [0.0; 3],
     };
     // Agreeing states, or a disagreement about the drawer's motion, are not the cabinet's position.
     let x0 = twin.params().cabinet_base[0];
@@ -148,6 +150,40 @@ fn a_touch_the_twin_does_not_feel_moves_the_cabinet_to_where_it_was_felt() {
         .map(|k| simtwin::physics::contacts::slot_geometry(scene, &p, &kin, k).distance)
         .fold(f32::INFINITY, f32::min);
     assert!(gap <= 0.0 && gap > -(cfg.twin.module.search_step as f32) - 1e-4, "closest gap after the correction {gap} m");
+}
+
+/// The touch is placed only where a contact can push the way the robot felt: the bar (a capsule
+/// along world y) and the drawer's front cannot push the fingers sideways along the bar, so a felt push
+/// along world y finds no place, while a push toward the robot places the cabinet as before.
+#[test]
+fn a_touch_is_placed_only_by_a_contact_that_pushes_the_way_it_was_felt() {
+    let cfg = Config::default_embedded();
+    let mut twin = TwinSim::new(&cfg).unwrap();
+    twin.advance_to(1.7, &mut DemoPolicy).unwrap();
+    let mut c = CabinetPosition::new(&cfg.twin.module, &twin);
+    // World x points toward the robot; the wrench is reported in the robot's base frame.
+    let base = simtwin::physics::step::base_transform(&twin.params().robot_base);
+    let world = |x: f32, y: f32| {
+        let v = base.rot.tmul_vec(simtwin::physics::math::Vec3::new(x, y, 0.0));
+        [0, 1, 2].map(|i| 30.0 * v.get(i) as f64)
+    };
+    let arm = twin.simulated().q.clone();
+    let mismatch = |force_change| Mismatch {
+        t: 1.7,
+        sim_step: 102,
+        measured: AbstractState::Grasping,
+        simulated: AbstractState::NotGrasping,
+        probabilities: [0.0, 1.0, 0.0],
+        measured_q: arm.clone(),
+        force_change,
+    };
+    let x0 = twin.params().cabinet_base[0];
+    let sideways = mismatch(world(0.0, 1.0));
+    assert!(c.correct(&sideways, &mut twin).unwrap().is_none(), "a push along the bar was placed as a touch");
+    assert_eq!(twin.params().cabinet_base[0], x0);
+    let pushed_back = mismatch(world(1.0, 0.0));
+    let change = c.correct(&pushed_back, &mut twin).unwrap().expect("a push toward the robot is placed");
+    assert!(change.after > change.before && change.after - change.before < 0.15, "{change:?}");
 }
 
 /// Against a Baxter whose servos lag, whose commands are delayed and whose force and gripper read
@@ -210,7 +246,9 @@ fn a_correction_the_next_contact_does_not_confirm_is_undone() {
     .unwrap();
     // Half a second into the policy's reach for the handle (the approach and the rest take about
     // 1.5 s), well before the fingers meet the bar.
-    let faults = Faults { force_pulse: Some((2.3, 2.6, 40.0)), ..Faults::default() };
+    // Along base -x, toward the robot, the way the drawer's front would push: a knock that a contact
+    // of the moved cabinet could explain (one that none could is not placed at all).
+    let faults = Faults { force_pulse: Some((2.3, 2.6, -40.0)), ..Faults::default() };
     let mut robot = EmulatedRobot::with_faults(BaxterEmulator::new(&cfg, &reality, EmulatorConfig::default()).unwrap(), faults);
     let mut twin = TwinSim::new(&cfg).unwrap();
     let mut module = simtwin::twin::module::TwinModule::new(load(trained_net()), &cfg.twin.module, &twin);

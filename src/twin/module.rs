@@ -47,6 +47,9 @@ pub struct Mismatch {
     pub probabilities: [f32; 3],
     /// The real arm's joint positions then (rad, arm order): where the touch was, or was not, felt.
     pub measured_q: Vec<f64>,
+    /// The force the robot felt beyond the twin's own estimate then (N, robot base frame): the push of
+    /// the contact the twin lacks.
+    pub force_change: [f64; 3],
 }
 
 /// One parameter's change.
@@ -94,13 +97,22 @@ impl CabinetPosition {
 
     /// The smallest move of the cabinet toward the robot, up to `limit`, at which some gripper shape
     /// touches it with the arm at `arm` (the real arm's pose: the twin's runs ahead of it by the
-    /// arm's tracking lag).
-    fn first_touch(&self, twin: &TwinSim, p: &Params<f32>, arm: &[f64], limit: f32) -> Option<f32> {
+    /// arm's tracking lag), by a contact that can push the way the robot felt (`felt`, N, robot base
+    /// frame; zero: any contact).
+    ///
+    /// The felt force must lie in that contact's friction cone: a contact pushes along its normal and
+    /// at most `friction` times as much sideways. Without this the search takes whichever shape comes
+    /// first: a finger pad that grazes the model's handle (thicker than the real one) from above
+    /// touches at a millimetre's move, while the robot was pushed back by the drawer's front
+    /// centimetres closer.
+    fn first_touch(&self, twin: &TwinSim, p: &Params<f32>, arm: &[f64], felt: &[f64; 3], limit: f32) -> Option<f32> {
         let scene = &twin.env.scene;
         let mut q = twin.state().q;
         for (i, &d) in scene.arm_dofs.iter().enumerate() {
             q[d] = arm[i] as f32;
         }
+        let felt_norm = felt.iter().map(|f| f * f).sum::<f64>().sqrt();
+        let cone = 1.0 / (1.0 + (p.contact.friction as f64).powi(2)).sqrt();
         let step = self.cfg.search_step as f32;
         let n = (limit / step).floor() as usize;
         (1..=n).map(|k| k as f32 * step).find(|&s| {
@@ -109,7 +121,14 @@ impl CabinetPosition {
             let roots = [base_transform(&moved.robot_base), base_transform(&moved.cabinet_base)];
             let mut kin = Kinematics::default();
             forward_kinematics(&scene.tree, &roots, &q, &mut kin);
-            (0..scene.slots.len()).any(|slot| slot_geometry(scene, &moved, &kin, slot).distance <= 0.0)
+            (0..scene.slots.len()).any(|slot| {
+                let c = slot_geometry(scene, &moved, &kin, slot);
+                // The normal points from the cabinet into the gripper: the push on the robot, in the
+                // base frame the wrench is reported in.
+                let normal = roots[0].rot.tmul_vec(c.normal);
+                let along = felt[0] * normal.x as f64 + felt[1] * normal.y as f64 + felt[2] * normal.z as f64;
+                c.distance <= 0.0 && (felt_norm == 0.0 || along >= cone * felt_norm)
+            })
         })
     }
 }
@@ -125,7 +144,7 @@ impl Correction for CabinetPosition {
         let (lo, hi) = (self.nominal_x - self.cfg.max_shift as f32, self.nominal_x + self.cfg.max_shift as f32);
         let placed = *self.placed_by_touch.last().unwrap_or(&false);
         let (after, how) = match (touching(m.measured), touching(m.simulated)) {
-            (true, false) => match self.first_touch(twin, &p, &m.measured_q, hi - before) {
+            (true, false) => match self.first_touch(twin, &p, &m.measured_q, &m.force_change, hi - before) {
                 Some(s) => {
                     self.placed_by_touch.push(true);
                     (before + s, format!("moved toward the robot until the twin's gripper touches it ({:.1} mm)", 1e3 * s))
@@ -600,7 +619,8 @@ impl Observer for TwinModule {
         // same inertia and gravity model, so their estimates share those terms, and a contact of the
         // twin's own is expected on the robot too.
         let twin_force = &sim.estimated_wrench;
-        let force_change = (0..3).map(|i| (wrench.force[i] - cal.force_bias[i] - twin_force[i]).powi(2)).sum::<f64>().sqrt();
+        let felt_beyond_twin = [0, 1, 2].map(|i| wrench.force[i] - cal.force_bias[i] - twin_force[i]);
+        let force_change = felt_beyond_twin.iter().map(|f| f * f).sum::<f64>().sqrt();
         let force_evidence = force_change > cal.touch_threshold;
         // A contact at all, shared with the twin or not: confirms a correction, and its end releases
         // the contact that made one.
@@ -685,6 +705,7 @@ impl Observer for TwinModule {
                 (Some(q), true) => q.clone(),
                 _ => sample.measured_q.to_vec(),
             },
+            force_change: felt_beyond_twin,
         };
         // A missed grasp while the latest correction waits for its confirmation: that correction is
         // what the contact refuted.
