@@ -207,3 +207,33 @@ fn the_task_on_the_gpu_engine_matches_the_cpu_engine() {
         assert!((a.episode_return - b.episode_return).abs() < 0.5 && (a.opening - b.opening).abs() < 1e-3, "{a:?} vs {b:?}");
     }
 }
+
+/// What a control step on the GPU engine moves between host and device is counted where it crosses:
+/// today the actions go up and the observations, rewards and done flags come back every step (one
+/// upload, one read-back, two submissions), so that a device-resident loop can show what it saves.
+/// Nothing is counted on the CPU engine.
+#[test]
+fn the_traffic_of_a_device_step_is_counted() {
+    if common::software().is_none() {
+        return;
+    }
+    let c = cfg();
+    let envs = 4;
+    let mut env = CabinetEnv::new(&c, BackendKind::Gpu, AdapterKind::Software, envs, 0).unwrap();
+    env.reset_all().unwrap();
+    let k = env.action_dim();
+    let before = env.traffic().expect("the GPU engine counts its traffic");
+    let steps = 3;
+    for _ in 0..steps {
+        env.step(&vec![0.0; envs * k]).unwrap();
+    }
+    let moved = env.traffic().unwrap().since(&before);
+    eprintln!("{steps} device steps of {envs} environments: {moved:?}");
+    assert_eq!(moved.uploads, steps);
+    assert_eq!(moved.uploaded_bytes, steps * (envs * k * 4) as u64);
+    assert_eq!(moved.read_backs, steps);
+    assert_eq!(moved.read_back_bytes, steps * (envs * simtwin::task::gpu::O_WORDS * 4) as u64);
+    assert_eq!(moved.submissions, 2 * steps);
+    let cpu = CabinetEnv::new(&c, BackendKind::Cpu, AdapterKind::Hardware, envs, 0).unwrap();
+    assert!(cpu.traffic().is_none());
+}

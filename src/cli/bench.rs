@@ -57,6 +57,11 @@ pub struct Args {
     /// the learner device of each backend (cpu: burn-ndarray; gpu: burn-wgpu on the simulator's device).
     #[arg(long, value_delimiter = ',')]
     pub learner: Option<Vec<usize>>,
+    /// Measure the whole training loop instead (the `large` regime's settings at each `--envs`, for
+    /// `--steps` control steps, no demonstration or evaluation): env-steps/s, updates/s, and what
+    /// crosses between host and GPU per environment step.
+    #[arg(long)]
+    pub pipeline: bool,
 }
 
 pub struct Measurement {
@@ -95,6 +100,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     anyhow::ensure!(args.steps > 0 && args.repeats > 0, "--steps and --repeats must be at least 1");
     if let Some(batches) = args.learner.clone() {
         return run_learner(&args, &batches);
+    }
+    if args.pipeline {
+        return run_pipeline(&args);
     }
     let cfg = Config::load(args.config.as_deref())?;
     let (scene, params) = cfg.build()?;
@@ -399,6 +407,79 @@ fn run_learner(args: &Args, batches: &[usize]) -> anyhow::Result<()> {
     }
     let out = crate::io::run_folder("bench", args.out.clone())?;
     crate::io::write_atomic(&out.join("learner.json"), serde_json::to_string_pretty(&rows)?.as_bytes())?;
+    if !args.json {
+        println!("run folder: {}", out.display());
+    }
+    Ok(())
+}
+
+/// `--pipeline`: the training loop itself (`rl::train`), so that the figures are the loop's, transfers
+/// included. One row per backend and environment count.
+fn run_pipeline(args: &Args) -> anyhow::Result<()> {
+    let base = Config::load(args.config.as_deref())?;
+    let out = crate::io::run_folder("bench", args.out.clone())?;
+    let mut rows = Vec::new();
+    if !args.json {
+        println!(
+            "{:<44} {:>6} {:>12} {:>10} {:>12} {:>12} {:>11} {:>11}",
+            "backend, learner", "envs", "env-steps/s", "updates/s", "up B/step", "down B/step", "maps/step", "submits/st"
+        );
+    }
+    for &kind in &args.backend {
+        for &envs in args.envs.as_deref().unwrap_or(&[1024]) {
+            anyhow::ensure!(envs > 0, "--envs must be at least 1");
+            let mut cfg = base.clone();
+            let regime = &mut cfg.sac.large;
+            regime.envs = envs;
+            regime.total_env_steps = envs * args.steps;
+            regime.random_steps = 0;
+            regime.checkpoint_updates = usize::MAX;
+            // Room for the whole run and no more: the replay is allocated whole, and saved at the end.
+            regime.replay_capacity = regime.total_env_steps.max(regime.batch_size);
+            cfg.sac.demo.episodes = 0;
+            cfg.sac.eval.every_env_steps = 0;
+            let setup = crate::rl::train::TrainSetup {
+                cfg,
+                regime: "large".into(),
+                seed: args.seed,
+                no_demo: true,
+                backend: kind,
+                adapter: args.adapter,
+                out: out.join(format!("pipeline-{}-{envs}", format!("{kind:?}").to_lowercase())),
+                progress_bar: false,
+            };
+            let o = crate::rl::train::train(&setup, false, &std::sync::atomic::AtomicBool::new(false))?;
+            let p = &o.progress;
+            let per = p.gpu_traffic.map(|t| t.per(p.env_steps));
+            let row = serde_json::json!({
+                "backend": o.device, "learner": o.learner, "envs": envs, "env_steps": p.env_steps,
+                "updates": p.updates, "wall_time_s": p.wall_time_s,
+                "env_steps_per_s": p.env_steps as f64 / p.wall_time_s.max(1e-9),
+                "updates_per_s": p.updates as f64 / p.wall_time_s.max(1e-9),
+                "sim_share": p.sim_time_s / p.wall_time_s.max(1e-9), "learn_share": p.learn_time_s / p.wall_time_s.max(1e-9),
+                "gpu_traffic": p.gpu_traffic,
+                "per_env_step": per.map(|v| serde_json::json!({"uploaded_bytes": v[0], "uploads": v[1], "read_back_bytes": v[2], "read_backs": v[3], "submissions": v[4]})),
+            });
+            if args.json {
+                println!("{row}");
+            } else {
+                let f = |i: usize, digits: usize| per.map_or("-".to_string(), |v| format!("{:.*}", digits, v[i]));
+                println!(
+                    "{:<44} {:>6} {:>12.0} {:>10.1} {:>12} {:>12} {:>11} {:>11}",
+                    format!("{}, {}", o.device, o.learner).chars().take(44).collect::<String>(),
+                    envs,
+                    row["env_steps_per_s"].as_f64().unwrap_or(0.0),
+                    row["updates_per_s"].as_f64().unwrap_or(0.0),
+                    f(0, 1),
+                    f(2, 1),
+                    f(3, 4),
+                    f(4, 4)
+                );
+            }
+            rows.push(row);
+        }
+    }
+    crate::io::write_atomic(&out.join("pipeline.json"), serde_json::to_string_pretty(&rows)?.as_bytes())?;
     if !args.json {
         println!("run folder: {}", out.display());
     }

@@ -33,6 +33,10 @@ pub struct EpisodeRow {
     pub entropy: f64,
     pub q: f64,
     pub bc: f64,
+    /// On the GPU engine: what had crossed between host and device by this episode's end, since the
+    /// run began (metrics.csv has it per environment step).
+    #[serde(default)]
+    pub gpu_traffic: Option<crate::backend::gpu::TrafficCount>,
 }
 
 /// The counters of a run at a checkpoint.
@@ -53,6 +57,9 @@ pub struct Progress {
     pub eval_time_s: f64,
     #[serde(default)]
     pub evals: Vec<EvalRow>,
+    /// On the GPU engine: what has crossed between host and device since the run began.
+    #[serde(default)]
+    pub gpu_traffic: Option<crate::backend::gpu::TrafficCount>,
 }
 
 /// One held-out evaluation of the deterministic policy during training, as evals.csv has it.

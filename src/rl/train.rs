@@ -96,6 +96,7 @@ pub fn train(setup: &TrainSetup, resume: bool, stop: &AtomicBool) -> anyhow::Res
             rows: Vec::new(),
             eval_time_s: 0.0,
             evals: Vec::new(),
+            gpu_traffic: None,
         };
         obs = env.reset_all()?;
         if !setup.no_demo && cfg.sac.demo.episodes > 0 {
@@ -112,6 +113,9 @@ pub fn train(setup: &TrainSetup, resume: bool, stop: &AtomicBool) -> anyhow::Res
         }
     }
 
+    // This process's traffic adds to what a resumed run had counted before.
+    let (traffic_before, traffic_start) = (progress.gpu_traffic.unwrap_or_default(), env.traffic());
+    let traffic_now = |env: &CabinetEnv| env.traffic().map(|t| traffic_before.plus(&t.since(&traffic_start.unwrap_or_default())));
     let bar = if setup.progress_bar { ProgressBar::new(regime.total_env_steps as u64) } else { ProgressBar::hidden() };
     bar.set_style(ProgressStyle::with_template("train {bar:30} {pos}/{len} env-steps {msg}").unwrap());
     bar.set_position(progress.env_steps);
@@ -145,6 +149,7 @@ pub fn train(setup: &TrainSetup, resume: bool, stop: &AtomicBool) -> anyhow::Res
         progress.sim_time_s += t_sim.elapsed().as_secs_f64();
         progress.vector_steps += 1;
         progress.env_steps += n as u64;
+        progress.gpu_traffic = traffic_now(&env);
 
         let scale = cfg.sac.reward_scale as f32;
         let mut fresh: Vec<Transition> = Vec::new();
@@ -188,6 +193,7 @@ pub fn train(setup: &TrainSetup, resume: bool, stop: &AtomicBool) -> anyhow::Res
                     entropy: last_host[4],
                     q: last_host[5],
                     bc: last_host[6],
+                    gpu_traffic: progress.gpu_traffic,
                 });
             }
             let recent = &progress.rows[progress.rows.len().saturating_sub(n.max(20))..];
@@ -361,11 +367,25 @@ pub fn collect_demonstrations(
 pub fn write_metrics(out: &Path, progress: &Progress) -> anyhow::Result<()> {
     let rows = &progress.rows;
     let mut csv = String::from(
-        "episode,env_steps,updates,wall_time_s,return,smoothed_return,opening,success,critic_loss,actor_loss,alpha,entropy,q,bc\n",
+        "episode,env_steps,updates,wall_time_s,return,smoothed_return,opening,success,critic_loss,actor_loss,alpha,entropy,q,bc,\
+         gpu_uploaded_bytes_per_env_step,gpu_uploads_per_env_step,gpu_read_back_bytes_per_env_step,gpu_read_backs_per_env_step,\
+         gpu_submissions_per_env_step\n",
     );
+    // Per environment step over the steps since the previous row that ended at an earlier step (the
+    // episodes that end together share their interval).
+    let mut interval = (0u64, crate::backend::gpu::TrafficCount::default());
+    let mut previous = interval;
     for r in rows {
+        if r.env_steps > previous.0 {
+            interval = previous;
+        }
+        let traffic = match r.gpu_traffic {
+            Some(t) => t.since(&interval.1).per(r.env_steps - interval.0).map(|v| format!("{v:.3}")).join(","),
+            None => ",,,,".to_string(),
+        };
+        previous = (r.env_steps, r.gpu_traffic.unwrap_or_default());
         csv += &format!(
-            "{},{},{},{:.3},{},{},{},{},{},{},{},{},{},{}\n",
+            "{},{},{},{:.3},{},{},{},{},{},{},{},{},{},{},{traffic}\n",
             r.episode,
             r.env_steps,
             r.updates,

@@ -145,6 +145,12 @@ impl CabinetEnv {
         Ok(env)
     }
 
+    /// What has crossed between the host and the GPU engine's device so far (`None` on the CPU
+    /// engine, where nothing crosses).
+    pub fn traffic(&self) -> Option<crate::backend::gpu::TrafficCount> {
+        self.engine.as_gpu().map(|g| g.ctx.traffic.count())
+    }
+
     pub fn envs(&self) -> usize {
         self.envs
     }
@@ -214,7 +220,7 @@ impl CabinetEnv {
                 words[TS_GRIP_DIST * n + e] = (f.grasp_point - f.handle_point).length();
             }
             let gpu = self.engine.as_gpu().expect("the device task runs on the GPU engine");
-            gpu.ctx.queue.write_buffer(&device.task_state, 0, bytemuck::cast_slice(&words));
+            gpu.ctx.write(&device.task_state, 0, bytemuck::cast_slice(&words));
         }
         let s = self.reset_state;
         Ok((0..self.envs).map(|e| self.observation(e, &s, &self.last_features[e])).collect())
@@ -323,7 +329,7 @@ impl CabinetEnv {
         let n = self.envs;
         let device = self.device.as_ref().unwrap();
         let gpu = self.engine.as_gpu().expect("the device task runs on the GPU engine");
-        gpu.ctx.queue.write_buffer(&device.actions, 0, bytemuck::cast_slice(acts));
+        gpu.ctx.write(&device.actions, 0, bytemuck::cast_slice(acts));
         gpu.run_sequence(&["apply_actions", "control_step", "task_observe"]);
         let o = gpu.ctx.read(&device.outputs)?;
         let w = |word: usize, e: usize| o[word * n + e];

@@ -215,12 +215,12 @@ impl GpuBatch {
             pass.set_bind_group(0, &self.bind, &[]);
             pass.dispatch_workgroups((self.envs as u32).div_ceil(WORKGROUP_SIZE), 1, 1);
         }
-        self.ctx.queue.submit([enc.finish()]);
+        self.ctx.submit(enc.finish());
     }
 
     pub fn write_mask(&self, mask: &[bool]) {
         let words: Vec<u32> = mask.iter().map(|&m| m as u32).collect();
-        self.ctx.queue.write_buffer(&self.mask, 0, bytemuck::cast_slice(&words));
+        self.ctx.write(&self.mask, 0, bytemuck::cast_slice(&words));
     }
 
     pub fn read_params(&self) -> Result<Soa<Params<f32>>, GpuError> {
@@ -234,17 +234,17 @@ impl GpuBatch {
 
     pub fn write_state(&self, soa: &Soa<State<f32>>) {
         assert_eq!(soa.envs(), self.envs);
-        self.ctx.queue.write_buffer(&self.state, 0, bytemuck::cast_slice(soa.words()));
+        self.ctx.write(&self.state, 0, bytemuck::cast_slice(soa.words()));
     }
 
     pub fn write_params(&self, soa: &Soa<Params<f32>>) {
         assert_eq!(soa.envs(), self.envs);
-        self.ctx.queue.write_buffer(&self.params, 0, bytemuck::cast_slice(soa.words()));
+        self.ctx.write(&self.params, 0, bytemuck::cast_slice(soa.words()));
     }
 
     /// Writes state words from `first_word` on for every environment (`[word][env]`).
     pub fn write_state_words(&self, first_word: usize, words: &[f32]) {
-        self.ctx.queue.write_buffer(&self.state, (first_word * self.envs * 4) as u64, bytemuck::cast_slice(words));
+        self.ctx.write(&self.state, (first_word * self.envs * 4) as u64, bytemuck::cast_slice(words));
     }
 
     pub fn read_state(&self) -> Result<Soa<State<f32>>, GpuError> {
@@ -308,7 +308,7 @@ impl Engine for GpuBatch {
         });
         let mut enc = self.ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("read words") });
         enc.copy_buffer_to_buffer(&self.state, (first * self.envs * 4) as u64, &staging, 0, bytes);
-        self.ctx.queue.submit([enc.finish()]);
+        self.ctx.submit(enc.finish());
         Ok(self.ctx.read(&staging)?)
     }
     fn read_state(&mut self) -> anyhow::Result<Soa<State<f32>>> {

@@ -33,6 +33,8 @@ pub struct GpuContext {
     pub device: wgpu::Device,
     pub queue: wgpu::Queue,
     pub info: wgpu::AdapterInfo,
+    /// Everything that crosses between the host and this device through the methods below.
+    pub traffic: super::traffic::Traffic,
 }
 
 impl GpuContext {
@@ -81,7 +83,7 @@ impl GpuContext {
         };
         let (device, queue) = pollster::block_on(adapter.request_device(&desc))
             .map_err(|e| GpuError::Device { adapter: info.name.clone(), message: e.to_string() })?;
-        Ok(Arc::new(GpuContext { instance, adapter, device, queue, info }))
+        Ok(Arc::new(GpuContext { instance, adapter, device, queue, info, traffic: Default::default() }))
     }
 
     /// A hardware adapter if there is one; `None` otherwise (the caller falls back to the CPU).
@@ -106,8 +108,21 @@ impl GpuContext {
         Ok(module)
     }
 
+    /// Uploads `data` into `buffer` at `offset` (bytes); counted.
+    pub fn write(&self, buffer: &wgpu::Buffer, offset: u64, data: &[u8]) {
+        self.traffic.upload(data.len());
+        self.queue.write_buffer(buffer, offset, data);
+    }
+
+    /// Submits one command buffer; counted.
+    pub fn submit(&self, commands: wgpu::CommandBuffer) {
+        self.traffic.submission();
+        self.queue.submit([commands]);
+    }
+
     pub fn storage(&self, label: &str, words: &[f32]) -> wgpu::Buffer {
         use wgpu::util::DeviceExt;
+        self.traffic.upload(std::mem::size_of_val(words));
         self.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some(label),
             contents: bytemuck::cast_slice(words),
@@ -126,7 +141,8 @@ impl GpuContext {
         });
         let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("readback") });
         enc.copy_buffer_to_buffer(buffer, 0, &staging, 0, size);
-        self.queue.submit([enc.finish()]);
+        self.submit(enc.finish());
+        self.traffic.read_back(size);
         let slice = staging.slice(..);
         let (tx, rx) = std::sync::mpsc::channel();
         slice.map_async(wgpu::MapMode::Read, move |r| {
@@ -183,7 +199,7 @@ impl GpuContext {
             pass.set_bind_group(0, &bind, &[]);
             pass.dispatch_workgroups(threads.div_ceil(64), 1, 1);
         }
-        self.queue.submit([enc.finish()]);
+        self.submit(enc.finish());
         bufs.iter().map(|b| self.read(b)).collect()
     }
 }

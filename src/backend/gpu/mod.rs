@@ -5,5 +5,7 @@ pub mod batch;
 pub mod context;
 pub mod prelude;
 pub mod shaders;
+pub mod traffic;
 pub use batch::GpuBatch;
 pub use context::{AdapterChoice, GpuContext, GpuError};
+pub use traffic::TrafficCount;
