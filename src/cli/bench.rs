@@ -414,74 +414,143 @@ fn run_learner(args: &Args, batches: &[usize]) -> anyhow::Result<()> {
 }
 
 /// `--pipeline`: the training loop itself (`rl::train`), so that the figures are the loop's, transfers
-/// included. One row per backend and environment count.
+/// included. One row per backend and environment count, each measured in a child process of its own
+/// (unless there is only one), so that its peak resident set is its own.
 fn run_pipeline(args: &Args) -> anyhow::Result<()> {
-    let base = Config::load(args.config.as_deref())?;
     let out = crate::io::run_folder("bench", args.out.clone())?;
+    let sizes = args.envs.clone().unwrap_or_else(|| vec![1024]);
+    let pairs: Vec<(BackendKind, usize)> = args.backend.iter().flat_map(|&k| sizes.iter().map(move |&n| (k, n))).collect();
+    anyhow::ensure!(pairs.iter().all(|(_, n)| *n > 0), "--envs must be at least 1");
+    let name = |kind: BackendKind, envs: usize| format!("pipeline-{}-{envs}", format!("{kind:?}").to_lowercase());
     let mut rows = Vec::new();
     if !args.json {
         println!(
-            "{:<44} {:>6} {:>12} {:>10} {:>12} {:>12} {:>11} {:>11}",
-            "backend, learner", "envs", "env-steps/s", "updates/s", "up B/step", "down B/step", "maps/step", "submits/st"
+            "{:<40} {:>6} {:>11} {:>9} {:>10} {:>11} {:>9} {:>9} {:>9} {:>9}",
+            "backend, learner",
+            "envs",
+            "env-steps/s",
+            "updates/s",
+            "up B/step",
+            "down B/step",
+            "maps/vstep",
+            "subm/vstep",
+            "peak RSS",
+            "device"
         );
     }
-    for &kind in &args.backend {
-        for &envs in args.envs.as_deref().unwrap_or(&[1024]) {
-            anyhow::ensure!(envs > 0, "--envs must be at least 1");
-            let mut cfg = base.clone();
-            let regime = &mut cfg.sac.large;
-            regime.envs = envs;
-            regime.total_env_steps = envs * args.steps;
-            regime.random_steps = 0;
-            regime.checkpoint_updates = usize::MAX;
-            // Room for the whole run and no more: the replay is allocated whole, and saved at the end.
-            regime.replay_capacity = regime.total_env_steps.max(regime.batch_size);
-            cfg.sac.demo.episodes = 0;
-            cfg.sac.eval.every_env_steps = 0;
-            let setup = crate::rl::train::TrainSetup {
-                cfg,
-                regime: "large".into(),
-                seed: args.seed,
-                no_demo: true,
-                backend: kind,
-                adapter: args.adapter,
-                out: out.join(format!("pipeline-{}-{envs}", format!("{kind:?}").to_lowercase())),
-                progress_bar: false,
-            };
-            let o = crate::rl::train::train(&setup, false, &std::sync::atomic::AtomicBool::new(false))?;
-            let p = &o.progress;
-            let per = p.gpu_traffic.map(|t| t.per(p.env_steps));
-            let row = serde_json::json!({
-                "backend": o.device, "learner": o.learner, "envs": envs, "env_steps": p.env_steps,
-                "updates": p.updates, "wall_time_s": p.wall_time_s,
-                "env_steps_per_s": p.env_steps as f64 / p.wall_time_s.max(1e-9),
-                "updates_per_s": p.updates as f64 / p.wall_time_s.max(1e-9),
-                "sim_share": p.sim_time_s / p.wall_time_s.max(1e-9), "learn_share": p.learn_time_s / p.wall_time_s.max(1e-9),
-                "gpu_traffic": p.gpu_traffic,
-                "per_env_step": per.map(|v| serde_json::json!({"uploaded_bytes": v[0], "uploads": v[1], "read_back_bytes": v[2], "read_backs": v[3], "submissions": v[4]})),
-            });
-            if args.json {
-                println!("{row}");
-            } else {
-                let f = |i: usize, digits: usize| per.map_or("-".to_string(), |v| format!("{:.*}", digits, v[i]));
-                println!(
-                    "{:<44} {:>6} {:>12.0} {:>10.1} {:>12} {:>12} {:>11} {:>11}",
-                    format!("{}, {}", o.device, o.learner).chars().take(44).collect::<String>(),
-                    envs,
-                    row["env_steps_per_s"].as_f64().unwrap_or(0.0),
-                    row["updates_per_s"].as_f64().unwrap_or(0.0),
-                    f(0, 1),
-                    f(2, 1),
-                    f(3, 4),
-                    f(4, 4)
-                );
+    for &(kind, envs) in &pairs {
+        let row = if pairs.len() == 1 {
+            pipeline_row(args, kind, envs, &out.join(name(kind, envs)))?
+        } else {
+            let mut child = std::process::Command::new(std::env::current_exe()?);
+            child.args(["bench", "--pipeline", "--json", "--backend"]).arg(format!("{kind:?}").to_lowercase());
+            child.arg("--adapter").arg(format!("{:?}", args.adapter).to_lowercase());
+            child.arg("--envs").arg(envs.to_string()).arg("--steps").arg(args.steps.to_string());
+            child.arg("--seed").arg(args.seed.to_string()).arg("--out").arg(out.join(name(kind, envs)));
+            if let Some(c) = &args.config {
+                child.arg("--config").arg(c);
             }
-            rows.push(row);
+            let output = child.output()?;
+            anyhow::ensure!(
+                output.status.success(),
+                "bench --pipeline with {envs} environments on {kind:?} failed: {}",
+                String::from_utf8_lossy(&output.stderr)
+            );
+            String::from_utf8_lossy(&output.stdout)
+                .lines()
+                .find_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+                .ok_or_else(|| anyhow::anyhow!("bench --pipeline with {envs} environments printed no result"))?
+        };
+        if args.json {
+            println!("{row}");
+        } else {
+            let per = |k: &str, scale: f64, digits: usize| {
+                row["per_env_step"][k].as_f64().map_or("-".to_string(), |v| format!("{:.*}", digits, v * scale))
+            };
+            let mib = |k: &str| row[k].as_f64().map_or("-".to_string(), |v| format!("{:.0} MiB", v / 1048576.0));
+            let n = envs as f64;
+            println!(
+                "{:<40} {:>6} {:>11.0} {:>9.1} {:>10} {:>11} {:>9} {:>9} {:>9} {:>9}",
+                format!("{}, {}", row["backend"].as_str().unwrap_or(""), row["learner"].as_str().unwrap_or(""))
+                    .chars()
+                    .take(40)
+                    .collect::<String>(),
+                envs,
+                row["env_steps_per_s"].as_f64().unwrap_or(0.0),
+                row["updates_per_s"].as_f64().unwrap_or(0.0),
+                per("uploaded_bytes", 1.0, 1),
+                per("read_back_bytes", 1.0, 1),
+                per("read_backs", n, 2),
+                per("submissions", n, 2),
+                mib("peak_rss_bytes"),
+                mib("device_allocated_bytes"),
+            );
         }
+        rows.push(row);
     }
     crate::io::write_atomic(&out.join("pipeline.json"), serde_json::to_string_pretty(&rows)?.as_bytes())?;
+    let mut plot = LinePlot::new("SimTwin: the training loop (large regime)", "environments", "env-steps/s");
+    plot.x_scale = Scale::Log10;
+    plot.y_scale = Scale::Log10;
+    for (i, kind) in args.backend.iter().enumerate() {
+        let label = format!("{kind:?}").to_lowercase();
+        let points = rows
+            .iter()
+            .zip(&pairs)
+            .filter(|(_, (k, _))| k == kind)
+            .map(|(r, (_, n))| (*n as f64, r["env_steps_per_s"].as_f64().unwrap_or(f64::NAN)))
+            .collect();
+        plot.series.push(Series { label, points, color: palette(i), markers: true });
+    }
+    plot.save_png(&out.join("pipeline.png"))?;
     if !args.json {
         println!("run folder: {}", out.display());
     }
     Ok(())
+}
+
+/// One training run of `--steps` control steps at `envs` environments, the `large` regime's settings
+/// otherwise, no demonstration and no evaluation.
+fn pipeline_row(args: &Args, kind: BackendKind, envs: usize, out: &std::path::Path) -> anyhow::Result<serde_json::Value> {
+    let mut cfg = Config::load(args.config.as_deref())?;
+    let regime = &mut cfg.sac.large;
+    regime.envs = envs;
+    regime.total_env_steps = envs * args.steps;
+    regime.random_steps = 0;
+    regime.checkpoint_updates = usize::MAX;
+    // Room for the whole run and no more: the replay is allocated whole, and saved at the end.
+    regime.replay_capacity = regime.total_env_steps.max(regime.batch_size);
+    cfg.sac.demo.episodes = 0;
+    cfg.sac.eval.every_env_steps = 0;
+    let setup = crate::rl::train::TrainSetup {
+        cfg,
+        regime: "large".into(),
+        seed: args.seed,
+        no_demo: true,
+        backend: kind,
+        adapter: args.adapter,
+        out: out.to_path_buf(),
+        progress_bar: false,
+    };
+    let o = crate::rl::train::train(&setup, false, &std::sync::atomic::AtomicBool::new(false))?;
+    let p = &o.progress;
+    let wall = p.wall_time_s.max(1e-9);
+    let per = p.gpu_traffic.map(|t| t.per(p.env_steps));
+    Ok(serde_json::json!({
+        "backend": o.device, "learner": o.learner, "envs": envs, "env_steps": p.env_steps,
+        "updates": p.updates, "wall_time_s": p.wall_time_s,
+        "env_steps_per_s": p.env_steps as f64 / wall, "updates_per_s": p.updates as f64 / wall,
+        "sim_share": p.sim_time_s / wall, "learn_share": p.learn_time_s / wall,
+        "gpu_traffic": p.gpu_traffic,
+        "per_env_step": per.map(|v| serde_json::json!({"uploaded_bytes": v[0], "uploads": v[1], "read_back_bytes": v[2], "read_backs": v[3], "submissions": v[4]})),
+        "peak_rss_bytes": peak_resident_bytes(),
+        "device_allocated_bytes": o.device_allocated_bytes,
+    }))
+}
+
+/// This process's peak resident set in bytes (Linux: VmHWM).
+fn peak_resident_bytes() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let kb: u64 = status.lines().find(|l| l.starts_with("VmHWM:"))?.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
 }

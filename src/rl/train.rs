@@ -46,6 +46,9 @@ pub struct TrainOutcome {
     pub envs: usize,
     /// False when a stop request ended the run early.
     pub finished: bool,
+    /// On the GPU engine: the bytes its device's allocator holds at the end (where the backend
+    /// reports them).
+    pub device_allocated_bytes: Option<u64>,
 }
 
 /// Runs (or, with a checkpoint in `setup.out`, continues) a training run until `total_env_steps` or
@@ -258,7 +261,9 @@ pub fn train(setup: &TrainSetup, resume: bool, stop: &AtomicBool) -> anyhow::Res
     progress.next_episodes = next_episodes(&env, env.step_in_episode.iter().all(|s| *s == 0));
     checkpoint::save(&ckpt_path, &sac, &replay, &progress)?;
     write_metrics(&setup.out, &progress)?;
-    Ok(TrainOutcome { sac, progress, device: env.describe(), learner, envs: n, finished })
+    let device_allocated_bytes =
+        env.engine.as_gpu().and_then(|g| g.ctx.device.generate_allocator_report()).map(|r| r.total_allocated_bytes);
+    Ok(TrainOutcome { sac, progress, device: env.describe(), learner, envs: n, finished, device_allocated_bytes })
 }
 
 /// Success rate, mean opening and mean return of the deterministic policy, one episode per environment
