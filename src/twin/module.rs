@@ -47,8 +47,8 @@ pub struct Mismatch {
     pub probabilities: [f32; 3],
     /// The real arm's joint positions then (rad, arm order): where the touch was, or was not, felt.
     pub measured_q: Vec<f64>,
-    /// The force the robot felt beyond the twin's own estimate then (N, robot base frame): the push of
-    /// the contact the twin lacks.
+    /// The force the robot felt beyond the twin's own estimate (N, robot base frame), over the run of
+    /// touches that made the module decide: the push of the contact the twin lacks.
     pub force_change: [f64; 3],
 }
 
@@ -317,7 +317,14 @@ pub struct TwinModule {
     last_step: Option<usize>,
     /// Loop time of the last free-space reading (the twin does not step during the approach).
     last_approach_reading: f64,
+    /// Believed readings in the current run of a disagreement, and whether the run has had its one
+    /// reading that was not believed: under a hard contact the net's reading can flicker for one
+    /// step (a sure touch, an unsure one, a sure one again), which is not the end of the touch.
     disagree: usize,
+    lapsed: bool,
+    /// The force beyond the twin's estimate summed over the run's believed touches: their mean is
+    /// the push the search must explain (one reading at the impact carries the arm's jolt too).
+    run_force: ([f64; 3], usize),
     settle: usize,
     /// Once the twin has opened its drawer this far, the task is done and nothing is corrected: the
     /// replan of a correction would close the twin's drawer while the real one stands open.
@@ -373,6 +380,8 @@ impl TwinModule {
             last_step: None,
             last_approach_reading: f64::NEG_INFINITY,
             disagree: 0,
+            lapsed: false,
+            run_force: ([0.0; 3], 0),
             settle: 0,
             done_opening: twin.env.task.success_opening,
             free_space: Accumulator::default(),
@@ -390,6 +399,13 @@ impl TwinModule {
             readings: Vec::new(),
             doubts: Vec::new(),
         }
+    }
+
+    fn end_run(&mut self) {
+        self.disagree = 0;
+        self.lapsed = false;
+        self.run_force = ([0.0; 3], 0);
+        self.touch_onset_q = None;
     }
 
     /// How many steps a disagreement must last: a touch the twin does not have is felt at once; a
@@ -642,7 +658,7 @@ impl Observer for TwinModule {
         self.check_pending(sample, twin, felt || gripping || net_touch)?;
         if self.settle > 0 || self.history.len() < HISTORY {
             self.settle = self.settle.saturating_sub(1);
-            self.disagree = 0;
+            self.end_run();
             return Ok(());
         }
         let sure = probabilities[measured.index()] as f64 >= self.cfg.confidence;
@@ -682,13 +698,23 @@ impl Observer for TwinModule {
         } else {
             self.close_doubt();
         }
-        self.disagree = if believed { self.disagree + 1 } else { 0 };
-        if !(believed && early_touch) {
-            self.touch_onset_q = None;
-        } else if self.touch_onset_q.is_none() {
-            self.touch_onset_q = Some(sample.measured_q.to_vec());
+        match (believed, self.disagree > 0 && !self.lapsed) {
+            (true, _) => self.disagree += 1,
+            (false, true) => self.lapsed = true,
+            (false, false) => self.end_run(),
         }
-        if self.disagree < self.persistence(measured, simulated)
+        if believed && early_touch {
+            if self.touch_onset_q.is_none() {
+                self.touch_onset_q = Some(sample.measured_q.to_vec());
+            }
+            let (sum, n) = &mut self.run_force;
+            (0..3).for_each(|i| sum[i] += felt_beyond_twin[i]);
+            *n += 1;
+        } else if believed {
+            self.touch_onset_q = None;
+        }
+        if !believed
+            || self.disagree < self.persistence(measured, simulated)
             || self.log.len() >= self.cfg.max_corrections
             || sim.opening >= self.done_opening
         {
@@ -705,12 +731,15 @@ impl Observer for TwinModule {
                 (Some(q), true) => q.clone(),
                 _ => sample.measured_q.to_vec(),
             },
-            force_change: felt_beyond_twin,
+            force_change: match self.run_force {
+                (sum, n) if n > 0 => sum.map(|f| f / n as f64),
+                _ => felt_beyond_twin,
+            },
         };
         // A missed grasp while the latest correction waits for its confirmation: that correction is
         // what the contact refuted.
         if missed && self.pending.is_some() {
-            self.disagree = 0;
+            self.end_run();
             return Ok(());
         }
         for c in self.corrections.iter_mut() {
@@ -730,7 +759,7 @@ impl Observer for TwinModule {
                 break;
             }
         }
-        self.disagree = 0;
+        self.end_run();
         Ok(())
     }
 

@@ -74,12 +74,7 @@ def node(args):
 
     m = md.build({"cabinet": (args.offset, 0.0)})
     d = mujoco.MjData(m)
-    jid = lambda n: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n)
-    arm_j = [jid(n) for n in bc.ARM_JOINTS]
-    lf, rf, drawer = jid(bc.FINGER_JOINT), jid("right_gripper_r_finger_joint"), jid(bc.DRAWER_JOINT)
-    qa, va = m.jnt_qposadr[arm_j], m.jnt_dofadr[arm_j]
-    site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "grip_site")
-    f_lo, f_hi = m.jnt_range[lf]
+    lf, rf, drawer, qa, va, site, f_lo, f_hi = md.indices(m)
     start = json.load(open(args.start))
     d.qpos[qa] = np.array(start["arm"])
     d.qpos[m.jnt_qposadr[lf]], d.qpos[m.jnt_qposadr[rf]] = f_hi, -f_hi
@@ -129,7 +124,6 @@ def node(args):
     stop = {"now": False}
     signal.signal(signal.SIGINT, lambda *_: stop.update(now=True))
     signal.signal(signal.SIGTERM, lambda *_: stop.update(now=True))
-    jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
     held = None
     finger_prev = d.qpos[m.jnt_qposadr[lf]]
     max_opening, k = 0.0, 0
@@ -160,12 +154,9 @@ def node(args):
         stamp = rospy.Time.now()
         act = d.actuator_force[:7].copy()
         effort = act + d.qfrc_gravcomp[va]
-        mujoco.mj_jacSite(m, d, jacp, jacr, site)
-        jac = np.vstack([jacp[:, va], jacr[:, va]])
-        tau_ext = d.qfrc_gravcomp[va] - effort
-        w = np.linalg.solve(jac @ jac.T + 1e-6 * np.eye(6), jac @ tau_ext)
-        force = base.T @ w[:3] + bias + NOISE["wrench"] * rng.standard_normal(3)
-        torque = base.T @ w[3:] + 0.1 * NOISE["wrench"] * rng.standard_normal(3)
+        w = md.endpoint_wrench(m, d, va, site, d.qfrc_gravcomp[va] - effort)
+        force = w[:3] + bias + NOISE["wrench"] * rng.standard_normal(3)
+        torque = w[3:] + 0.1 * NOISE["wrench"] * rng.standard_normal(3)
         js = JointState()
         js.header.stamp = stamp
         js.name = bc.ARM_JOINTS + OTHER_JOINTS

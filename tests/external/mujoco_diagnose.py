@@ -110,6 +110,29 @@ def build(hidden):
     return mujoco.MjModel.from_xml_string(ET.tostring(root, encoding="unicode"))
 
 
+def indices(m):
+    """Where the scene's parts sit in `m`: the left and right finger joints, the drawer joint, the
+    arm's position and velocity addresses, the grip site, and the finger's range."""
+    jid = lambda n: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n)
+    arm_j = [jid(n) for n in bc.ARM_JOINTS]
+    lf = jid(bc.FINGER_JOINT)
+    site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "grip_site")
+    f_lo, f_hi = m.jnt_range[lf]
+    return (lf, jid("right_gripper_r_finger_joint"), jid(bc.DRAWER_JOINT), m.jnt_qposadr[arm_j], m.jnt_dofadr[arm_j],
+            site, f_lo, f_hi)
+
+
+def endpoint_wrench(m, d, va, site, tau_ext):
+    """Baxter's endpoint wrench estimate: the damped pseudo-inverse of J^T applied to the joint torque
+    its gravity model does not explain, at the grip site, in the robot's base frame."""
+    jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+    mujoco.mj_jacSite(m, d, jacp, jacr, site)
+    jac = np.vstack([jacp[:, va], jacr[:, va]])
+    w = np.linalg.solve(jac @ jac.T + 1e-6 * np.eye(6), jac @ tau_ext)
+    base = bc.rpy_to_mat((0.0, 0.0, bc.BAXTER_YAW))
+    return np.concatenate([base.T @ w[:3], base.T @ w[3:]])
+
+
 def read_commands(path):
     """The demonstration's commands and first joint state, with their bag times."""
     store = get_typestore(Stores.ROS1_NOETIC)
@@ -133,12 +156,7 @@ def read_commands(path):
 def simulate(m, hidden, arm, grip, first, seed):
     """Replays the commands on MuJoCo; returns one sample per command."""
     d = mujoco.MjData(m)
-    jid = lambda n: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n)
-    arm_j = [jid(n) for n in bc.ARM_JOINTS]
-    lf, rf, drawer = jid(bc.FINGER_JOINT), jid("right_gripper_r_finger_joint"), jid(bc.DRAWER_JOINT)
-    qa, va = m.jnt_qposadr[arm_j], m.jnt_dofadr[arm_j]
-    site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "grip_site")
-    f_lo, f_hi = m.jnt_range[lf]
+    lf, rf, drawer, qa, va, site, f_lo, f_hi = indices(m)
     d.qpos[qa] = [first[1][n] for n in bc.ARM_JOINTS]
     f0 = first[1][bc.FINGER_JOINT]
     d.qpos[m.jnt_qposadr[lf]], d.qpos[m.jnt_qposadr[rf]] = f0, -f0
@@ -155,18 +173,13 @@ def simulate(m, hidden, arm, grip, first, seed):
     delay = int(round(hidden.get("delay", 0.0) * RATE))
     grip_at = dict(grip)
     out = []
-    jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
     finger = f0
     for k, (t, cmd) in enumerate(arm):
         # The sample is taken before this command acts (as the project's recordings are).
         g_true = d.qfrc_gravcomp[va] / gcomp  # the arm's weight (nominal masses, no payload)
         act = d.actuator_force[:7].copy()
         effort = act + d.qfrc_gravcomp[va]
-        mujoco.mj_jacSite(m, d, jacp, jacr, site)
-        jac = np.vstack([jacp[:, va], jacr[:, va]])
-        tau_ext = g_true - effort
-        w = np.linalg.solve(jac @ jac.T + 1e-6 * np.eye(6), jac @ tau_ext)
-        w = np.concatenate([base.T @ w[:3], base.T @ w[3:]])
+        w = endpoint_wrench(m, d, va, site, g_true - effort)
         w[:3] += hidden.get("bias", (0.0, 0.0, 0.0))
         pos = d.qpos[qa].copy()
         fq = d.qpos[m.jnt_qposadr[lf]]

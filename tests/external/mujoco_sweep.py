@@ -160,14 +160,10 @@ def simulate(m, hidden, t, cmds, seed):
     """Plays the commands through MuJoCo's servo (see the module comment); one sample per command,
     taken before the command acts."""
     d = mujoco.MjData(m)
-    jid = lambda n: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n)
-    arm_j = [jid(n) for n in bc.ARM_JOINTS]
-    lf, rf = jid(bc.FINGER_JOINT), jid("right_gripper_r_finger_joint")
-    qa, va = m.jnt_qposadr[arm_j], m.jnt_dofadr[arm_j]
+    lf, rf, _, qa, va, site, _, f_hi = md.indices(m)
+    arm_j = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n) for n in bc.ARM_JOINTS]
     lo, hi = m.jnt_range[arm_j, 0], m.jnt_range[arm_j, 1]
     assert np.all(cmds >= lo) and np.all(cmds <= hi), "the sweep leaves a joint's limits"
-    site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "grip_site")
-    f_hi = m.jnt_range[lf][1]
     d.qpos[qa] = cmds[0]
     d.qpos[m.jnt_qposadr[lf]], d.qpos[m.jnt_qposadr[rf]] = f_hi, -f_hi
     d.ctrl[:7] = cmds[0]
@@ -193,7 +189,6 @@ def simulate(m, hidden, t, cmds, seed):
     alpha = DT / (DT + 1.0 / (2 * np.pi * VEL_FILTER_HZ))
     v_f = d.qvel[va].copy()
     servo = np.zeros(7)
-    jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
     out = []
     closest = np.inf
     t0 = 1000.0
@@ -201,12 +196,8 @@ def simulate(m, hidden, t, cmds, seed):
         g_true = d.qfrc_gravcomp[va] / gcomp
         effort = d.actuator_force[:7] + d.qfrc_gravcomp[va] + servo
         reported = effort * scale + off
-        mujoco.mj_jacSite(m, d, jacp, jacr, site)
-        jac = np.vstack([jacp[:, va], jacr[:, va]])
         # Baxter's estimate from what its sensors report, against its nominal gravity model.
-        tau_ext = g_true - reported
-        w = np.linalg.solve(jac @ jac.T + 1e-6 * np.eye(6), jac @ tau_ext)
-        w = np.concatenate([base.T @ w[:3], base.T @ w[3:]])
+        w = md.endpoint_wrench(m, d, va, site, g_true - reported)
         w[:3] += hidden.get("bias", (0.0, 0.0, 0.0))
         out.append({
             "t": int(round((t0 + t[k]) * 1e9)),
