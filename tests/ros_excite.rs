@@ -96,9 +96,9 @@ fn identify(m: &ros_support::Master, dir: &std::path::Path) -> serde_json::Value
 /// Up to five identifications, until one diagnosis is right. Two independent 100 Hz loops meet over
 /// ROS (the commander's and the robot's), and where the commander's tick falls just after the
 /// robot's, every command waits a whole tick: a delay of about 10 ms that diagnose does not separate
-/// from the damping. On this project's 2-core machine 3 identifications in 8 were right (damping
-/// 4.75-5.11, with or without a delay under 30 ms); the others found 3.8-4.0 beside a gain error at
-/// e1 (about 0.83) that is not there. That is a limit of diagnose (damping and a delay of the loop
+/// from the damping. On this project's 2-core machine 4 identifications in 9 were right (damping
+/// 4.75-5.11, with or without a delay under 30 ms); four others found 3.8-4.0 beside a gain error at
+/// e1 (0.83-0.88) that is not there, one only a gain error at s1. That is a limit of diagnose (damping and a delay of the loop
 /// trade off), stated in the README and the issue; this test is about the loop end to end, and five
 /// wrong diagnoses in a row fail it.
 #[test]

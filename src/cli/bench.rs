@@ -91,9 +91,11 @@ fn resident_bytes() -> Option<u64> {
     (page > 0).then(|| pages * page as u64)
 }
 
-/// Bytes the engine's device allocator holds (GPU engines on backends that report it).
-fn device_bytes(engine: &dyn crate::backend::Engine) -> Option<u64> {
-    Some(engine.as_gpu()?.ctx.device.generate_allocator_report()?.total_allocated_bytes)
+/// This process's peak resident set in bytes (Linux: VmHWM).
+fn peak_resident_bytes() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let kb: u64 = status.lines().find(|l| l.starts_with("VmHWM:"))?.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -181,7 +183,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     rates.push((envs * args.steps) as f64 / t0.elapsed().as_secs_f64());
                 }
             }
-            let measured = match device_bytes(engine.as_ref()) {
+            let measured = match engine.as_gpu().and_then(|g| g.ctx.allocated_bytes()) {
                 Some(b) => Some(b as f64 / envs as f64),
                 None if engine.as_gpu().is_none() => {
                     resident_bytes().zip(rss_before).map(|(after, before)| after.saturating_sub(before) as f64 / envs as f64)
@@ -546,11 +548,4 @@ fn pipeline_row(args: &Args, kind: BackendKind, envs: usize, out: &std::path::Pa
         "peak_rss_bytes": peak_resident_bytes(),
         "device_allocated_bytes": o.device_allocated_bytes,
     }))
-}
-
-/// This process's peak resident set in bytes (Linux: VmHWM).
-fn peak_resident_bytes() -> Option<u64> {
-    let status = std::fs::read_to_string("/proc/self/status").ok()?;
-    let kb: u64 = status.lines().find(|l| l.starts_with("VmHWM:"))?.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kb * 1024)
 }

@@ -261,8 +261,7 @@ pub fn train(setup: &TrainSetup, resume: bool, stop: &AtomicBool) -> anyhow::Res
     progress.next_episodes = next_episodes(&env, env.step_in_episode.iter().all(|s| *s == 0));
     checkpoint::save(&ckpt_path, &sac, &replay, &progress)?;
     write_metrics(&setup.out, &progress)?;
-    let device_allocated_bytes =
-        env.engine.as_gpu().and_then(|g| g.ctx.device.generate_allocator_report()).map(|r| r.total_allocated_bytes);
+    let device_allocated_bytes = env.engine.as_gpu().and_then(|g| g.ctx.allocated_bytes());
     Ok(TrainOutcome { sac, progress, device: env.describe(), learner, envs: n, finished, device_allocated_bytes })
 }
 

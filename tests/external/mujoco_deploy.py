@@ -178,7 +178,7 @@ def node(args):
             percent = 100.0 * (finger - f_lo) / (f_hi - f_lo)
             settled = abs(finger - finger_prev) < 1e-4
             finger_prev = finger
-            # The last command asked it to close (below where the fingers then were).
+            # The last command asked it to close (Baxter's grip: a position below half-open).
             closing = grip_percent < 50.0
             g = EndEffectorState()
             g.timestamp = stamp

@@ -91,6 +91,11 @@ impl GpuContext {
         GpuContext::new(AdapterChoice::Hardware).ok()
     }
 
+    /// Bytes this device's allocator holds now (on backends that report it).
+    pub fn allocated_bytes(&self) -> Option<u64> {
+        Some(self.device.generate_allocator_report()?.total_allocated_bytes)
+    }
+
     pub fn describe(&self) -> String {
         format!("{} ({:?}, {:?})", self.info.name, self.info.device_type, self.info.backend)
     }
