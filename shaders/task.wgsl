@@ -296,6 +296,9 @@ fn task_observe(@builtin(global_invocation_id) id: vec3<u32>) {
         set_out(O_END_OPENING, f.opening);
         set_out(O_SUCCESS, select(0.0, 1.0, !failed && f.opening >= T_SUCCESS_OPENING));
         set_out(O_FAILURE, select(0.0, 1.0, failed));
+        for (var i = 0u; i < 16u; i++) {
+            set_out(O_FINAL_OBS + i, o[i]);
+        }
         // The next episode: fresh parameters, the reset state, its first observation.
         episode += 1u;
         randomize(episode);

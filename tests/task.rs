@@ -99,33 +99,45 @@ fn observations_have_the_documented_layout() {
     }
 }
 
+/// What [`demo_run`] saw of environment 0 at each step, and every finished episode.
+struct DemoRun {
+    states: Vec<AbstractState>,
+    obs: Vec<Vec<f32>>,
+    /// The observation that ended the episode where one ended, else the same as `obs`.
+    final_obs: Vec<Vec<f32>>,
+    rewards: Vec<f32>,
+    ends: Vec<simtwin::task::EpisodeStats>,
+    opening: f32,
+}
+
 /// Runs `steps` control steps of the demonstration on two environments (episodes end and restart on
-/// their own), returning environment 0's abstract states, observations and rewards, every finished
-/// episode, and its final opening.
-#[allow(clippy::type_complexity)]
-fn demo_run(
-    c: &Config,
-    backend: BackendKind,
-    adapter: AdapterKind,
-    steps: usize,
-) -> (Vec<AbstractState>, Vec<Vec<f32>>, Vec<f32>, Vec<simtwin::task::EpisodeStats>, f32) {
+/// their own).
+fn demo_run(c: &Config, backend: BackendKind, adapter: AdapterKind, steps: usize) -> DemoRun {
     let mut env = CabinetEnv::new(c, backend, adapter, 2, 7).unwrap();
-    let (mut states, mut obs, mut rewards, mut ends) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let mut run = DemoRun {
+        states: Vec::new(),
+        obs: Vec::new(),
+        final_obs: Vec::new(),
+        rewards: Vec::new(),
+        ends: Vec::new(),
+        opening: 0.0,
+    };
     for _ in 0..steps {
         let a = env.demo_actions().unwrap();
         let out = env.step(&a).unwrap();
-        states.push(out.info[0].abstract_state);
-        obs.push(out.obs[0].to_vec());
-        rewards.push(out.reward[0]);
-        ends.extend(out.info.iter().filter_map(|i| i.episode_end));
+        run.states.push(out.info[0].abstract_state);
+        run.obs.push(out.obs[0].to_vec());
+        run.final_obs.push(out.final_obs[0].to_vec());
+        run.rewards.push(out.reward[0]);
+        run.ends.extend(out.info.iter().filter_map(|i| i.episode_end));
     }
-    let opening = env.last_features[0].opening;
-    (states, obs, rewards, ends, opening)
+    run.opening = env.last_features[0].opening;
+    run
 }
 
 fn demo_episode(c: &Config, backend: BackendKind, adapter: AdapterKind) -> (Vec<AbstractState>, Vec<Vec<f32>>, Vec<f32>, f32) {
-    let (s, o, r, _, opening) = demo_run(c, backend, adapter, c.task.episode_steps - 1);
-    (s, o, r, opening)
+    let r = demo_run(c, backend, adapter, c.task.episode_steps - 1);
+    (r.states, r.obs, r.rewards, r.opening)
 }
 
 #[test]
@@ -187,11 +199,19 @@ fn the_task_on_the_gpu_engine_matches_the_cpu_engine() {
     // fresh randomisation drawn on the device.
     c.task.episode_steps = 240;
     let steps = 250;
-    let (sc, oc, rc, ec, _) = demo_run(&c, BackendKind::Cpu, AdapterKind::Hardware, steps);
-    let (sg, og, rg, eg, _) = demo_run(&c, BackendKind::Gpu, AdapterKind::Software, steps);
-    let mismatched = sc.iter().zip(&sg).filter(|(a, b)| a != b).count();
-    let worst_obs = oc.iter().zip(&og).flat_map(|(a, b)| a.iter().zip(b).map(|(x, y)| (x - y).abs())).fold(0.0f32, f32::max);
-    let worst_reward = rc.iter().zip(&rg).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+    let cpu = demo_run(&c, BackendKind::Cpu, AdapterKind::Hardware, steps);
+    let gpu = demo_run(&c, BackendKind::Gpu, AdapterKind::Software, steps);
+    let (sc, rc, ec) = (&cpu.states, &cpu.rewards, &cpu.ends);
+    let (sg, rg, eg) = (&gpu.states, &gpu.rewards, &gpu.ends);
+    let mismatched = sc.iter().zip(sg).filter(|(a, b)| a != b).count();
+    let worst = |a: &[Vec<f32>], b: &[Vec<f32>]| {
+        a.iter().zip(b).flat_map(|(x, y)| x.iter().zip(y).map(|(p, q)| (p - q).abs())).fold(0.0f32, f32::max)
+    };
+    let worst_obs = worst(&cpu.obs, &gpu.obs).max(worst(&cpu.final_obs, &gpu.final_obs));
+    // At the episode's end the final observation is the pull's last, not the next episode's first.
+    let end = c.task.episode_steps - 1;
+    assert!(worst(&cpu.final_obs[end..=end], &cpu.obs[end..=end]) > 1e-3, "the final observation is the reset one");
+    let worst_reward = rc.iter().zip(rg).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
     eprintln!(
         "task parity: {mismatched} abstract-state mismatches, worst observation {worst_obs:.2e}, worst reward {worst_reward:.2e}"
     );
@@ -202,7 +222,7 @@ fn the_task_on_the_gpu_engine_matches_the_cpu_engine() {
     assert!(worst_reward < 0.05, "rewards differ by {worst_reward}");
     assert_eq!(ec.len(), 2, "both environments end one episode");
     assert_eq!(ec.len(), eg.len());
-    for (a, b) in ec.iter().zip(&eg) {
+    for (a, b) in ec.iter().zip(eg) {
         assert_eq!((a.env, a.episode, a.success), (b.env, b.episode, b.success));
         assert!((a.episode_return - b.episode_return).abs() < 0.5 && (a.opening - b.opening).abs() < 1e-3, "{a:?} vs {b:?}");
     }

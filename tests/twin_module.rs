@@ -154,13 +154,19 @@ fn a_touch_the_twin_does_not_feel_moves_the_cabinet_to_where_it_was_felt() {
 
 /// The touch is placed only where a contact can push the way the robot felt: the bar (a capsule
 /// along world y) and the drawer's front cannot push the fingers sideways along the bar, so a felt push
-/// along world y finds no place, while a push toward the robot places the cabinet as before.
+/// along world y finds no place, while a push toward the robot places the cabinet as before. A push
+/// back with a sideways part larger than any friction cone admits (an impact, as the estimate from
+/// joint torques reads it) is placed by the first contact that pushes back by a touch's force.
 #[test]
 fn a_touch_is_placed_only_by_a_contact_that_pushes_the_way_it_was_felt() {
     let cfg = Config::default_embedded();
-    let mut twin = TwinSim::new(&cfg).unwrap();
-    twin.advance_to(1.7, &mut DemoPolicy).unwrap();
-    let mut c = CabinetPosition::new(&cfg.twin.module, &twin);
+    let start = || {
+        let mut twin = TwinSim::new(&cfg).unwrap();
+        twin.advance_to(1.7, &mut DemoPolicy).unwrap();
+        let c = CabinetPosition::new(&cfg.twin.module, &twin);
+        (twin, c)
+    };
+    let (mut twin, mut c) = start();
     // World x points toward the robot; the wrench is reported in the robot's base frame.
     let base = simtwin::physics::step::base_transform(&twin.params().robot_base);
     let world = |x: f32, y: f32| {
@@ -184,6 +190,13 @@ fn a_touch_is_placed_only_by_a_contact_that_pushes_the_way_it_was_felt() {
     let pushed_back = mismatch(world(1.0, 0.0));
     let change = c.correct(&pushed_back, &mut twin).unwrap().expect("a push toward the robot is placed");
     assert!(change.after > change.before && change.after - change.before < 0.15, "{change:?}");
+    assert!(!change.how.contains("friction cone"), "{change:?}");
+    // 30 N back and 90 N along the bar: outside every cone, still a touch's push along the normals.
+    let (mut twin, mut c) = start();
+    let jolt = mismatch([0, 1, 2].map(|i| world(1.0, 0.0)[i] + 3.0 * world(0.0, 1.0)[i]));
+    let placed = c.correct(&jolt, &mut twin).unwrap().expect("an impact that pushes back is placed");
+    assert!(placed.how.contains("fits no contact's friction cone"), "{placed:?}");
+    assert!(placed.after > placed.before && placed.after <= change.after + 1e-6, "{placed:?} against {change:?}");
 }
 
 /// Against a Baxter whose servos lag, whose commands are delayed and whose force and gripper read

@@ -45,7 +45,12 @@ pub struct EpisodeStats {
 }
 
 pub struct StepOutput {
+    /// Each environment's observation after the step: where an episode ended, the next episode's
+    /// first (the reset is automatic).
     pub obs: Vec<[f32; OBS_DIM]>,
+    /// The observation that ended the episode, where `done` (elsewhere the same as `obs`): what a
+    /// learner bootstraps from at a time limit.
+    pub final_obs: Vec<[f32; OBS_DIM]>,
     pub reward: Vec<f32>,
     pub done: Vec<bool>,
     pub info: Vec<Info>,
@@ -277,6 +282,7 @@ impl CabinetEnv {
             .collect();
         let mut out = StepOutput {
             obs: Vec::with_capacity(n),
+            final_obs: Vec::with_capacity(n),
             reward: Vec::with_capacity(n),
             done: vec![false; n],
             info: Vec::with_capacity(n),
@@ -296,6 +302,7 @@ impl CabinetEnv {
             };
             self.last_features[e] = f;
             let mut obs = self.observation(e, &s, &f);
+            out.final_obs.push(obs);
             if failed || self.step_in_episode[e] as usize >= self.task.episode_steps {
                 info.episode_end = Some(EpisodeStats {
                     env: e,
@@ -335,6 +342,7 @@ impl CabinetEnv {
         let w = |word: usize, e: usize| o[word * n + e];
         let mut out = StepOutput {
             obs: Vec::with_capacity(n),
+            final_obs: Vec::with_capacity(n),
             reward: Vec::with_capacity(n),
             done: vec![false; n],
             info: Vec::with_capacity(n),
@@ -350,6 +358,7 @@ impl CabinetEnv {
                 _ => AbstractState::PullingBack,
             };
             let done = w(O_DONE, e) != 0.0;
+            out.final_obs.push(if done { std::array::from_fn(|i| w(O_FINAL_OBS + i, e)) } else { obs });
             let episode_end = done.then(|| EpisodeStats {
                 env: e,
                 episode: w(O_END_EPISODE, e) as u32,

@@ -35,7 +35,10 @@ pub const O_FAILURE: usize = 23;
 pub const O_WRENCH: usize = 24;
 pub const O_EST: usize = 27;
 pub const O_END_EPISODE: usize = 30;
-pub const O_WORDS: usize = 31;
+/// The observation that ended the episode, where one ended (`OBS_DIM` words; the next episode's
+/// first observation is at `O_OBS`).
+pub const O_FINAL_OBS: usize = 31;
+pub const O_WORDS: usize = 47;
 
 pub struct DeviceTask {
     pub actions: wgpu::Buffer,
@@ -108,6 +111,7 @@ fn task_constants(scene: &Scene<f32>, task: &TaskConfig, frames: &TaskFrames, dt
         ("O_WRENCH", O_WRENCH),
         ("O_EST", O_EST),
         ("O_END_EPISODE", O_END_EPISODE),
+        ("O_FINAL_OBS", O_FINAL_OBS),
     ] {
         writeln!(s, "const {name}: u32 = {v}u;").unwrap();
     }

@@ -97,40 +97,70 @@ impl CabinetPosition {
 
     /// The smallest move of the cabinet toward the robot, up to `limit`, at which some gripper shape
     /// touches it with the arm at `arm` (the real arm's pose: the twin's runs ahead of it by the
-    /// arm's tracking lag), by a contact that can push the way the robot felt (`felt`, N, robot base
-    /// frame; zero: any contact).
+    /// arm's tracking lag), preferring a contact that can push the way the robot felt (`felt`, N,
+    /// robot base frame; zero: any contact).
     ///
     /// The felt force must lie in that contact's friction cone: a contact pushes along its normal and
-    /// at most `friction` times as much sideways. Without this the search takes whichever shape comes
-    /// first: a finger pad that grazes the model's handle (thicker than the real one) from above
-    /// touches at a millimetre's move, while the robot was pushed back by the drawer's front
-    /// centimetres closer.
-    fn first_touch(&self, twin: &TwinSim, p: &Params<f32>, arm: &[f64], felt: &[f64; 3], limit: f32) -> Option<f32> {
+    /// at most `friction` times as much sideways (the largest friction the twin's training admits).
+    /// Without this the search takes whichever shape comes first: a finger pad that grazes the
+    /// model's handle (thicker than the real one) from above touches at a millimetre's move, while
+    /// the robot was pushed back by the drawer's front centimetres closer. Where no contact fits (an
+    /// impact, whose force the estimate from joint torques mixes with the arm's own deceleration),
+    /// the first contact whose push along its normal is itself a touch (`min_touch_force`) places
+    /// the cabinet; a force with no such part (along the bar, say) places nothing.
+    fn first_touch(&self, twin: &TwinSim, p: &Params<f32>, arm: &[f64], felt: &[f64; 3], limit: f32) -> Option<Touch> {
         let scene = &twin.env.scene;
         let mut q = twin.state().q;
         for (i, &d) in scene.arm_dofs.iter().enumerate() {
             q[d] = arm[i] as f32;
         }
         let felt_norm = felt.iter().map(|f| f * f).sum::<f64>().sqrt();
-        let cone = 1.0 / (1.0 + (p.contact.friction as f64).powi(2)).sqrt();
+        // The real contact's friction is known only as well as the policy was trained over it: the
+        // widest cone the task's randomization admits at the module's significance
+        // (`evidence_sigmas`). The twin itself runs without randomization, so `enabled` is not read.
+        let dr = &twin.env.task.randomization.cabinet_friction;
+        let spread = (1.0 + dr.mean + self.cfg.evidence_sigmas * dr.std).max(1.0);
+        let cone = 1.0 / (1.0 + (p.contact.friction as f64 * spread).powi(2)).sqrt();
         let step = self.cfg.search_step as f32;
         let n = (limit / step).floor() as usize;
-        (1..=n).map(|k| k as f32 * step).find(|&s| {
+        // A contact is judged where it begins, one search step deep at most: further in, the normal
+        // of a shape sunk into another turns with the depth, until almost any push fits some
+        // placement centimetres past the real one.
+        let mut began = vec![false; scene.slots.len()];
+        let mut first = None;
+        for s in (1..=n).map(|k| k as f32 * step) {
             let mut moved = *p;
             moved.cabinet_base[0] += s;
             let roots = [base_transform(&moved.robot_base), base_transform(&moved.cabinet_base)];
             let mut kin = Kinematics::default();
             forward_kinematics(&scene.tree, &roots, &q, &mut kin);
-            (0..scene.slots.len()).any(|slot| {
+            for (slot, began) in began.iter_mut().enumerate() {
                 let c = slot_geometry(scene, &moved, &kin, slot);
+                if *began || c.distance > 0.0 {
+                    continue;
+                }
+                *began = true;
                 // The normal points from the cabinet into the gripper: the push on the robot, in the
                 // base frame the wrench is reported in.
                 let normal = roots[0].rot.tmul_vec(c.normal);
                 let along = felt[0] * normal.x as f64 + felt[1] * normal.y as f64 + felt[2] * normal.z as f64;
-                c.distance <= 0.0 && (felt_norm == 0.0 || along >= cone * felt_norm)
-            })
-        })
+                if felt_norm == 0.0 || along >= cone * felt_norm {
+                    return Some(Touch { shift: s, fits_felt: true });
+                }
+                if along >= self.cfg.min_touch_force {
+                    first.get_or_insert(Touch { shift: s, fits_felt: false });
+                }
+            }
+        }
+        first
     }
+}
+
+/// Where [`CabinetPosition::first_touch`] placed the cabinet, and whether by a contact that can push
+/// the way the robot felt.
+struct Touch {
+    shift: f32,
+    fits_felt: bool,
 }
 
 impl Correction for CabinetPosition {
@@ -145,9 +175,14 @@ impl Correction for CabinetPosition {
         let placed = *self.placed_by_touch.last().unwrap_or(&false);
         let (after, how) = match (touching(m.measured), touching(m.simulated)) {
             (true, false) => match self.first_touch(twin, &p, &m.measured_q, &m.force_change, hi - before) {
-                Some(s) => {
+                Some(Touch { shift, fits_felt }) => {
                     self.placed_by_touch.push(true);
-                    (before + s, format!("moved toward the robot until the twin's gripper touches it ({:.1} mm)", 1e3 * s))
+                    let by =
+                        if fits_felt { "" } else { "; the felt force fits no contact's friction cone: by the first that pushes" };
+                    (
+                        before + shift,
+                        format!("moved toward the robot until the twin's gripper touches it ({:.1} mm{by})", 1e3 * shift),
+                    )
                 }
                 None => return Ok(None),
             },
@@ -695,7 +730,8 @@ impl Observer for TwinModule {
             );
         } else if sure && missed_candidate && !missed && source == GripperSource::EndEffectorState && self.gripper_flags_seen {
             self.doubt(&reading, cal.touch_threshold, "a grasp the robot lacks, while the gripper reports no miss");
-        } else {
+        } else if !(believed && early_touch) {
+            // (A believed touch may yet find no placement, below: such a run is one doubt.)
             self.close_doubt();
         }
         match (believed, self.disagree > 0 && !self.lapsed) {
@@ -742,8 +778,10 @@ impl Observer for TwinModule {
             self.end_run();
             return Ok(());
         }
+        let mut corrected = false;
         for c in self.corrections.iter_mut() {
             if let Some(change) = c.correct(&mismatch, twin)? {
+                corrected = true;
                 self.log.push(CorrectionRecord {
                     mismatch: mismatch.clone(),
                     correction: c.name().into(),
@@ -755,9 +793,18 @@ impl Observer for TwinModule {
                 let placed_by_touch = touching(mismatch.measured);
                 self.pending = Some(Pending { record: self.log.len() - 1, placed_by_touch, twin_touched_at: None });
                 self.settle = self.cfg.settle_steps;
-                self.released = false;
+                // A grasp that closed on air pressed on nothing: the next touch is the one the probe
+                // looks for, whatever force the arm's own motion shows meanwhile.
+                self.released = !placed_by_touch;
                 break;
             }
+        }
+        if !corrected && early_touch && !missed {
+            self.doubt(
+                &reading,
+                cal.touch_threshold,
+                "a touch the twin lacks that no placement within reach explains: no contact there pushes the way the robot felt",
+            );
         }
         self.end_run();
         Ok(())
