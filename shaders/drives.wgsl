@@ -4,21 +4,28 @@
 var<private> drive_linear: array<bool, MAX_DOFS>;
 var<private> drive_tau: array<f32, MAX_DOFS>;
 
+fn filter_share(h: f32) -> f32 {
+    return h / (max(param(P_VELOCITY_FILTER), 0.0) + h);
+}
+
 fn add_drives(h: f32) {
     for (var d = 0u; d < N_DOFS; d++) {
         drive_linear[d] = false;
         drive_tau[d] = 0.0;
     }
+    let share = filter_share(h);
     for (var k = 0u; k < N_ROBOT_DOFS; k++) {
         let d = ROBOT_DOFS[k];
         let kp = param(P_KP + d);
         let kd = param(P_KD + d);
+        // The derivative term acts on the filtered velocity at the end of the step (implicit part).
+        let filtered = (1.0 - share) * state(S_QD_FILTERED + d) + share * qd[d];
         // The effort limit bounds the position loop; the gravity compensation comes on top.
-        let drive = kp * (delayed[d] - (q[d] + param(P_Q_OFFSET + d))) - kd * qd[d];
+        let drive = kp * (delayed[d] - (q[d] + param(P_Q_OFFSET + d))) - kd * filtered;
         let effort = DOF_EFFORT[d];
         if (abs(drive) <= effort) {
             drive_linear[d] = true;
-            sys_a[d * STRIDE + d] += h * kd + h * h * kp;
+            sys_a[d * STRIDE + d] += h * share * kd + h * h * kp;
             rhs[d] += h * (drive + comp[d]) - h * h * kp * qd[d];
             drive_tau[d] = drive + comp[d];
         } else {
@@ -35,13 +42,21 @@ fn add_drives(h: f32) {
 }
 
 fn applied_torque(h: f32) {
+    let share = filter_share(h);
     for (var k = 0u; k < N_ROBOT_DOFS; k++) {
         let d = ROBOT_DOFS[k];
         var t = drive_tau[d];
         if (drive_linear[d]) {
-            t = drive_tau[d] - param(P_KD + d) * (qd_new[d] - qd[d]) - param(P_KP + d) * h * qd_new[d];
+            t = drive_tau[d] - share * param(P_KD + d) * (qd_new[d] - qd[d]) - param(P_KP + d) * h * qd_new[d];
         }
         set_state(S_TAU_ACTUATOR + d, t);
+    }
+}
+
+fn filter_velocity(h: f32) {
+    let share = filter_share(h);
+    for (var d = 0u; d < N_DOFS; d++) {
+        set_state(S_QD_FILTERED + d, (1.0 - share) * state(S_QD_FILTERED + d) + share * qd_new[d]);
     }
 }
 

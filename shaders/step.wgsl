@@ -103,6 +103,7 @@ fn physics_step(h: f32, sense: bool) -> u32 {
     project_joint_rows(n, nrows);
     let nforces = finish_contacts(h);
     applied_torque(h);
+    filter_velocity(h);
     integrate_positions(n, h);
     for (var d = 0u; d < n; d++) {
         qd[d] = qd_new[d];

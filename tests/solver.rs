@@ -283,3 +283,82 @@ fn nan_targets_are_reported_not_propagated_silently() {
     let r = control_step(&w.scene, &w.params, &mut s, w.h, w.cfg.physics.substeps);
     assert!(r.is_err(), "a NaN target must make the step fail");
 }
+
+/// The drives' derivative term on a low-passed velocity (`velocity_filter`), against the linear
+/// closed loop `I th'' = kp (r - th) - kd v_f`, `T v_f' = th' - v_f` integrated by RK4 at 10 us: the
+/// pendulum with its gravity compensated exactly is a pure inertia on a PD servo. Without the
+/// filter the same comparison holds the unfiltered drive.
+#[test]
+fn the_filtered_derivative_term_matches_the_linear_closed_loop() {
+    let (l, m, ic) = (0.5, 1.0, 0.01);
+    let (mut scene, mut params, h) = pendulum_scene(l, m, ic);
+    scene.tree.dofs[0].effort = 1e6;
+    let (kp, kd, step) = (50.0, 4.0, 0.2);
+    params.kp[0] = kp;
+    params.kd[0] = kd;
+    params.gravity_comp = 1.0;
+    let inertia = ic + m * l * l;
+    let seconds = 1.5;
+    let solver = |filter: f64| {
+        let mut p = params;
+        p.velocity_filter = filter;
+        let mut s = State::at_rest(&vec![0.0; scene.n_dofs()]);
+        s.q_target[0] = step;
+        s.history = [s.q_target; simtwin::physics::state::MAX_DELAY];
+        (0..(seconds / h).round() as usize)
+            .map(|_| {
+                physics_step(&scene, &p, &mut s, h, false).unwrap();
+                s.q[0]
+            })
+            .collect::<Vec<f64>>()
+    };
+    let closed_loop = |filter: f64| {
+        let f = |x: [f64; 3]| {
+            let v_f = if filter > 0.0 { x[2] } else { x[1] };
+            let dv_f = if filter > 0.0 { (x[1] - x[2]) / filter } else { 0.0 };
+            [x[1], (kp * (step - x[0]) - kd * v_f) / inertia, dv_f]
+        };
+        let dt = 1e-5;
+        let per_step = (h / dt).round() as usize;
+        let mut x = [0.0; 3];
+        let mut out = Vec::new();
+        for _ in 0..(seconds / h).round() as usize {
+            for _ in 0..per_step {
+                let k1 = f(x);
+                let k2 = f(std::array::from_fn(|i| x[i] + 0.5 * dt * k1[i]));
+                let k3 = f(std::array::from_fn(|i| x[i] + 0.5 * dt * k2[i]));
+                let k4 = f(std::array::from_fn(|i| x[i] + dt * k3[i]));
+                x = std::array::from_fn(|i| x[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]));
+            }
+            out.push(x[0]);
+        }
+        out
+    };
+    let worst = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+    let peak = |a: &[f64]| a.iter().cloned().fold(f64::MIN, f64::max);
+    let filter = 0.02;
+    let (plain, filtered) = (solver(0.0), solver(filter));
+    let (plain_ref, filtered_ref) = (closed_loop(0.0), closed_loop(filter));
+    let (e_plain, e_filtered) = (worst(&plain, &plain_ref), worst(&filtered, &filtered_ref));
+    eprintln!(
+        "peak {:.4} / {:.4} rad (unfiltered / filtered), closed loop {:.4} / {:.4}; worst error {e_plain:.2e} / {e_filtered:.2e} rad",
+        peak(&plain),
+        peak(&filtered),
+        peak(&plain_ref),
+        peak(&filtered_ref)
+    );
+    // Backward Euler at 1 ms on a 14 rad/s loop: within 2% of the step over the whole response.
+    let tol = 0.02 * step;
+    assert!(e_plain < tol && e_filtered < tol, "errors {e_plain} and {e_filtered} rad against {tol}");
+    // What the filter changes, the solver changes as the closed loop does: the difference of the two
+    // responses, where the discretisation's own error largely cancels.
+    let effect: Vec<f64> = filtered_ref.iter().zip(&plain_ref).map(|(a, b)| a - b).collect();
+    let solver_effect: Vec<f64> = filtered.iter().zip(&plain).map(|(a, b)| a - b).collect();
+    let size = effect.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let off = worst(&solver_effect, &effect);
+    eprintln!("the filter moves the response by up to {size:.2e} rad; the solver's change differs by {off:.2e}");
+    assert!(size > 0.05 * step, "a 20 ms filter should change a 14 rad/s loop's step response: {size} rad");
+    assert!(off < 0.1 * size, "the solver's change {off} rad off the closed loop's, of {size}");
+    // Both settle at the target.
+    assert!((plain.last().unwrap() - step).abs() < 1e-3 && (filtered.last().unwrap() - step).abs() < 1e-3);
+}

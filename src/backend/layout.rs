@@ -139,6 +139,7 @@ const fn array(name: &'static str, dims: &'static [usize]) -> Field {
 pub const STATE_FIELDS: &[Field] = &[
     array("q", &[MAX_DOFS]),
     array("qd", &[MAX_DOFS]),
+    array("qd_filtered", &[MAX_DOFS]),
     array("q_target", &[MAX_DOFS]),
     array("ext_force", &[3]),
     array("applied", &[MAX_DOFS]),
@@ -167,6 +168,7 @@ pub const PARAMS_FIELDS: &[Field] = &[
     scalar("payload_mass"),
     array("payload_com", &[3]),
     scalar("delay"),
+    scalar("velocity_filter"),
     array("robot_base", &[4]),
     array("cabinet_base", &[4]),
     scalar("handle_radius"),

@@ -3,7 +3,8 @@
 //! passive joint damping, and the joint-space constraints (position limits, Coulomb friction).
 //!
 //! Stiff gains at a coarse physics step are kept stable by treating the PD and damping terms implicitly:
-//! they enter the velocity solve as `h Kd + h^2 Kp` on the diagonal of the system matrix.
+//! they enter the velocity solve as `h a Kd + h^2 Kp` on the diagonal of the system matrix, where `a` is
+//! the share of the new velocity in the derivative term's filtered velocity (1 without a filter).
 
 use super::dynamics::STRIDE;
 use super::math::Real;
@@ -19,14 +20,23 @@ pub struct DriveTerms<T> {
     pub tau: [T; MAX_DOFS],
 }
 
+/// The share of the new velocity in the filtered one after a step of `h`: the backward-Euler
+/// first-order low-pass `v_f' = (v - v_f) / T`, so `v_f(new) = (1 - a) v_f + a v(new)` with
+/// `a = h / (T + h)`; exactly 1 without a filter.
+pub fn filter_share<T: Real>(p: &Params<T>, h: T) -> T {
+    h / (p.velocity_filter.max(T::ZERO) + h)
+}
+
 /// Adds drives, gravity compensation and passive damping to `a` and `rhs`. `target` is the (delayed)
-/// position target and `gravity_comp` the robot's compensation torque per DOF.
+/// position target, `qd_filtered` the derivative term's filtered velocity before the step and
+/// `gravity_comp` the robot's compensation torque per DOF.
 #[allow(clippy::too_many_arguments)]
 pub fn add_drives<T: Real>(
     scene: &Scene<T>,
     p: &Params<T>,
     q: &[T],
     qd: &[T],
+    qd_filtered: &[T],
     target: &[T],
     gravity_comp: &[T],
     h: T,
@@ -34,15 +44,19 @@ pub fn add_drives<T: Real>(
     rhs: &mut [T],
 ) -> DriveTerms<T> {
     let mut terms = DriveTerms { linear: [false; MAX_DOFS], tau: [T::ZERO; MAX_DOFS] };
+    let share = filter_share(p, h);
     for &d in &scene.robot_dofs {
         let (kp, kd) = (p.kp[d], p.kd[d]);
+        // The derivative term acts on the filtered velocity at the end of the step, whose part from
+        // the new velocity is implicit like the rest of the drive.
+        let filtered = (T::ONE - share) * qd_filtered[d] + share * qd[d];
         // The effort limit bounds the position loop; the gravity compensation comes on top (Baxter
         // carries its own weight with a spring on s1 and a feed-forward that the limit does not cut).
-        let drive = kp * (target[d] - (q[d] + p.q_offset[d])) - kd * qd[d];
+        let drive = kp * (target[d] - (q[d] + p.q_offset[d])) - kd * filtered;
         let effort = scene.tree.dofs[d].effort;
         if drive.abs() <= effort {
             terms.linear[d] = true;
-            a[d * STRIDE + d] += h * kd + h * h * kp;
+            a[d * STRIDE + d] += h * share * kd + h * h * kp;
             rhs[d] += h * (drive + gravity_comp[d]) - h * h * kp * qd[d];
             terms.tau[d] = drive + gravity_comp[d];
         } else {
@@ -69,12 +83,21 @@ pub fn applied_torque<T: Real>(
     h: T,
     out: &mut [T],
 ) {
+    let share = filter_share(p, h);
     for &d in &scene.robot_dofs {
         out[d] = if terms.linear[d] {
-            terms.tau[d] - p.kd[d] * (qd_new[d] - qd_old[d]) - p.kp[d] * h * qd_new[d]
+            terms.tau[d] - share * p.kd[d] * (qd_new[d] - qd_old[d]) - p.kp[d] * h * qd_new[d]
         } else {
             terms.tau[d]
         };
+    }
+}
+
+/// The derivative term's filtered velocity after the step, from the step's new velocity.
+pub fn filter_velocity<T: Real>(p: &Params<T>, h: T, qd_new: &[T], qd_filtered: &mut [T]) {
+    let share = filter_share(p, h);
+    for (f, &v) in qd_filtered.iter_mut().zip(qd_new) {
+        *f = (T::ONE - share) * *f + share * v;
     }
 }
 

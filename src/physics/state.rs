@@ -15,6 +15,9 @@ pub const MAX_DELAY: usize = 32;
 pub struct State<T> {
     pub q: [T; MAX_DOFS],
     pub qd: [T; MAX_DOFS],
+    /// The joint velocity as the drives' derivative term sees it: `qd` low-passed with
+    /// `Params::velocity_filter` (equal to `qd` without a filter).
+    pub qd_filtered: [T; MAX_DOFS],
     /// Input: position-mode targets for the driven DOFs (rad or m).
     pub q_target: [T; MAX_DOFS],
     /// Input: an external force at the end-effector point, world frame (N); for tests and perturbations.
@@ -59,6 +62,9 @@ pub struct Params<T> {
     pub payload_com: [T; 3],
     /// Actuation delay in physics steps (0..MAX_DELAY-1).
     pub delay: T,
+    /// Time constant (s) of the first-order low-pass on the velocity that the drives' derivative term
+    /// acts on (servo firmware differentiates and filters the encoder); 0: the true velocity.
+    pub velocity_filter: T,
     /// Robot and cabinet bases: x, y, z (m) and yaw (rad) in the world.
     pub robot_base: [T; 4],
     pub cabinet_base: [T; 4],
@@ -105,6 +111,10 @@ pub struct SolverConfig {
     pub drives: Vec<DriveGains>,
     /// Robot gravity-compensation gain (nominal 1).
     pub gravity_comp: f64,
+    /// Time constant (s) of the low-pass on the velocity the drives' derivative term uses
+    /// ([`Params::velocity_filter`]); 0, the default: the true velocity.
+    #[serde(default)]
+    pub drive_velocity_filter: f64,
 }
 
 impl SolverConfig {
@@ -131,6 +141,7 @@ impl<T: Real> State<T> {
         let mut s = State {
             q: [T::ZERO; MAX_DOFS],
             qd: [T::ZERO; MAX_DOFS],
+            qd_filtered: [T::ZERO; MAX_DOFS],
             q_target: [T::ZERO; MAX_DOFS],
             ext_force: [T::ZERO; 3],
             applied: [T::ZERO; MAX_DOFS],
@@ -166,6 +177,7 @@ impl<T: Real> Params<T> {
             // A payload is held in the gripper: at the end-effector point, not at its body's origin.
             payload_com: [scene.endpoint_local.x, scene.endpoint_local.y, scene.endpoint_local.z],
             delay: T::ZERO,
+            velocity_filter: T::of(cfg.drive_velocity_filter),
             robot_base: base4(scene.spec.robot_base, scene.spec.robot_yaw),
             cabinet_base: base4(scene.spec.cabinet_base, scene.spec.cabinet_yaw),
             handle_radius: T::ZERO,

@@ -207,6 +207,8 @@ impl Replay {
         let mut initial = State::at_rest(&q);
         for (k, &d) in arm.iter().enumerate() {
             initial.qd[d] = early(&rec.velocity, k).unwrap_or(0.0) as f32;
+            // A servo's filtered velocity has followed a steady motion: start it there.
+            initial.qd_filtered[d] = initial.qd[d];
         }
         let mut targets = Vec::with_capacity(steps);
         let first_grip = rec.position.values[0].get(n).copied().filter(|x| x.is_finite());

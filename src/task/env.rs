@@ -429,6 +429,7 @@ impl CabinetEnv {
             for (i, &d) in self.scene.arm_dofs.iter().enumerate() {
                 s.q[d] = q[i];
                 s.qd[d] = 0.0;
+                s.qd_filtered[d] = 0.0;
                 s.q_target[d] = q[i];
                 s.history.iter_mut().for_each(|h| h[d] = q[i]);
                 self.targets[d * self.envs + e] = q[i];
@@ -437,6 +438,7 @@ impl CabinetEnv {
         let drawer = self.scene.drawer_dof;
         s.q[drawer] = self.reset_state.q[drawer];
         s.qd[drawer] = 0.0;
+        s.qd_filtered[drawer] = 0.0;
         s.spring = self.reset_state.spring;
         all.set(e, &s);
         self.engine.write_state(&all)?;
