@@ -2,7 +2,8 @@
 //! reality, with sensor noise, written as a bag and read back); diagnose is not told about it. It must
 //! name the effect first, fit its parameters within 15% and remove at least 70% of the held-out gap
 //! above the noise; data without an effect gives "no effect supported"; data with two effects names both.
-//! No case may name an effect that was not hidden.
+//! No case may name an effect that was not hidden. A servo's velocity filter, a nuisance, must be fitted
+//! as one (within 15%, named as no effect) where it was hidden, and nowhere else.
 //!
 //! One parameter is not observable in this task, and the tests say so instead of asking for it: the
 //! cabinet's offset along the handle bar (`cabinet_offset.dy`). The demonstration grasps the bar where
@@ -101,14 +102,35 @@ fn diagnose(case: &str, seed: u64, effects: &[Hidden]) -> (Value, f64) {
 }
 
 /// Problems with a report against what was hidden (empty when it passes).
-fn check(report: &Value, effects: &[Hidden], ceiling: f64) -> Vec<String> {
+fn check(report: &Value, hidden: &[Hidden], ceiling: f64) -> Vec<String> {
     let mut bad = Vec::new();
+    let is_nuisance = |h: &&Hidden| simtwin::sysid::effect::find(h.name).expect("a library effect").nuisance();
+    let nuisances: Vec<&Hidden> = hidden.iter().filter(is_nuisance).collect();
+    let fitted = report["nuisances"].as_array().unwrap();
+    for h in &nuisances {
+        let Some(f) = fitted.iter().find(|f| f["name"] == h.name) else {
+            bad.push(format!("the nuisance {} was not fitted; nuisances {}", h.name, report["nuisances"]));
+            continue;
+        };
+        for (p, truth) in &h.params {
+            let got = f["params"][*p].as_f64().unwrap();
+            if (got - truth).abs() > 0.15 * truth.abs() {
+                bad.push(format!("{}.{p} = {got}, hidden {truth} (more than 15% off)", h.name));
+            }
+        }
+    }
+    if fitted.len() > nuisances.len() {
+        bad.push(format!("{} nuisances fitted for {} hidden: {}", fitted.len(), nuisances.len(), report["nuisances"]));
+    }
+    let effects: Vec<&Hidden> = hidden.iter().filter(|h| !is_nuisance(h)).collect();
     let found = report["effects"].as_array().unwrap();
     if effects.is_empty() {
         if report["no_effect_supported"] != Value::Bool(true) {
             bad.push(format!("no effect was hidden, found {}", report["effects"]));
         }
-        return bad;
+        if nuisances.is_empty() {
+            return bad;
+        }
     }
     for (k, h) in effects.iter().enumerate() {
         // One effect: it must come first; two: both must be named (in either order).
@@ -139,7 +161,7 @@ fn check(report: &Value, effects: &[Hidden], ceiling: f64) -> Vec<String> {
             }
         }
     }
-    if found.len() > effects.len() {
+    if found.len() > effects.len() && !effects.is_empty() {
         bad.push(format!("{} effects named for {} hidden: {}", found.len(), effects.len(), report["effects"]));
     }
     let reduction = report["gap_reduction"].as_f64().unwrap();
@@ -190,6 +212,14 @@ fn cases() -> Vec<(&'static str, Vec<Hidden>)> {
             vec![
                 hidden("payload", None, &[("mass", 1.0)]),
                 hidden("force_sensor_bias", None, &[("fx", 3.0), ("fy", -2.0), ("fz", 0.0)]),
+            ],
+        ),
+        ("servo-filter-8ms", vec![hidden("servo_velocity_filter", None, &[("time_constant", 0.008)])]),
+        (
+            "servo-filter-and-damping",
+            vec![
+                hidden("servo_velocity_filter", None, &[("time_constant", 0.015)]),
+                hidden("joint_viscous_damping", Some("right_s1"), &[("damping", 8.0)]),
             ],
         ),
     ]

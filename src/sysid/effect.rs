@@ -62,6 +62,11 @@ pub trait Effect: Send + Sync {
     fn searched(&self) -> bool {
         true
     }
+    /// A property of the robot's servo or sensors that every model of it shares, fitted before the
+    /// effects as a nuisance ([`crate::sysid::fit::Searcher::run`]) and never named as an effect.
+    fn nuisance(&self) -> bool {
+        false
+    }
 }
 
 /// Every effect, in the order reports list them.
@@ -80,6 +85,7 @@ pub fn library() -> Vec<Box<dyn Effect>> {
         Box::new(drawer_friction::DrawerFriction),
         Box::new(force_sensor_bias::ForceSensorBias),
         Box::new(handle_size::HandleSize),
+        Box::new(servo_velocity_filter::ServoVelocityFilter),
     ]
 }
 

@@ -146,6 +146,9 @@ pub struct Search {
     pub start_criterion: Vec<f64>,
     pub held: Vec<bool>,
     pub baseline: Model,
+    /// The nuisances fitted before the effects ([`Effect::nuisance`]), in the model after the
+    /// baseline's effects and before the effects the rounds chose.
+    pub nuisances: Vec<Candidate>,
     /// Each round's candidates, best first.
     pub rounds: Vec<Vec<Candidate>>,
     /// The final model (the baseline where no effect is supported).
@@ -154,9 +157,14 @@ pub struct Search {
 }
 
 impl Search {
+    /// Where the effects the rounds chose begin in `model.effects`.
+    pub fn first_named(&self) -> usize {
+        self.baseline.effects.len() + self.nuisances.len()
+    }
+
     /// The effects the search added, each with the round that chose it (its index) and its fit there.
     pub fn chosen(&self) -> Vec<(usize, &Candidate)> {
-        self.model.effects[self.baseline.effects.len()..]
+        self.model.effects[self.first_named()..]
             .iter()
             .enumerate()
             .map(|(r, e)| (r, self.rounds[r].iter().find(|c| c.effect == *e).expect("a chosen effect comes from its round")))
@@ -639,7 +647,12 @@ impl<'a> Searcher<'a> {
         let joints = self.worst_joints(base);
         let mut work = Vec::new();
         // With the wrench's offset a nuisance, a sensor bias is that offset under another name.
-        let searched = |e: &dyn Effect| e.searched() && !(self.cfg.wrench_offset_nuisance && e.name() == "force_sensor_bias");
+        // A nuisance is fitted only when asked for by name (the stage before the rounds).
+        let searched = |e: &dyn Effect| {
+            e.searched()
+                && (!e.nuisance() || only.is_some())
+                && !(self.cfg.wrench_offset_nuisance && e.name() == "force_sensor_bias")
+        };
         for e in library().into_iter().filter(|e| searched(e.as_ref())) {
             // A round told which candidates to fit takes their joints from their labels.
             let per_joint = if only.is_some() { joints.len() } else { self.cfg.joints_per_effect };
@@ -1002,7 +1015,17 @@ impl<'a> Searcher<'a> {
     pub fn run(&mut self, start: &[EffectInstance]) -> anyhow::Result<Search> {
         self.weigh_by(start)?;
         let baseline = self.model(start)?;
+        let nuisances = self.nuisance_stage(&baseline)?;
         let mut model = baseline.clone();
+        if let Some(last) = nuisances.last() {
+            model.effects.extend(nuisances.iter().map(|c| c.effect.clone()));
+            model.predicted = last.predicted.clone();
+            (model.chi2_held, model.criterion) = (last.chi2_held, last.criterion);
+            self.weigh_by(&model.effects)?;
+            self.rescore(&mut model);
+        }
+        // The model the rounds start from: the baseline's effects and the nuisances.
+        let start = &model.effects.clone();
         let mut rounds = Vec::new();
         let (mut chance, mut start_criterion) = (Vec::new(), Vec::new());
         while model.effects.len() - start.len() < self.cfg.max_effects {
@@ -1092,10 +1115,42 @@ impl<'a> Searcher<'a> {
             start_criterion,
             held: self.held.clone(),
             baseline,
+            nuisances,
             rounds,
             model,
             rollouts: self.rollouts,
         })
+    }
+
+    /// Fits each nuisance ([`Effect::nuisance`]) on top of `base`, in library order, and keeps those
+    /// whose held-out criterion falls by the margin and the criterion's chance variation, at a value
+    /// `significance` standard deviations from none. No share of the excess is asked: a nuisance
+    /// absorbs part of a mismatch, which is what it is for.
+    fn nuisance_stage(&mut self, base: &Model) -> anyhow::Result<Vec<Candidate>> {
+        let mut kept: Vec<Candidate> = Vec::new();
+        for e in library().into_iter().filter(|e| e.searched() && e.nuisance()) {
+            let mut model = base.clone();
+            if let Some(last) = kept.last() {
+                model.effects.extend(kept.iter().map(|c| c.effect.clone()));
+                model.predicted = last.predicted.clone();
+                (model.chi2_held, model.criterion) = (last.chi2_held, last.criterion);
+            }
+            let label = EffectInstance { name: e.name().into(), joint: None, values: Vec::new() }.label();
+            let Some(c) = self.round(&model, Some(std::slice::from_ref(&label)))?.into_iter().next() else { continue };
+            let gain = model.criterion - c.criterion;
+            let significant = c
+                .effect
+                .values
+                .iter()
+                .zip(e.null())
+                .zip(&c.uncertainty)
+                .any(|((v, n), u)| (v - n).abs() > self.cfg.significance * u);
+            (self.progress)(&format!("nuisance {label}: {:?}, criterion gain {gain:.1}", c.effect.values));
+            if gain > self.cfg.margin + self.chance && significant {
+                kept.push(c);
+            }
+        }
+        Ok(kept)
     }
 
     /// Each effect chosen before the last was fitted without the ones chosen after it, and took on

@@ -209,9 +209,16 @@ pub fn write(
         let next_cv = others().filter_map(|o| o.cross_validated_gain).reduce(f64::max);
         effects.push(effect_json(c, search.start_criterion[r], next, next_cv));
     }
-    let no_effect = search.model.effects.len() == search.baseline.effects.len();
+    let no_effect = search.model.effects.len() == search.first_named();
+    // The nuisances, each with its gain over the model before it.
+    let mut nuisances = Vec::new();
+    let mut before_nuisance = search.baseline.criterion;
+    for c in &search.nuisances {
+        nuisances.push(effect_json(c, before_nuisance, None, None));
+        before_nuisance = c.criterion;
+    }
 
-    // The corrected model.
+    // The corrected model: the nuisances and the effects.
     let mut corrected = cfg.clone();
     for e in &search.model.effects[search.baseline.effects.len()..] {
         e.effect().correct(e.joint.as_deref(), &e.values, &mut corrected)?;
@@ -262,7 +269,7 @@ pub fn write(
     let signatures: Vec<Value> =
         worst.iter().take(4).map(|&c| signature(replay, c, &residual(&search.baseline.predicted, c))).collect();
 
-    let named = search.model.effects.len() - search.baseline.effects.len();
+    let named = search.model.effects.len() - search.first_named();
     let v = verdict::assess(replay, &search.model.predicted, &search.sigma, search.spread_var.as_ref(), &search.held, &ph, named);
     let remaining: Vec<Value> = v
         .remaining()
@@ -305,6 +312,7 @@ pub fn write(
     let report = json!({
         "measured": rec.file.display().to_string(),
         "effects": effects,
+        "nuisances": nuisances,
         "no_effect_supported": no_effect,
         "verdict": {
             "outcome": v.outcome.name(),
@@ -334,6 +342,25 @@ pub fn write(
     plot(dir, replay, search, &worst[..worst.len().min(4)], &before, &after)?;
 
     let mut table = format!("{statement}\n\n");
+    let mut before_nuisance = search.baseline.criterion;
+    for c in &search.nuisances {
+        let e = &c.effect;
+        let params: Vec<String> = e
+            .effect()
+            .params()
+            .iter()
+            .zip(&e.values)
+            .zip(&c.uncertainty)
+            .map(|((p, v), u)| format!("{}={:.4}+-{:.4} {}", p.name, v, u, p.unit))
+            .collect();
+        table += &format!(
+            "nuisance, fitted before the effects and written to the model: {} {} (criterion gain {:.1})\n\n",
+            e.label(),
+            params.join(", "),
+            before_nuisance - c.criterion
+        );
+        before_nuisance = c.criterion;
+    }
     table += &format!("{:<40} {:>28} {:>14}\n", "effect", "parameters (+- 1 sigma)", "criterion gain");
     for (r, round) in search.chosen() {
         let e = &round.effect;

@@ -12,3 +12,4 @@ pub mod joint_position_offset;
 pub mod joint_viscous_damping;
 pub mod payload;
 pub mod position_gain_error;
+pub mod servo_velocity_filter;
