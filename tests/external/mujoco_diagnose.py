@@ -42,7 +42,8 @@ ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)
 sys.path.insert(0, os.path.join(ROOT, "benches", "mujoco"))
 import baxter_cabinet as bc  # noqa: E402
 
-BIN = os.path.join(ROOT, "target", "release", "simtwin")
+# SIMTWIN=path runs another build of the binary (to compare two versions on the same cases).
+BIN = os.environ.get("SIMTWIN", os.path.join(ROOT, "target", "release", "simtwin"))
 DT = 0.001  # MuJoCo's step: not the project's 1/600 s
 RATE = 100.0
 NOISE = {"position": 0.0005, "velocity": 0.005, "effort": 0.05, "wrench": 0.3, "drawer": 0.0005}
