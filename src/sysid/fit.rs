@@ -1016,11 +1016,8 @@ impl<'a> Searcher<'a> {
         self.weigh_by(start)?;
         let baseline = self.model(start)?;
         let nuisances = self.nuisance_stage(&baseline)?;
-        let mut model = baseline.clone();
-        if let Some(last) = nuisances.last() {
-            model.effects.extend(nuisances.iter().map(|c| c.effect.clone()));
-            model.predicted = last.predicted.clone();
-            (model.chi2_held, model.criterion) = (last.chi2_held, last.criterion);
+        let mut model = with_fitted(&baseline, &nuisances);
+        if !nuisances.is_empty() {
             self.weigh_by(&model.effects)?;
             self.rescore(&mut model);
         }
@@ -1129,12 +1126,7 @@ impl<'a> Searcher<'a> {
     fn nuisance_stage(&mut self, base: &Model) -> anyhow::Result<Vec<Candidate>> {
         let mut kept: Vec<Candidate> = Vec::new();
         for e in library().into_iter().filter(|e| e.searched() && e.nuisance()) {
-            let mut model = base.clone();
-            if let Some(last) = kept.last() {
-                model.effects.extend(kept.iter().map(|c| c.effect.clone()));
-                model.predicted = last.predicted.clone();
-                (model.chi2_held, model.criterion) = (last.chi2_held, last.criterion);
-            }
+            let model = with_fitted(base, &kept);
             let label = EffectInstance { name: e.name().into(), joint: None, values: Vec::new() }.label();
             let Some(c) = self.round(&model, Some(std::slice::from_ref(&label)))?.into_iter().next() else { continue };
             let gain = model.criterion - c.criterion;
@@ -1194,6 +1186,17 @@ impl<'a> Searcher<'a> {
         self.spread = e.map(|e| e.var);
         Ok(())
     }
+}
+
+/// `base` with `fitted` added in order, scored as the last of them was.
+fn with_fitted(base: &Model, fitted: &[Candidate]) -> Model {
+    let mut model = base.clone();
+    if let Some(last) = fitted.last() {
+        model.effects.extend(fitted.iter().map(|c| c.effect.clone()));
+        model.predicted = last.predicted.clone();
+        (model.chi2_held, model.criterion) = (last.chi2_held, last.criterion);
+    }
+    model
 }
 
 /// Which parameters of a fitted candidate the data do not determine: one standard deviation wider than
