@@ -45,7 +45,9 @@ fn the_twin_net_learns_the_abstract_states_on_held_out_episodes() {
     // measures 0.974 / 0.956 / 0.982, the full default set 0.950 / 0.961 / 0.982 (the dataset's
     // randomisation over robots costs a few points: without it 0.996 / 0.985 / 0.989). The margin of
     // three points leaves room for another platform's float rounding, not for a net that lost a class.
+    assert_eq!(counts.len(), acc.len(), "one training count per class");
     for (c, a) in acc.iter().enumerate() {
+        assert!(counts[c] > 0, "class {} has no training sample (counts {counts:?})", AbstractState::from_index(c).name());
         assert!(*a > 0.92, "class {} accuracy {a:.3} (all: {acc:?})", AbstractState::from_index(c).name());
     }
     // The file reloads to the same answers.
