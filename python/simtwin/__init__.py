@@ -61,8 +61,9 @@ class VecEnv(gym.vector.VectorEnv):
         self.engine = self._batch.engine
 
     def reset(self, *, seed=None, options=None):
-        """A seed rebuilds the batch on it (an int; one seed for the whole batch, as the engine
-        derives each environment's stream from it)."""
+        """A seed rebuilds the batch on it and starts at episode 0 (an int; one seed for the whole
+        batch, as the engine derives each environment's stream from it); without one, every
+        environment starts its next episode."""
         if isinstance(seed, (list, tuple)):
             seed = seed[0]
         if seed is not None:

@@ -59,6 +59,8 @@ pub struct Batch {
     env: CabinetEnv,
     /// Observations after the last reset or step.
     obs: Vec<[f32; OBS_DIM]>,
+    /// Built and not yet reset or stepped: the first reset starts episode 0.
+    fresh: bool,
 }
 
 impl Batch {
@@ -105,7 +107,7 @@ impl Batch {
         let (backend, adapter) = (backend_kind(backend)?, adapter_kind(adapter)?);
         let mut env = Batch::build(&cfg, backend, adapter, num_envs, seed)?;
         let obs = env.reset_all()?;
-        Ok(Batch { cfg, backend, adapter, envs: num_envs, env, obs })
+        Ok(Batch { cfg, backend, adapter, envs: num_envs, env, obs, fresh: true })
     }
 
     #[getter]
@@ -140,14 +142,22 @@ impl Batch {
         self.env.describe()
     }
 
-    /// Starts every environment's first episode. With a seed the batch is built anew on it (the same
-    /// seed gives the same episodes); without, episode 0 of the current seed starts again.
+    /// Starts a new episode in every environment. With a seed the batch is built anew on it and
+    /// starts at episode 0 (the same seed gives the same episodes); without, each environment starts
+    /// its next episode of the current seed (the first reset of a new batch: episode 0).
     #[pyo3(signature = (seed=None))]
     fn reset<'py>(&mut self, py: Python<'py>, seed: Option<u64>) -> PyResult<Bound<'py, PyArray2<f32>>> {
         if let Some(seed) = seed {
             self.env = Batch::build(&self.cfg, self.backend, self.adapter, self.envs, seed)?;
+            self.fresh = true;
         }
-        self.obs = self.env.reset_all()?;
+        self.obs = if self.fresh {
+            self.env.reset_all()?
+        } else {
+            let next: Vec<u32> = self.env.episode.iter().map(|e| e + 1).collect();
+            self.env.restart(&next)?
+        };
+        self.fresh = false;
         Ok(rows(py, &self.obs))
     }
 
@@ -169,6 +179,7 @@ impl Batch {
     )> {
         let acts = self.checked_actions(&actions)?;
         let out = self.env.step(&acts)?;
+        self.fresh = false;
         let info = info_dict(py, &out)?;
         let StepOutput { obs, final_obs, reward, done, .. } = out;
         let result = (rows(py, &obs), reward.into_pyarray(py), done.into_pyarray(py), rows(py, &final_obs), info);
@@ -203,6 +214,7 @@ impl Batch {
             }
             self.obs = self.env.step(&acts)?.obs;
         }
+        self.fresh = false;
         Ok((steps * self.envs) as f64 / t.elapsed().as_secs_f64())
     }
 }

@@ -49,6 +49,13 @@ def test_the_same_seed_gives_the_same_episode_and_another_seed_another():
     a, b, c = run(11), run(11), run(12)
     np.testing.assert_array_equal(a, b)
     assert np.abs(a - c).max() > 1e-4
+    # Without a seed a reset starts fresh episodes; the seed brings the first ones back.
+    env = VecEnv(4, seed=11)
+    first, _ = env.reset()
+    again, _ = env.reset()
+    assert np.abs(first - again).max() > 1e-6
+    back, _ = env.reset(seed=11)
+    np.testing.assert_array_equal(first, back)
 
 
 def test_an_episode_ends_at_the_time_limit_with_its_final_observation():
