@@ -793,8 +793,9 @@ impl Observer for TwinModule {
                 let placed_by_touch = touching(mismatch.measured);
                 self.pending = Some(Pending { record: self.log.len() - 1, placed_by_touch, twin_touched_at: None });
                 self.settle = self.cfg.settle_steps;
-                // A grasp that closed on air pressed on nothing: the next touch is the one the probe
-                // looks for, whatever force the arm's own motion shows meanwhile.
+                // A correction made on a grasp the robot lacks (closed on air, or slipped) leaves
+                // nothing pressed: the next touch is the one it looks for, whatever force the arm's
+                // own motion shows meanwhile.
                 self.released = !placed_by_touch;
                 break;
             }
