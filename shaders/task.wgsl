@@ -56,8 +56,8 @@ fn scaled(v: f32, lo: f32, hi: f32) -> f32 {
     return 2.0 * (v - lo) / (hi - lo) - 1.0;
 }
 
-fn observe(f: Features) -> array<f32, 16> {
-    var o: array<f32, 16>;
+fn observe(f: Features) -> array<f32, OBS_DIM> {
+    var o: array<f32, OBS_DIM>;
     let rt = transpose(f.base.rot);
     if (!T_PAPER) {
         for (var i = 0u; i < N_ARM_DOFS; i++) {
@@ -199,13 +199,13 @@ fn randomize(episode: u32) {
     set_param(P_MASS_SCALE + F_DRAWER_BODY, nominal_param(P_MASS_SCALE + F_DRAWER_BODY) * mass);
 }
 
-fn observation_noise(o: ptr<function, array<f32, 16>>, episode: u32, step: u32) {
+fn observation_noise(o: ptr<function, array<f32, OBS_DIM>>, episode: u32, step: u32) {
     if (OBS_NOISE == 0.0) {
         return;
     }
     var d = draws_new(SEED_LO, SEED_HI, ENV, episode, 3u);
     d.counter.x = step * 48u;
-    for (var i = 0u; i < 16u; i++) {
+    for (var i = 0u; i < OBS_DIM; i++) {
         (*o)[i] += OBS_NOISE * normal(&d);
     }
 }
@@ -296,7 +296,7 @@ fn task_observe(@builtin(global_invocation_id) id: vec3<u32>) {
         set_out(O_END_OPENING, f.opening);
         set_out(O_SUCCESS, select(0.0, 1.0, !failed && f.opening >= T_SUCCESS_OPENING));
         set_out(O_FAILURE, select(0.0, 1.0, failed));
-        for (var i = 0u; i < 16u; i++) {
+        for (var i = 0u; i < OBS_DIM; i++) {
             set_out(O_FINAL_OBS + i, o[i]);
         }
         // The next episode: fresh parameters, the reset state, its first observation.
@@ -314,7 +314,7 @@ fn task_observe(@builtin(global_invocation_id) id: vec3<u32>) {
         o = observe(f0);
         observation_noise(&o, episode, 0u);
     }
-    for (var i = 0u; i < 16u; i++) {
+    for (var i = 0u; i < OBS_DIM; i++) {
         set_out(O_OBS + i, o[i]);
     }
 }

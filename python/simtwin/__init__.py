@@ -80,7 +80,10 @@ class VecEnv(gym.vector.VectorEnv):
         for key in _EPISODE_KEYS:
             info["_" + key] = done
         info["_final_obs"] = done
-        info["final_obs"] = np.array([final_obs[i] if d else None for i, d in enumerate(done)], dtype=object)
+        # Gymnasium's object array of final observations: filled only where an episode ended.
+        info["final_obs"] = np.empty(self.num_envs, dtype=object)
+        for i in np.flatnonzero(done):
+            info["final_obs"][i] = final_obs[i]
         info["final_obs_array"] = final_obs
         return obs, reward, terminated, done, info
 

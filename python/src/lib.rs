@@ -9,6 +9,7 @@ use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray2, PyUntypedArrayMet
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
+use simtwin::backend::random::{Draws, Stream};
 use simtwin::backend::{AdapterKind, BackendKind};
 use simtwin::config::Config;
 use simtwin::task::config::Preset;
@@ -199,18 +200,14 @@ impl Batch {
     /// the figure the Python loop is compared with (the same batch, the same work, no interpreter).
     #[pyo3(signature = (steps, seed=0))]
     fn bench_rust(&mut self, steps: usize, seed: u64) -> PyResult<f64> {
-        let n = self.envs * self.env.action_dim();
-        let mut state = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
-        let mut acts = vec![0.0f32; n];
+        let k = self.env.action_dim();
+        let mut acts = vec![0.0f32; self.envs * k];
         let t = Instant::now();
-        for _ in 0..steps {
-            for a in acts.iter_mut() {
-                // xorshift64*: cheap, and the loop's cost stays the simulator's.
-                state ^= state >> 12;
-                state ^= state << 25;
-                state ^= state >> 27;
-                let u = (state.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 40) as f32 / (1u64 << 24) as f32;
-                *a = 2.0 * u - 1.0;
+        for step in 0..steps {
+            // The engine's own counter-based stream, as `simtwin bench` draws its actions.
+            for (e, row) in acts.chunks_mut(k).enumerate() {
+                let mut d = Draws::new(seed, e as u32, step as u32, Stream::Action);
+                row.iter_mut().for_each(|a| *a = 2.0 * d.uniform() - 1.0);
             }
             self.obs = self.env.step(&acts)?.obs;
         }

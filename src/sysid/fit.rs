@@ -957,13 +957,17 @@ impl<'a> Searcher<'a> {
             .zip(e.null())
             .map(|((p, v), n)| (v - n).abs() / (p.upper - p.lower))
             .fold(0.0, f64::max);
-        // At least one parameter must differ from "no effect" by `significance` standard deviations.
-        let significant =
-            c.effect.values.iter().zip(e.null()).zip(&c.uncertainty).any(|((v, n), u)| (v - n).abs() > self.cfg.significance * u);
         let share = gain > self.cfg.min_share * excess;
         let repeats = self.cfg.consistent_folds
             && fold_gains.is_some_and(|g| g.len() == 3 && g.iter().all(|x| *x > self.cfg.margin + self.chance));
-        gain > self.cfg.margin + chance && (share || repeats) && size > self.cfg.resolution && significant
+        gain > self.cfg.margin + chance && (share || repeats) && size > self.cfg.resolution && self.significant(c)
+    }
+
+    /// At least one of the candidate's parameters differs from "no effect" by `significance` standard
+    /// deviations.
+    fn significant(&self, c: &Candidate) -> bool {
+        let null = c.effect.effect().null();
+        c.effect.values.iter().zip(null).zip(&c.uncertainty).any(|((v, n), u)| (v - n).abs() > self.cfg.significance * u)
     }
 
     /// Sets the held-out samples to fold `fold`.
@@ -1130,15 +1134,8 @@ impl<'a> Searcher<'a> {
             let label = EffectInstance { name: e.name().into(), joint: None, values: Vec::new() }.label();
             let Some(c) = self.round(&model, Some(std::slice::from_ref(&label)))?.into_iter().next() else { continue };
             let gain = model.criterion - c.criterion;
-            let significant = c
-                .effect
-                .values
-                .iter()
-                .zip(e.null())
-                .zip(&c.uncertainty)
-                .any(|((v, n), u)| (v - n).abs() > self.cfg.significance * u);
             (self.progress)(&format!("nuisance {label}: {:?}, criterion gain {gain:.1}", c.effect.values));
-            if gain > self.cfg.margin + self.chance && significant {
+            if gain > self.cfg.margin + self.chance && self.significant(&c) {
                 kept.push(c);
             }
         }

@@ -180,6 +180,19 @@ fn effect_json(c: &Candidate, base_criterion: f64, next: Option<f64>, next_cv: O
     })
 }
 
+/// A candidate's parameters as `name=value+-sigma unit`, the sigma to `sigma_digits` decimals.
+fn params_text(c: &Candidate, sigma_digits: usize) -> String {
+    let e = &c.effect;
+    let specs = e.effect().params();
+    let parts: Vec<String> = specs
+        .iter()
+        .zip(&e.values)
+        .zip(&c.uncertainty)
+        .map(|((p, v), u)| format!("{}={:.4}+-{u:.sigma_digits$} {}", p.name, v, p.unit))
+        .collect();
+    parts.join(", ")
+}
+
 pub struct Written {
     pub json: Value,
     pub table: String,
@@ -210,13 +223,13 @@ pub fn write(
         effects.push(effect_json(c, search.start_criterion[r], next, next_cv));
     }
     let no_effect = search.model.effects.len() == search.first_named();
-    // The nuisances, each with its gain over the model before it.
-    let mut nuisances = Vec::new();
-    let mut before_nuisance = search.baseline.criterion;
-    for c in &search.nuisances {
-        nuisances.push(effect_json(c, before_nuisance, None, None));
-        before_nuisance = c.criterion;
-    }
+    // The nuisances, each with the criterion of the model before it.
+    let nuisance_base: Vec<f64> = std::iter::once(search.baseline.criterion)
+        .chain(search.nuisances.iter().map(|c| c.criterion))
+        .take(search.nuisances.len())
+        .collect();
+    let nuisances: Vec<Value> =
+        search.nuisances.iter().zip(&nuisance_base).map(|(c, base)| effect_json(c, *base, None, None)).collect();
 
     // The corrected model: the nuisances and the effects.
     let mut corrected = cfg.clone();
@@ -342,42 +355,24 @@ pub fn write(
     plot(dir, replay, search, &worst[..worst.len().min(4)], &before, &after)?;
 
     let mut table = format!("{statement}\n\n");
-    let mut before_nuisance = search.baseline.criterion;
-    for c in &search.nuisances {
-        let e = &c.effect;
-        let params: Vec<String> = e
-            .effect()
-            .params()
-            .iter()
-            .zip(&e.values)
-            .zip(&c.uncertainty)
-            .map(|((p, v), u)| format!("{}={:.4}+-{:.4} {}", p.name, v, u, p.unit))
-            .collect();
+    for (c, base) in search.nuisances.iter().zip(&nuisance_base) {
         table += &format!(
             "nuisance, fitted before the effects and written to the model: {} {} (criterion gain {:.1})\n\n",
-            e.label(),
-            params.join(", "),
-            before_nuisance - c.criterion
+            c.effect.label(),
+            params_text(c, 4),
+            base - c.criterion
         );
-        before_nuisance = c.criterion;
     }
     table += &format!("{:<40} {:>28} {:>14}\n", "effect", "parameters (+- 1 sigma)", "criterion gain");
     for (r, round) in search.chosen() {
         let e = &round.effect;
         let prev = search.start_criterion[r];
-        let specs = e.effect().params();
-        let params: Vec<String> = specs
-            .iter()
-            .zip(&e.values)
-            .zip(&round.uncertainty)
-            .map(|((p, v), u)| format!("{}={:.4}+-{:.2} {}", p.name, v, u, p.unit))
-            .collect();
         // The gain that chose it: over the three folds where the round was cross-validated.
         let gain = match round.cross_validated_gain {
             Some(g) => format!("{g:.1} (3 folds)"),
             None => format!("{:.1}", prev - round.criterion),
         };
-        table += &format!("{:<40} {:>28} {:>14}\n", e.label(), params.join(", "), gain);
+        table += &format!("{:<40} {:>28} {:>14}\n", e.label(), params_text(round, 2), gain);
         for (p, end) in at_bounds(e) {
             table += &format!(
                 "  {p} is at the {end} end of its range: the data ask for more than {} can give; suspect something else\n",

@@ -5,7 +5,7 @@
 //! small output buffer back.
 
 use super::config::{Preset, TaskConfig};
-use super::observation::TaskFrames;
+use super::observation::{TaskFrames, OBS_DIM};
 use crate::backend::gpu::batch::{Extension, GpuBatch};
 use crate::backend::gpu::prelude::{f, table, tr};
 use crate::backend::gpu::{shaders, GpuContext};
@@ -24,7 +24,7 @@ pub const TS_GRIP_DIST: usize = 5;
 pub const TS_WORDS: usize = 6;
 /// Output words per environment (`[word][env]`).
 pub const O_OBS: usize = 0;
-pub const O_REWARD: usize = 16;
+pub const O_REWARD: usize = O_OBS + OBS_DIM;
 pub const O_DONE: usize = 17;
 pub const O_STATE: usize = 18;
 pub const O_OPENING: usize = 19;
@@ -37,8 +37,8 @@ pub const O_EST: usize = 27;
 pub const O_END_EPISODE: usize = 30;
 /// The observation that ended the episode, where one ended (`OBS_DIM` words; the next episode's
 /// first observation is at `O_OBS`).
-pub const O_FINAL_OBS: usize = 31;
-pub const O_WORDS: usize = 47;
+pub const O_FINAL_OBS: usize = O_END_EPISODE + 1;
+pub const O_WORDS: usize = O_FINAL_OBS + OBS_DIM;
 
 pub struct DeviceTask {
     pub actions: wgpu::Buffer,
@@ -99,6 +99,7 @@ fn task_constants(scene: &Scene<f32>, task: &TaskConfig, frames: &TaskFrames, dt
         ("TS_GRIPPED", TS_GRIPPED),
         ("TS_GUARD_SEEN", TS_GUARD_SEEN),
         ("TS_GRIP_DIST", TS_GRIP_DIST),
+        ("OBS_DIM", OBS_DIM),
         ("O_OBS", O_OBS),
         ("O_REWARD", O_REWARD),
         ("O_DONE", O_DONE),
