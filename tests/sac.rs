@@ -7,7 +7,7 @@ use burn::tensor::{Device, Tensor, TensorData};
 use simtwin::backend::random::{Draws, Stream};
 use simtwin::config::Config;
 use simtwin::rl::networks::Mlp;
-use simtwin::rl::replay::{Batch, NStep, Replay, Transition};
+use simtwin::rl::replay::{Batch, NStep, Replay, StepTensors, TensorNStep, Transition};
 use simtwin::rl::Sac;
 
 const OBS: usize = 3;
@@ -301,6 +301,95 @@ fn n_step_returns_fold_rewards_and_stop_at_episode_ends() {
     assert!(tail.iter().all(|t| t.next_obs == o(5.0)));
     // And the next episode starts with an empty window.
     assert!(ns.step(0, &o(0.0), &a, 1.0, &o(1.0), false).is_empty());
+}
+
+/// The device-resident loop's fold against a direct scan of the same steps: per environment and step,
+/// the rewards up to the first episode end (inclusive) or n, the successor of the last step summed and
+/// gamma to the number of steps, with episodes ending at random in each environment.
+#[test]
+fn the_tensor_n_step_fold_matches_a_direct_scan() {
+    let d = device();
+    let (envs, steps, n, gamma) = (5usize, 14usize, 3usize, 0.9f64);
+    let mut rng = Draws::new(11, 0, 0, Stream::Explore);
+    let mut u = || rng.uniform() as f64;
+    // Per step and environment: obs, action, reward, done, successor.
+    let obs: Vec<Vec<Vec<f64>>> = (0..steps).map(|_| (0..envs).map(|_| (0..OBS).map(|_| u()).collect()).collect()).collect();
+    let act: Vec<Vec<Vec<f64>>> = (0..steps).map(|_| (0..envs).map(|_| (0..ACT).map(|_| u()).collect()).collect()).collect();
+    let rew: Vec<Vec<f64>> = (0..steps).map(|_| (0..envs).map(|_| u() - 0.5).collect()).collect();
+    let done: Vec<Vec<bool>> = (0..steps).map(|_| (0..envs).map(|_| u() < 0.25).collect()).collect();
+    let succ: Vec<Vec<Vec<f64>>> = (0..steps).map(|_| (0..envs).map(|_| (0..OBS).map(|_| u()).collect()).collect()).collect();
+    let flat = |v: &Vec<Vec<f64>>| v.iter().flatten().copied().collect::<Vec<f64>>();
+    let mut fold = TensorNStep::new(n, gamma);
+    let mut rows = Vec::new();
+    for t in 0..steps {
+        let col = |v: &Vec<f64>| tensor(v, envs, 1, &d);
+        let step = StepTensors {
+            obs: tensor(&flat(&obs[t]), envs, OBS, &d),
+            action: tensor(&flat(&act[t]), envs, ACT, &d),
+            reward: col(&rew[t]),
+            done: col(&done[t].iter().map(|b| *b as u8 as f64).collect()),
+            successor: tensor(&flat(&succ[t]), envs, OBS, &d),
+        };
+        match fold.step(step) {
+            None => assert!(t + 1 < n, "no transition at step {t}"),
+            Some(r) => rows.push(host(r)),
+        }
+    }
+    assert_eq!(rows.len(), steps - n + 1);
+    let w = 2 * OBS + ACT + 2;
+    let mut worst = 0.0f64;
+    for (s, r) in rows.iter().enumerate() {
+        for e in 0..envs {
+            let (mut ret, mut g, mut j) = (0.0, 1.0, 0);
+            loop {
+                ret += g * rew[s + j][e];
+                g *= gamma;
+                if done[s + j][e] || j + 1 == n {
+                    break;
+                }
+                j += 1;
+            }
+            let mut want = obs[s][e].clone();
+            want.extend(&act[s][e]);
+            want.push(ret);
+            want.extend(&succ[s + j][e]);
+            want.push(g);
+            let got = &r[e * w..(e + 1) * w];
+            for (a, b) in got.iter().zip(&want) {
+                worst = worst.max((*a as f64 - b).abs());
+            }
+        }
+    }
+    assert!(worst < 1e-5, "the fold differs from the scan by {worst}");
+}
+
+/// Batches drawn on the device come only from stored rows, the configured share from the
+/// demonstration part and marked so.
+#[test]
+fn device_batches_draw_stored_rows_with_the_demonstration_share() {
+    let d = device();
+    let mut replay = Replay::new(&d, OBS, ACT, 10, Some(0.5), 3);
+    replay.set_demonstrations(&(1000..1005).map(transition).collect::<Vec<_>>());
+    // Three rows in a ring of ten: the seven empty rows must never be drawn.
+    replay.push(&(1..4).map(transition).collect::<Vec<_>>());
+    let mut seen = std::collections::BTreeSet::new();
+    for _ in 0..30 {
+        let b = replay.sample_on_device(8);
+        let (ret, mask) = (host(b.ret), host(b.demo));
+        assert_eq!(mask.iter().filter(|m| **m == 1.0).count(), 4);
+        for (r, m) in ret.iter().zip(&mask) {
+            assert!((1.0..4.0).contains(r) || (1000.0..1005.0).contains(r), "row with return {r} was never stored");
+            assert_eq!(*r >= 1000.0, *m == 1.0, "row with return {r} marked {m}");
+            seen.insert(*r as i64);
+        }
+    }
+    assert_eq!(seen.len(), 8, "30 batches drew only the rows {seen:?} of the 8 stored");
+    // Without a share, the parts are drawn in proportion to what they hold: 5 of 8 here.
+    let mut uniform = Replay::new(&d, OBS, ACT, 10, None, 3);
+    uniform.set_demonstrations(&(1000..1005).map(transition).collect::<Vec<_>>());
+    uniform.push(&(1..4).map(transition).collect::<Vec<_>>());
+    let mask = host(uniform.sample_on_device(16).demo);
+    assert_eq!(mask.iter().filter(|m| **m == 1.0).count(), 10);
 }
 
 #[test]

@@ -257,3 +257,58 @@ fn the_traffic_of_a_device_step_is_counted() {
     let cpu = CabinetEnv::new(&c, BackendKind::Cpu, AdapterKind::Hardware, envs, 0).unwrap();
     assert!(cpu.traffic().is_none());
 }
+
+/// A resident step (actions from, and outputs into, buffers of another user of the device: the
+/// device-resident training loop) computes what the host-mediated step computes, bit for bit, and
+/// moves nothing between host and device: one submission, no upload, no read-back.
+#[test]
+fn a_resident_step_matches_the_host_step_and_crosses_nothing() {
+    if common::software().is_none() {
+        return;
+    }
+    use simtwin::task::gpu::{O_DONE, O_FINAL_OBS, O_OBS, O_REWARD, O_WORDS};
+    let c = cfg();
+    let envs = 6;
+    let mut host = CabinetEnv::new(&c, BackendKind::Gpu, AdapterKind::Software, envs, 4).unwrap();
+    let mut resident = CabinetEnv::new(&c, BackendKind::Gpu, AdapterKind::Software, envs, 4).unwrap();
+    host.reset_all().unwrap();
+    resident.reset_all().unwrap();
+    let k = host.action_dim();
+    let ctx = resident.engine.as_gpu().unwrap().ctx.clone();
+    // Offsets inside larger buffers, as a learner's allocator hands them out.
+    let (action_offset, output_offset) = (256u64, 512u64);
+    let actions_buf = ctx.storage("learner actions", &vec![0.0; 64 + envs * k]);
+    let outputs_buf = ctx.storage("learner outputs", &vec![0.0; 128 + envs * O_WORDS]);
+    let steps = c.task.episode_steps + 3;
+    let mut worst = 0.0f32;
+    for t in 0..steps {
+        let actions: Vec<f32> = (0..envs * k).map(|i| (0.37 * (i + 5 * t) as f32).sin()).collect();
+        let want = host.step(&actions).unwrap();
+        ctx.write(&actions_buf, action_offset, bytemuck::cast_slice(&actions));
+        let before = resident.traffic().unwrap();
+        resident.step_resident((&actions_buf, action_offset), (&outputs_buf, output_offset)).unwrap();
+        let moved = resident.traffic().unwrap().since(&before);
+        assert_eq!((moved.uploads, moved.read_backs, moved.submissions), (0, 0, 1), "step {t}: {moved:?}");
+        let words = ctx.read(&outputs_buf).unwrap();
+        let w = |word: usize, e: usize| words[(output_offset / 4) as usize + word * envs + e];
+        for e in 0..envs {
+            assert_eq!(w(O_DONE, e) != 0.0, want.done[e], "step {t} environment {e}: done");
+            worst = worst.max((w(O_REWARD, e) - want.reward[e]).abs());
+            for i in 0..simtwin::task::OBS_DIM {
+                worst = worst.max((w(O_OBS + i, e) - want.obs[e][i]).abs());
+                if want.done[e] {
+                    worst = worst.max((w(O_FINAL_OBS + i, e) - want.final_obs[e][i]).abs());
+                }
+            }
+        }
+    }
+    assert_eq!(worst, 0.0, "the resident step differs from the host step by {worst}");
+    // The host's episode bookkeeping catches up from the device.
+    resident.sync_bookkeeping().unwrap();
+    assert_eq!(resident.episode, host.episode);
+    assert_eq!(resident.step_in_episode, host.step_in_episode);
+    // A buffer too small for the step is refused with the sizes, before anything runs.
+    let small = ctx.storage("small", &vec![0.0; envs]);
+    let err = resident.step_resident((&small, 0), (&outputs_buf, 0)).unwrap_err().to_string();
+    assert!(err.contains("actions buffer") && err.contains("needs"), "{err}");
+}

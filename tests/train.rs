@@ -36,6 +36,7 @@ fn setup(cfg: Config, out: std::path::PathBuf, seed: u64) -> TrainSetup {
         adapter: AdapterKind::Hardware,
         out,
         progress_bar: false,
+        host_loop: false,
     }
 }
 

@@ -62,6 +62,10 @@ pub struct Args {
     /// crosses between host and GPU per environment step.
     #[arg(long)]
     pub pipeline: bool,
+    /// With `--pipeline`, the GPU engine and the GPU learner: the host-mediated loop instead of the
+    /// device-resident one.
+    #[arg(long)]
+    pub host_loop: bool,
 }
 
 pub struct Measurement {
@@ -452,6 +456,9 @@ fn run_pipeline(args: &Args) -> anyhow::Result<()> {
             if let Some(c) = &args.config {
                 child.arg("--config").arg(c);
             }
+            if args.host_loop {
+                child.arg("--host-loop");
+            }
             let output = child.output()?;
             anyhow::ensure!(
                 output.status.success(),
@@ -533,6 +540,7 @@ fn pipeline_row(args: &Args, kind: BackendKind, envs: usize, out: &std::path::Pa
         adapter: args.adapter,
         out: out.to_path_buf(),
         progress_bar: false,
+        host_loop: args.host_loop,
     };
     let o = crate::rl::train::train(&setup, false, &std::sync::atomic::AtomicBool::new(false))?;
     let p = &o.progress;
@@ -547,5 +555,6 @@ fn pipeline_row(args: &Args, kind: BackendKind, envs: usize, out: &std::path::Pa
         "per_env_step": per.map(|v| serde_json::json!({"uploaded_bytes": v[0], "uploads": v[1], "read_back_bytes": v[2], "read_backs": v[3], "submissions": v[4]})),
         "peak_rss_bytes": peak_resident_bytes(),
         "device_allocated_bytes": o.device_allocated_bytes,
+        "device_resident_loop": o.resident,
     }))
 }

@@ -152,6 +152,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         seed: args.seed,
         config: None,
         device: args.device,
+        host_loop: false,
         resume: None,
         out: args.out.clone(),
     };

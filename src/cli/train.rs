@@ -30,6 +30,10 @@ pub struct Args {
     pub config: Option<PathBuf>,
     #[command(flatten)]
     pub device: crate::cli::common::DeviceArgs,
+    /// With the GPU engine and the GPU learner (`--features gpu-learner`): the host-mediated loop,
+    /// which reads every step back, instead of the device-resident one.
+    #[arg(long)]
+    pub host_loop: bool,
     /// Continue the run in this folder from its last checkpoint (its own config; other options ignored).
     #[arg(long)]
     pub resume: Option<PathBuf>,
@@ -75,6 +79,7 @@ pub fn setup(args: &Args, kind: &str) -> anyhow::Result<(TrainSetup, bool)> {
             adapter: args.device.adapter,
             out: run.clone(),
             progress_bar: true,
+            host_loop: args.host_loop,
         };
         return Ok((s, true));
     }
@@ -101,6 +106,7 @@ pub fn setup(args: &Args, kind: &str) -> anyhow::Result<(TrainSetup, bool)> {
         adapter: args.device.adapter,
         out,
         progress_bar: true,
+        host_loop: args.host_loop,
     };
     Ok((s, false))
 }

@@ -140,6 +140,15 @@ pub struct Regime {
     pub total_env_steps: usize,
     /// A checkpoint every this many updates (at the next episode boundary) and at the end.
     pub checkpoint_updates: usize,
+    /// The device-resident loop (GPU engine and learner) reads its statistics (episode ends, losses)
+    /// back every this many control steps, and evaluates and checkpoints only then; in between
+    /// nothing is read back. The host-mediated loop reads every step and ignores this.
+    #[serde(default = "default_statistics_steps")]
+    pub statistics_steps: usize,
+}
+
+fn default_statistics_steps() -> usize {
+    25
 }
 
 impl SacConfig {
@@ -214,6 +223,9 @@ impl SacConfig {
             }
             if r.checkpoint_updates == 0 {
                 return Err(format!("sac.{name}.checkpoint_updates must be >= 1"));
+            }
+            if r.statistics_steps == 0 {
+                return Err(format!("sac.{name}.statistics_steps must be >= 1"));
             }
         }
         Ok(())

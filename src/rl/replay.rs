@@ -135,30 +135,39 @@ impl Replay {
     /// Appends agent transitions, overwriting the oldest agent transitions once full. The
     /// demonstration part is never touched.
     pub fn push(&mut self, ts: &[Transition]) {
-        let w = self.width();
-        let cap = self.agent.capacity;
         // Only the newest `cap` rows can survive a push larger than the ring.
-        let ts = &ts[ts.len().saturating_sub(cap)..];
+        let ts = &ts[ts.len().saturating_sub(self.agent.capacity)..];
         if ts.is_empty() {
             return;
         }
-        let rows = self.agent.rows.take().unwrap_or_else(|| Tensor::zeros([cap, w], &self.device));
-        let data = self.pack(ts);
-        let first = (cap - self.agent.head).min(ts.len());
-        let mut rows = rows.slice_assign(
-            [self.agent.head..self.agent.head + first, 0..w],
-            Tensor::from_data(TensorData::new(data[..first * w].to_vec(), [first, w]), &self.device),
-        );
-        if first < ts.len() {
-            let rest = ts.len() - first;
-            rows = rows.slice_assign(
-                [0..rest, 0..w],
-                Tensor::from_data(TensorData::new(data[first * w..].to_vec(), [rest, w]), &self.device),
-            );
+        let rows = Tensor::from_data(TensorData::new(self.pack(ts), [ts.len(), self.width()]), &self.device);
+        self.push_rows(rows);
+    }
+
+    /// As [`Replay::push`], with transitions already packed into rows ([`row_width`]) on the device (the
+    /// device-resident loop's n-step folding): nothing crosses to the host.
+    pub fn push_rows(&mut self, rows: Tensor<2>) {
+        let [count, w] = rows.dims();
+        assert_eq!(w, self.width(), "replay rows of {w} floats; the replay stores {}", self.width());
+        let cap = self.agent.capacity;
+        let rows = match count > cap {
+            true => rows.slice([count - cap..count, 0..w]),
+            false => rows,
         }
-        self.agent.rows = Some(rows);
-        self.agent.head = (self.agent.head + ts.len()) % cap;
-        self.agent.len = (self.agent.len + ts.len()).min(cap);
+        .autodiff();
+        let count = count.min(cap);
+        if count == 0 {
+            return;
+        }
+        let ring = self.agent.rows.take().unwrap_or_else(|| Tensor::zeros([cap, w], &self.device));
+        let first = (cap - self.agent.head).min(count);
+        let mut ring = ring.slice_assign([self.agent.head..self.agent.head + first, 0..w], rows.clone().slice([0..first, 0..w]));
+        if first < count {
+            ring = ring.slice_assign([0..count - first, 0..w], rows.slice([first..count, 0..w]));
+        }
+        self.agent.rows = Some(ring);
+        self.agent.head = (self.agent.head + count) % cap;
+        self.agent.len = (self.agent.len + count).min(cap);
     }
 
     pub fn demo_len(&self) -> usize {
@@ -218,17 +227,58 @@ impl Replay {
         let parts: Vec<Tensor<2>> =
             [select(&self.demo, &demo_idx), select(&self.agent, &agent_idx)].into_iter().flatten().collect();
         let rows = if parts.len() == 1 { parts.into_iter().next().unwrap() } else { Tensor::cat(parts, 0) };
-        let (o, a, w) = (self.obs_dim, self.action_dim, self.width());
-        let col = |from: usize, to: usize| rows.clone().slice([0..batch, from..to]);
         let mut mask = vec![0.0f32; batch];
         mask[..demo_idx.len()].fill(1.0);
+        self.batch_of(rows, Tensor::from_data(TensorData::new(mask, [batch, 1]), &self.device))
+    }
+
+    /// A batch of `batch` transitions drawn on the device (burn's generator on the learner's device, not
+    /// the counter-based draws of [`Replay::sample`]: a resumed run does not repeat them), demonstration
+    /// rows first. The split between the parts is the configured share, or where there is none the
+    /// parts' shares of what is stored (stratified rather than uniform over all rows: the same
+    /// expectation, and no gather across two tensors).
+    pub fn sample_on_device(&self, batch: usize) -> Batch {
+        use burn::tensor::Distribution;
+        assert!(!self.is_empty(), "sampling from an empty replay");
+        let (d, a) = (self.demo.len, self.agent.len);
+        let from_demo = match (d, a) {
+            (_, 0) => batch,
+            (0, _) => 0,
+            _ => match self.demo_fraction {
+                Some(f) => (f * batch as f64).round() as usize,
+                None => (batch as f64 * d as f64 / (d + a) as f64).round() as usize,
+            },
+        };
+        let pick = |part: &Part, count: usize| -> Option<Tensor<2>> {
+            (count > 0).then(|| {
+                let idx = Tensor::<1, Int>::random([count], Distribution::Uniform(0.0, part.len as f64), &self.device)
+                    .clamp(0, part.len as i64 - 1);
+                part.rows.clone().expect("a part with rows").slice([0..part.len, 0..self.width()]).select(0, idx)
+            })
+        };
+        let parts: Vec<Tensor<2>> =
+            [pick(&self.demo, from_demo), pick(&self.agent, batch - from_demo)].into_iter().flatten().collect();
+        let rows = if parts.len() == 1 { parts.into_iter().next().unwrap() } else { Tensor::cat(parts, 0) };
+        let marks: Vec<Tensor<2>> = [(from_demo, 1.0), (batch - from_demo, 0.0)]
+            .into_iter()
+            .filter(|(count, _)| *count > 0)
+            .map(|(count, value)| Tensor::<2>::full([count, 1], value, &self.device))
+            .collect();
+        self.batch_of(rows, Tensor::cat(marks, 0))
+    }
+
+    /// The columns of sampled rows as a [`Batch`].
+    fn batch_of(&self, rows: Tensor<2>, demo: Tensor<2>) -> Batch {
+        let [batch, _] = rows.dims();
+        let (o, a, w) = (self.obs_dim, self.action_dim, self.width());
+        let col = |from: usize, to: usize| rows.clone().slice([0..batch, from..to]);
         Batch {
             obs: col(0, o),
             action: col(o, o + a),
             ret: col(o + a, o + a + 1),
             next_obs: col(o + a + 1, 2 * o + a + 1),
             discount: col(w - 1, w),
-            demo: Tensor::from_data(TensorData::new(mask, [batch, 1]), &self.device),
+            demo,
         }
     }
 
@@ -322,5 +372,70 @@ impl NStep {
     /// Forgets partial windows (a run resumed from a checkpoint restarts its episodes).
     pub fn clear(&mut self) {
         self.windows.iter_mut().for_each(|w| w.clear());
+    }
+}
+
+/// One control step of every environment, as tensors on the learner's device (`[envs, _]`).
+#[derive(Clone)]
+pub struct StepTensors {
+    /// The observation acted on.
+    pub obs: Tensor<2>,
+    pub action: Tensor<2>,
+    /// The reward received, already scaled.
+    pub reward: Tensor<2>,
+    /// 1 where the step ended the episode, else 0.
+    pub done: Tensor<2>,
+    /// The observation after the step: where it ended the episode, the one that ended it.
+    pub successor: Tensor<2>,
+}
+
+/// The n-step fold as tensor operations over all environments at once (the device-resident loop's;
+/// [`NStep`] is the host's). Once n steps are held, every step completes exactly one transition per
+/// environment, that of the oldest step held: its return sums the rewards up to the first episode end
+/// in the window (inclusive) or n rewards, and it bootstraps from the observation after the last step
+/// summed. At an episode end that is the observation that ended the episode, which the host's fold is
+/// not given; it drops the episode's last step instead.
+pub struct TensorNStep {
+    n: usize,
+    gamma: f32,
+    window: VecDeque<StepTensors>,
+}
+
+impl TensorNStep {
+    pub fn new(n: usize, gamma: f64) -> TensorNStep {
+        assert!(n >= 1, "an n-step return needs n >= 1");
+        TensorNStep { n, gamma: gamma as f32, window: VecDeque::new() }
+    }
+
+    /// Adds one step; returns the completed transitions as replay rows ([`row_width`]), one per
+    /// environment, once the window is full.
+    pub fn step(&mut self, s: StepTensors) -> Option<Tensor<2>> {
+        self.window.push_back(s);
+        if self.window.len() < self.n {
+            return None;
+        }
+        let first = self.window.pop_front().expect("a full window");
+        let later = self.window.iter();
+        let mut alive = first.done.ones_like();
+        let (mut ret, mut next, mut discount) = (first.reward.zeros_like(), first.successor.zeros_like(), first.done.zeros_like());
+        let mut g = 1.0f32;
+        for (j, s) in std::iter::once(&first).chain(later).enumerate() {
+            ret = ret + alive.clone() * s.reward.clone() * g;
+            g *= self.gamma;
+            // The transition ends here where the episode did, or at the window's last step.
+            let ends = match j + 1 == self.n {
+                true => alive.clone(),
+                false => alive.clone() * s.done.clone(),
+            };
+            next = next + s.successor.clone() * ends.clone();
+            discount = discount + ends * g;
+            alive = alive * (s.done.clone().neg() + 1.0);
+        }
+        Some(Tensor::cat(vec![first.obs, first.action, ret, next, discount], 1))
+    }
+
+    /// Forgets the steps held.
+    pub fn clear(&mut self) {
+        self.window.clear();
     }
 }

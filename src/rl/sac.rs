@@ -80,6 +80,10 @@ pub struct Sac {
     /// The actor-side losses of the last actor update, reported again on updates that skip the actor
     /// (`policy_delay` > 1): actor, temperature, entropy, cloning.
     actor_losses: Option<[Tensor<1>; 4]>,
+    /// The update's noise from burn's generator on the learner's device (the device-resident loop:
+    /// nothing uploaded per update) instead of the counter-based draws that make a resumed run
+    /// repeat the uninterrupted one.
+    pub noise_on_device: bool,
 }
 
 /// Standard normal numbers number `draw` of a stream (Box-Muller on Philox uniforms).
@@ -124,10 +128,14 @@ impl Sac {
             best_actor: None,
             actor_average,
             actor_losses: None,
+            noise_on_device: false,
         }
     }
 
     fn noise(&self, stream: Stream, draw: u64, batch: usize) -> Tensor<2> {
+        if self.noise_on_device {
+            return Tensor::random([batch, self.action_dim], burn::tensor::Distribution::Normal(0.0, 1.0), &self.device);
+        }
         let n = normals(self.seed, stream, draw, batch * self.action_dim);
         Tensor::from_data(TensorData::new(n, [batch, self.action_dim]), &self.device)
     }

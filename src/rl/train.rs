@@ -36,6 +36,9 @@ pub struct TrainSetup {
     pub adapter: AdapterKind,
     pub out: PathBuf,
     pub progress_bar: bool,
+    /// The host-mediated loop even where the device-resident one could run (GPU engine and GPU
+    /// learner): to compare the two.
+    pub host_loop: bool,
 }
 
 pub struct TrainOutcome {
@@ -49,11 +52,46 @@ pub struct TrainOutcome {
     /// On the GPU engine: the bytes its device's allocator holds at the end (where the backend
     /// reports them).
     pub device_allocated_bytes: Option<u64>,
+    /// What the device-resident loop counted (`None`: the host-mediated loop ran).
+    pub resident: Option<ResidentCounts>,
 }
 
-/// Runs (or, with a checkpoint in `setup.out`, continues) a training run until `total_env_steps` or
-/// until `stop` is set; the run folder then holds the checkpoint, metrics.csv and reward.png.
-pub fn train(setup: &TrainSetup, resume: bool, stop: &AtomicBool) -> anyhow::Result<TrainOutcome> {
+/// What the device-resident loop counted, from the GPU engine's own counters (`backend::gpu::traffic`)
+/// and the loop's reads of learner tensors.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct ResidentCounts {
+    pub control_steps: u64,
+    pub statistics_steps: u64,
+    /// Over the control steps that were not statistics steps: buffers read back from the device
+    /// (the engine's maps and the loop's reads of learner tensors together), uploads, and the engine's
+    /// submissions.
+    pub read_backs_between: u64,
+    pub uploads_between: u64,
+    pub submissions_between: u64,
+    /// The loop's reads of learner tensors, all of them (one per statistics step).
+    pub learner_reads: u64,
+}
+
+
+/// What both training loops (host-mediated here, device-resident in `rl::resident`) start from: the
+/// environments, the agent, the replay with its demonstration part, and the run's counters.
+pub(super) struct Run {
+    pub env: CabinetEnv,
+    pub eval_env: Option<CabinetEnv>,
+    pub sac: Sac,
+    pub replay: Replay,
+    pub nstep: NStep,
+    pub progress: Progress,
+    /// Every environment's observation to act on next.
+    pub obs: Vec<[f32; OBS_DIM]>,
+    pub learner: String,
+    pub regime: super::config::Regime,
+    pub ckpt_path: PathBuf,
+}
+
+/// Builds the run: fresh (the demonstration collected into the replay), or from the checkpoint in
+/// `setup.out`.
+fn begin(setup: &TrainSetup, resume: bool) -> anyhow::Result<Run> {
     let cfg = &setup.cfg;
     let regime = cfg.sac.regime(&setup.regime)?.clone();
     let mut env = CabinetEnv::new(cfg, setup.backend, setup.adapter, regime.envs, setup.seed)?;
@@ -67,13 +105,12 @@ pub fn train(setup: &TrainSetup, resume: bool, stop: &AtomicBool) -> anyhow::Res
     let mut replay = Replay::new(&device, OBS_DIM, k, regime.replay_capacity, demo_fraction, setup.seed);
     let mut nstep = NStep::new(n, regime.n_step, cfg.sac.gamma);
     let ckpt_path = setup.out.join(CHECKPOINT);
-    let eval_every = cfg.sac.eval.every_env_steps as u64;
-    let mut eval_env = match eval_every {
+    let eval_env = match cfg.sac.eval.every_env_steps {
         0 => None,
         _ => Some(CabinetEnv::new(cfg, setup.backend, setup.adapter, cfg.sac.eval.episodes, setup.seed + EVAL_SEED_OFFSET)?),
     };
 
-    let mut progress;
+    let progress;
     let mut obs: Vec<[f32; OBS_DIM]>;
     if resume {
         progress = checkpoint::load(&ckpt_path, &mut sac, &mut replay)?;
@@ -115,6 +152,27 @@ pub fn train(setup: &TrainSetup, resume: bool, stop: &AtomicBool) -> anyhow::Res
             obs = next_obs;
         }
     }
+    Ok(Run { env, eval_env, sac, replay, nstep, progress, obs, learner, regime, ckpt_path })
+}
+
+/// Whether `train` runs the device-resident loop: with the GPU engine and the GPU learner on its
+/// device, unless `setup.host_loop` asks for the host-mediated one.
+fn runs_on_device(setup: &TrainSetup, run: &Run) -> bool {
+    !setup.host_loop && run.env.engine.as_gpu().is_some() && run.learner.starts_with("wgpu")
+}
+
+/// Runs (or, with a checkpoint in `setup.out`, continues) a training run until `total_env_steps` or
+/// until `stop` is set; the run folder then holds the checkpoint, metrics.csv and reward.png.
+pub fn train(setup: &TrainSetup, resume: bool, stop: &AtomicBool) -> anyhow::Result<TrainOutcome> {
+    let run = begin(setup, resume)?;
+    if runs_on_device(setup, &run) {
+        #[cfg(feature = "gpu-learner")]
+        return super::resident::train_resident(setup, run, stop);
+    }
+    let cfg = &setup.cfg;
+    let Run { mut env, mut eval_env, mut sac, mut replay, mut nstep, mut progress, mut obs, learner, regime, ckpt_path } = run;
+    let (n, k) = (env.envs(), env.action_dim());
+    let eval_every = cfg.sac.eval.every_env_steps as u64;
 
     // This process's traffic adds to what a resumed run had counted before.
     let (traffic_before, traffic_start) = (progress.gpu_traffic.unwrap_or_default(), env.traffic());
@@ -262,7 +320,7 @@ pub fn train(setup: &TrainSetup, resume: bool, stop: &AtomicBool) -> anyhow::Res
     checkpoint::save(&ckpt_path, &sac, &replay, &progress)?;
     write_metrics(&setup.out, &progress)?;
     let device_allocated_bytes = env.engine.as_gpu().and_then(|g| g.ctx.allocated_bytes());
-    Ok(TrainOutcome { sac, progress, device: env.describe(), learner, envs: n, finished, device_allocated_bytes })
+    Ok(TrainOutcome { sac, progress, device: env.describe(), learner, envs: n, finished, device_allocated_bytes, resident: None })
 }
 
 /// Success rate, mean opening and mean return of the deterministic policy, one episode per environment
@@ -277,7 +335,7 @@ pub fn held_out_eval(env: &mut CabinetEnv, sac: &Sac, actor: &Actor) -> anyhow::
 
 /// Evaluates the current policy (the actor, or its average) on the held-out episodes, logs the result in
 /// `progress` and keeps it as `sac.best_actor` if it beats the best so far.
-fn evaluate_and_keep(env: &mut CabinetEnv, sac: &mut Sac, progress: &mut Progress, wall: f64) -> anyhow::Result<EvalRow> {
+pub(super) fn evaluate_and_keep(env: &mut CabinetEnv, sac: &mut Sac, progress: &mut Progress, wall: f64) -> anyhow::Result<EvalRow> {
     let t = Instant::now();
     let policy = sac.policy().clone();
     let (episodes_evaluated, success_rate, mean_opening, mean_return) = held_out_eval(env, sac, &policy)?;
@@ -303,7 +361,7 @@ fn evaluate_and_keep(env: &mut CabinetEnv, sac: &mut Sac, progress: &mut Progres
 
 /// A line above the progress bar; on a terminal-less run (output to a log) the bar is hidden and would
 /// swallow it, so it goes to stderr.
-fn say(bar: &ProgressBar, progress_bar: bool, line: String) {
+pub(super) fn say(bar: &ProgressBar, progress_bar: bool, line: String) {
     match (progress_bar, bar.is_hidden()) {
         (false, _) => {}
         (true, false) => bar.println(line),
@@ -311,7 +369,7 @@ fn say(bar: &ProgressBar, progress_bar: bool, line: String) {
     }
 }
 
-fn eval_line(r: &EvalRow) -> String {
+pub(super) fn eval_line(r: &EvalRow) -> String {
     format!(
         "eval at {} env-steps: {:.0}% of {} held-out episodes, opening {:.3} m, return {:.1}{}",
         r.env_steps,
@@ -325,7 +383,7 @@ fn eval_line(r: &EvalRow) -> String {
 
 /// The episode each environment starts on resume: the current one at a boundary (it has just begun),
 /// else the next (the interrupted episode is abandoned; its transitions are already in the replay).
-fn next_episodes(env: &CabinetEnv, boundary: bool) -> Vec<u32> {
+pub(super) fn next_episodes(env: &CabinetEnv, boundary: bool) -> Vec<u32> {
     env.episode.iter().zip(&env.step_in_episode).map(|(ep, step)| if boundary || *step == 0 { *ep } else { ep + 1 }).collect()
 }
 

@@ -82,6 +82,8 @@ pub struct CabinetEnv {
     /// only when something on the host needs them (the demonstration).
     device: Option<super::gpu::DeviceTask>,
     mirrors_stale: bool,
+    /// `episode` and `step_in_episode` lag the device after resident steps.
+    bookkeeping_stale: bool,
     /// The DOFs the action components move, in order.
     action_dofs: Vec<usize>,
 }
@@ -141,6 +143,7 @@ impl CabinetEnv {
             replaced_actions: 0,
             device,
             mirrors_stale: false,
+            bookkeeping_stale: false,
             action_dofs: match cfg.task.preset {
                 Preset::Released => scene_dofs.0,
                 Preset::Paper => scene_dofs.1,
@@ -210,6 +213,7 @@ impl CabinetEnv {
             self.episode[e] = episodes[e];
             self.begin_episode(e);
         }
+        self.bookkeeping_stale = false;
         self.engine.set_params(&self.params)?;
         self.engine.reset(&vec![true; self.envs])?;
         self.engine.set_targets(&self.targets)?;
@@ -333,6 +337,7 @@ impl CabinetEnv {
 
     fn step_on_device(&mut self, acts: &[f32]) -> anyhow::Result<StepOutput> {
         use super::gpu::*;
+        self.sync_bookkeeping()?;
         let n = self.envs;
         let device = self.device.as_ref().unwrap();
         let gpu = self.engine.as_gpu().expect("the device task runs on the GPU engine");
@@ -385,6 +390,55 @@ impl CabinetEnv {
         }
         self.mirrors_stale = true;
         Ok(out)
+    }
+
+    /// One control step on the GPU engine whose actions come from, and whose outputs go to, buffers
+    /// that another user of the same device owns (the device-resident training loop): `actions` holds
+    /// `envs x action_dim` floats, a row per environment, at the given byte offset, and `outputs`
+    /// receives the task's output words (`task::gpu::O_*`, `[word][env]`). Both are copied on the
+    /// device within the step's one submission; nothing crosses to the host. The actions are not
+    /// checked for finiteness here (that needs them on the host): `task.non_finite_actions` applies to
+    /// [`CabinetEnv::step`] only. The host's episode numbers and step counts go stale until
+    /// [`CabinetEnv::sync_bookkeeping`].
+    pub fn step_resident(&mut self, actions: (&wgpu::Buffer, u64), outputs: (&wgpu::Buffer, u64)) -> anyhow::Result<()> {
+        use super::gpu::O_WORDS;
+        use crate::backend::gpu::batch::BufferCopy;
+        let (n, k) = (self.envs, self.action_dim());
+        let device = self.device.as_ref().ok_or_else(|| anyhow::anyhow!("step_resident needs the GPU engine (--backend gpu)"))?;
+        let gpu = self.engine.as_gpu().expect("the device task runs on the GPU engine");
+        let (action_bytes, output_bytes) = ((n * k * 4) as u64, (n * O_WORDS * 4) as u64);
+        for (what, (buffer, offset), bytes) in [("actions", actions, action_bytes), ("outputs", outputs, output_bytes)] {
+            anyhow::ensure!(
+                offset % 4 == 0 && offset + bytes <= buffer.size(),
+                "step_resident: the {what} buffer holds {} bytes from offset {offset}; the step needs {bytes}",
+                buffer.size().saturating_sub(offset)
+            );
+        }
+        let copy_in = BufferCopy { from: actions.0, from_offset: actions.1, to: &device.actions, to_offset: 0, bytes: action_bytes };
+        let copy_out = BufferCopy { from: &device.outputs, from_offset: 0, to: outputs.0, to_offset: outputs.1, bytes: output_bytes };
+        gpu.run_sequence_with(&[copy_in], &["apply_actions", "control_step", "task_observe"], &[copy_out]);
+        self.mirrors_stale = true;
+        self.bookkeeping_stale = true;
+        Ok(())
+    }
+
+    /// Reads the episode numbers and steps within the episode back from the device after
+    /// [`CabinetEnv::step_resident`] (one read-back; nothing to do otherwise).
+    pub fn sync_bookkeeping(&mut self) -> anyhow::Result<()> {
+        use super::gpu::{TS_EPISODE, TS_STEP};
+        if !self.bookkeeping_stale {
+            return Ok(());
+        }
+        let device = self.device.as_ref().expect("bookkeeping goes stale only on the GPU engine");
+        let gpu = self.engine.as_gpu().expect("the device task runs on the GPU engine");
+        let words = gpu.ctx.read(&device.task_state)?;
+        let n = self.envs;
+        for e in 0..n {
+            self.episode[e] = words[TS_EPISODE * n + e] as u32;
+            self.step_in_episode[e] = words[TS_STEP * n + e] as u32;
+        }
+        self.bookkeeping_stale = false;
+        Ok(())
     }
 
     /// Brings the host mirrors (targets, parameters, features, handle start) up to date with the device.

@@ -28,6 +28,16 @@ pub struct Extension {
     pub entries: Vec<&'static str>,
 }
 
+/// A copy of `bytes` from one device buffer to another (offsets in bytes, multiples of 4).
+#[derive(Clone, Copy, Debug)]
+pub struct BufferCopy<'a> {
+    pub from: &'a wgpu::Buffer,
+    pub from_offset: u64,
+    pub to: &'a wgpu::Buffer,
+    pub to_offset: u64,
+    pub bytes: u64,
+}
+
 pub struct GpuBatch {
     pub ctx: Arc<GpuContext>,
     envs: usize,
@@ -201,7 +211,17 @@ impl GpuBatch {
     /// Runs the named entry points (the solver's `control_step` and `reset_masked`, or an extension's)
     /// one after the other in one submission.
     pub fn run_sequence(&self, names: &[&str]) {
+        self.run_sequence_with(&[], names, &[]);
+    }
+
+    /// As [`GpuBatch::run_sequence`], with copies between device buffers before and after the kernels
+    /// in the same submission: how another user of this device (the learner) hands buffers to the
+    /// kernels and takes their results without anything crossing to the host.
+    pub fn run_sequence_with(&self, before: &[BufferCopy], names: &[&str], after: &[BufferCopy]) {
         let mut enc = self.ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("sequence") });
+        for c in before {
+            enc.copy_buffer_to_buffer(c.from, c.from_offset, c.to, c.to_offset, c.bytes);
+        }
         for name in names {
             let pipeline = match *name {
                 "control_step" => &self.step_pipeline,
@@ -214,6 +234,9 @@ impl GpuBatch {
             pass.set_pipeline(pipeline);
             pass.set_bind_group(0, &self.bind, &[]);
             pass.dispatch_workgroups((self.envs as u32).div_ceil(WORKGROUP_SIZE), 1, 1);
+        }
+        for c in after {
+            enc.copy_buffer_to_buffer(c.from, c.from_offset, c.to, c.to_offset, c.bytes);
         }
         self.ctx.submit(enc.finish());
     }
