@@ -104,6 +104,49 @@ impl Config {
         }
     }
 
+    /// As [`Config::load`], with `KEY=VALUE` overrides applied first (`task.episode_steps=100`,
+    /// `sac.hidden=[64, 64]`): each key names a field the configuration already has, each value is
+    /// TOML (a bare word is taken as a string).
+    pub fn load_with(path: Option<&Path>, overrides: &[String]) -> anyhow::Result<Config> {
+        if overrides.is_empty() {
+            return Config::load(path);
+        }
+        let (text, name) = match path {
+            None => (DEFAULT_TOML.to_string(), DEFAULT_NAME.to_string()),
+            Some(p) => (
+                std::fs::read_to_string(p).map_err(|e| anyhow::anyhow!("{}: cannot read: {e}", p.display()))?,
+                p.display().to_string(),
+            ),
+        };
+        let mut doc: toml::Table = toml::from_str(&text).map_err(|e| anyhow::anyhow!("{name}: {}", e.to_string().trim_end()))?;
+        for o in overrides {
+            let (key, value) =
+                o.split_once('=').ok_or_else(|| anyhow::anyhow!("--set {o}: give KEY=VALUE, as in task.episode_steps=100"))?;
+            let value = value.trim();
+            let value = match toml::from_str::<toml::Table>(&format!("v = {value}")) {
+                Ok(mut t) => t.remove("v").expect("the key just parsed"),
+                Err(_) => toml::Value::String(value.to_string()),
+            };
+            let path: Vec<&str> = key.trim().split('.').collect();
+            let (last, tables) = path.split_last().expect("split yields one part at least");
+            let mut table = &mut doc;
+            for (i, part) in tables.iter().enumerate() {
+                table = match table.get_mut(*part) {
+                    Some(toml::Value::Table(t)) => t,
+                    _ => anyhow::bail!("--set {o}: {name} has no table [{}]", path[..=i].join(".")),
+                };
+            }
+            anyhow::ensure!(
+                table.contains_key(*last),
+                "--set {o}: {name} has no field {key}; the fields there: {}",
+                table.keys().cloned().collect::<Vec<_>>().join(", ")
+            );
+            table.insert(last.to_string(), value);
+        }
+        let text = toml::to_string(&doc).map_err(|e| anyhow::anyhow!("{name} with --set: {e}"))?;
+        Config::parse(&text, &format!("{name} with --set {}", overrides.join(" ")))
+    }
+
     fn validate(&self) -> Result<(), String> {
         let p = &self.physics;
         if !(p.control_dt > 0.0 && p.control_dt.is_finite()) {

@@ -25,6 +25,26 @@ fn unknown_config_keys_name_the_key_and_the_file() {
     assert!(err.contains("my.toml") && err.contains("relased"), "{err}");
 }
 
+/// `--set KEY=VALUE` overrides change exactly the fields named; a key the configuration lacks, or a
+/// value its field cannot take, is refused with the key.
+#[test]
+fn overrides_change_the_named_fields_and_refuse_unknown_ones() {
+    let set = |o: &[&str]| Config::load_with(None, &o.iter().map(|s| s.to_string()).collect::<Vec<_>>());
+    let c = set(&["task.episode_steps=100", "sac.hidden=[64, 64]", "sac.paper.batch_size = 32"]).unwrap();
+    let d = cfg();
+    assert_eq!((c.task.episode_steps, c.sac.hidden.clone(), c.sac.paper.batch_size), (100, vec![64, 64], 32));
+    assert_ne!((d.task.episode_steps, d.sac.paper.batch_size), (100, 32), "the overrides must change something");
+    assert_eq!((c.sac.gamma, c.sac.large.envs, c.task.action_speed), (d.sac.gamma, d.sac.large.envs, d.task.action_speed));
+    let err = set(&["task.episode_step=100"]).unwrap_err().to_string();
+    assert!(err.contains("task.episode_step") && err.contains("episode_steps"), "{err}");
+    let err = set(&["tsk.episode_steps=100"]).unwrap_err().to_string();
+    assert!(err.contains("[tsk]"), "{err}");
+    let err = set(&["task.episode_steps=many"]).unwrap_err().to_string();
+    assert!(err.contains("episode_steps") && err.contains("--set"), "{err}");
+    let err = set(&["task.episode_steps"]).unwrap_err().to_string();
+    assert!(err.contains("KEY=VALUE"), "{err}");
+}
+
 #[test]
 fn randomisation_has_the_configured_means_and_spreads() {
     let c = cfg();

@@ -151,6 +151,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         env_steps: None,
         seed: args.seed,
         config: None,
+        set: Vec::new(),
         device: args.device,
         host_loop: false,
         resume: None,

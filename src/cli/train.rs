@@ -1,7 +1,8 @@
 //! `simtwin train`: SAC from demonstrations on the embedded (or given) configuration, into a run folder
 //! with the resolved config, metrics.csv, reward.png and checkpoint.bin; `--resume RUN` continues a run;
-//! Ctrl-C saves a checkpoint and exits. `simtwin ablation`: the paper's Fig. 7, with and without the
-//! demonstration, everything else equal, both smoothed curves in one PNG.
+//! Ctrl-C saves a checkpoint and exits. `simtwin ablation`: two halves that differ in one thing,
+//! everything else equal, over one or more seeds, the curves in one PNG: with and without the
+//! demonstration (the paper's Fig. 7), or the device-resident and the host-mediated training loop.
 
 use crate::config::Config;
 use crate::rl::train::{reward_plot, run_config, train, TrainOutcome, TrainSetup, CHECKPOINT};
@@ -28,6 +29,10 @@ pub struct Args {
     pub seed: u64,
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// Override one field of the configuration, KEY=VALUE in TOML (repeatable):
+    /// `--set task.episode_steps=100 --set sac.hidden=[64,64]`.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
     #[command(flatten)]
     pub device: crate::cli::common::DeviceArgs,
     /// With the GPU engine and the GPU learner (`--features gpu-learner`): the host-mediated loop,
@@ -83,7 +88,7 @@ pub fn setup(args: &Args, kind: &str) -> anyhow::Result<(TrainSetup, bool)> {
         };
         return Ok((s, true));
     }
-    let mut cfg = Config::load(args.config.as_deref())?;
+    let mut cfg = Config::load_with(args.config.as_deref(), &args.set)?;
     let regime = args.regime.clone().unwrap_or_else(|| cfg.sac.regime.clone());
     {
         let r = cfg.sac.regime_mut(&regime)?;
@@ -173,33 +178,142 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// What the two halves of an ablation differ in.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Ablated {
+    /// With and without the demonstration (the paper's Fig. 7).
+    Demo,
+    /// The device-resident training loop and the host-mediated one (`--backend gpu`, a build with the
+    /// `gpu-learner` feature): the same learning, whichever way the data moves.
+    Loop,
+}
+
 #[derive(clap::Args, Debug)]
 pub struct AblationArgs {
     #[command(flatten)]
     pub train: Args,
+    /// What the two halves differ in.
+    #[arg(long, value_enum, default_value = "demo")]
+    pub of: Ablated,
+    /// Seeds, each trained in both halves (default: --seed). With more than one, the summary sets the
+    /// difference between the halves against the spread between seeds.
+    #[arg(long, value_delimiter = ',')]
+    pub seeds: Option<Vec<u64>>,
 }
 
-/// Trains with and without the demonstration (same seed, same everything else) into
-/// `<out>/with-demo` and `<out>/no-demo`, and plots both smoothed curves in `<out>/ablation.png`.
+/// One trained half of an ablation, for one seed.
+struct Half {
+    half: &'static str,
+    seed: u64,
+    rows: Vec<crate::rl::checkpoint::EpisodeRow>,
+    /// The last held-out evaluation's success rate and mean return.
+    eval: Option<(f64, f64)>,
+    /// Mean return of the training episodes in the run's last third.
+    late_return: f64,
+}
+
+/// Trains both halves (everything else equal) for each seed into `<out>/<half>` (one seed) or
+/// `<out>/<half>-seed<S>`, plots the curves in `<out>/ablation.png` and writes `<out>/ablation.json`.
 pub fn run_ablation(a: AblationArgs) -> anyhow::Result<()> {
     anyhow::ensure!(
         a.train.resume.is_none(),
         "ablation: --resume is not supported; resume each half with `simtwin train --resume`"
     );
-    let out = crate::io::run_folder("ablation", a.train.out.clone())?;
-    let mut rows = Vec::new();
-    for (name, no_demo) in [("with-demo", false), ("no-demo", true)] {
-        let mut args = a.train.clone();
-        args.no_demo = no_demo;
-        args.out = Some(out.join(name));
-        let (s, _) = setup(&args, "train")?;
-        println!("ablation: training {name}");
-        let o = run_training(&s, false)?;
-        print_outcome(&o, &s.out);
-        rows.push((name, o.progress.rows));
+    let halves: [(&'static str, fn(&mut Args)); 2] = match a.of {
+        Ablated::Demo => [("with-demo", |t| t.no_demo = false), ("no-demo", |t| t.no_demo = true)],
+        Ablated::Loop => [("device-loop", |t| t.host_loop = false), ("host-loop", |t| t.host_loop = true)],
+    };
+    if a.of == Ablated::Loop {
+        anyhow::ensure!(
+            a.train.device.backend == crate::backend::BackendKind::Gpu && cfg!(feature = "gpu-learner"),
+            "ablation --of loop compares the GPU engine's two training loops: give --backend gpu, in a build with \
+             --features gpu-learner"
+        );
     }
-    let runs: Vec<(&str, &[crate::rl::checkpoint::EpisodeRow])> = rows.iter().map(|(n, r)| (*n, r.as_slice())).collect();
-    reward_plot("SAC with and without the demonstration", &runs).save_png(&out.join("ablation.png"))?;
+    let seeds = a.seeds.clone().unwrap_or_else(|| vec![a.train.seed]);
+    anyhow::ensure!(!seeds.is_empty(), "ablation: --seeds lists no seed");
+    let out = crate::io::run_folder("ablation", a.train.out.clone())?;
+    let mut done: Vec<Half> = Vec::new();
+    for &seed in &seeds {
+        for (half, set) in halves {
+            let mut args = a.train.clone();
+            set(&mut args);
+            args.seed = seed;
+            let folder = if seeds.len() == 1 { half.to_string() } else { format!("{half}-seed{seed}") };
+            args.out = Some(out.join(&folder));
+            let (s, _) = setup(&args, "train")?;
+            println!("ablation: training {folder}");
+            let o = run_training(&s, false)?;
+            print_outcome(&o, &s.out);
+            // Ctrl-C ends the ablation, not only this half (the flag stays set for the next).
+            anyhow::ensure!(o.finished, "ablation stopped during {folder}; the runs trained so far are in {}", out.display());
+            let rows = o.progress.rows;
+            let late = &rows[rows.len() - rows.len() / 3..];
+            let late_return = late.iter().map(|r| r.episode_return).sum::<f64>() / late.len().max(1) as f64;
+            let eval = o.progress.evals.last().map(|e| (e.success_rate, e.mean_return));
+            done.push(Half { half, seed, rows, eval, late_return });
+        }
+    }
+
+    let plot = if seeds.len() == 1 {
+        let runs: Vec<(&str, &[crate::rl::checkpoint::EpisodeRow])> = done.iter().map(|h| (h.half, h.rows.as_slice())).collect();
+        reward_plot(&format!("SAC: {} and {}", halves[0].0, halves[1].0), &runs)
+    } else {
+        use crate::io::plot::{palette, LinePlot, Series};
+        let mut plot = LinePlot::new(
+            &format!("SAC: {} and {}, seeds {seeds:?} (smoothed)", halves[0].0, halves[1].0),
+            "environment steps",
+            "episodic reward",
+        );
+        for h in &done {
+            let color = palette(if h.half == halves[0].0 { 0 } else { 1 });
+            let label = if h.seed == seeds[0] { h.half.to_string() } else { String::new() };
+            plot.series.push(Series::new(label, h.rows.iter().map(|r| (r.env_steps as f64, r.smoothed_return)).collect(), color));
+        }
+        plot
+    };
+    plot.save_png(&out.join("ablation.png"))?;
+
+    // Per half: the mean over seeds and the seeds' standard deviation, of the late training return
+    // and of the last held-out evaluation.
+    let stats = |half: &str, f: &dyn Fn(&Half) -> Option<f64>| -> (f64, f64, usize) {
+        let v: Vec<f64> = done.iter().filter(|h| h.half == half).filter_map(f).collect();
+        let n = v.len();
+        let mean = v.iter().sum::<f64>() / n.max(1) as f64;
+        let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n.max(2) - 1) as f64;
+        (mean, var.sqrt(), n)
+    };
+    let measures: [(&str, &dyn Fn(&Half) -> Option<f64>); 3] = [
+        ("late training return", &|h: &Half| Some(h.late_return)),
+        ("held-out success", &|h: &Half| h.eval.map(|e| e.0)),
+        ("held-out return", &|h: &Half| h.eval.map(|e| e.1)),
+    ];
+    let mut summary = serde_json::Map::new();
+    println!("| measure | {} (mean ± sd over seeds) | {} | difference | 2 standard errors |", halves[0].0, halves[1].0);
+    println!("|---|---|---|---|---|");
+    for (name, f) in measures {
+        let (ma, sa, na) = stats(halves[0].0, f);
+        let (mb, sb, nb) = stats(halves[1].0, f);
+        if na == 0 || nb == 0 {
+            continue;
+        }
+        // The difference of the means against its standard error from the seeds' spread: within two
+        // of them the halves are not told apart by these seeds.
+        let two_se = 2.0 * (sa * sa / na as f64 + sb * sb / nb as f64).sqrt();
+        println!("| {name} | {ma:.2} ± {sa:.2} | {mb:.2} ± {sb:.2} | {:.2} | {two_se:.2} |", ma - mb);
+        summary.insert(
+            name.to_string(),
+            serde_json::json!({ halves[0].0: { "mean": ma, "sd": sa }, halves[1].0: { "mean": mb, "sd": sb },
+                "difference": ma - mb, "two_standard_errors": two_se, "seeds": seeds.len() }),
+        );
+    }
+    let per_run: Vec<serde_json::Value> = done
+        .iter()
+        .map(|h| serde_json::json!({ "half": h.half, "seed": h.seed, "episodes": h.rows.len(),
+            "late_training_return": h.late_return, "last_eval": h.eval.map(|e| serde_json::json!({"success": e.0, "return": e.1})) }))
+        .collect();
+    summary.insert("runs".into(), serde_json::Value::Array(per_run));
+    crate::io::write_atomic(&out.join("ablation.json"), serde_json::to_string_pretty(&summary)?.as_bytes())?;
     println!("ablation plot: {}", out.join("ablation.png").display());
     Ok(())
 }

@@ -41,9 +41,9 @@ impl BufferView {
 pub fn view<const D: usize>(tensor: &Tensor<D>) -> anyhow::Result<BufferView> {
     let shape = tensor.dims().to_vec();
     let tensor = tensor.clone().inner();
-    let primitive: CubeTensor = tensor
-        .try_into_primitive::<Cube>()
-        .map_err(|e| anyhow::anyhow!("the device-resident loop needs the learner on the simulator's GPU (burn's wgpu backend): {e:?}"))?;
+    let primitive: CubeTensor = tensor.try_into_primitive::<Cube>().map_err(|e| {
+        anyhow::anyhow!("the device-resident loop needs the learner on the simulator's GPU (burn's wgpu backend): {e:?}")
+    })?;
     let primitive = match primitive.is_contiguous() {
         true => primitive,
         false => burn_cubecl::kernel::into_contiguous(primitive),

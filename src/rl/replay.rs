@@ -417,7 +417,8 @@ impl TensorNStep {
         let first = self.window.pop_front().expect("a full window");
         let later = self.window.iter();
         let mut alive = first.done.ones_like();
-        let (mut ret, mut next, mut discount) = (first.reward.zeros_like(), first.successor.zeros_like(), first.done.zeros_like());
+        let (mut ret, mut next, mut discount) =
+            (first.reward.zeros_like(), first.successor.zeros_like(), first.done.zeros_like());
         let mut g = 1.0f32;
         for (j, s) in std::iter::once(&first).chain(later).enumerate() {
             ret = ret + alive.clone() * s.reward.clone() * g;

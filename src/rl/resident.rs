@@ -17,15 +17,13 @@
 //! `train --host-loop` runs it on the same engine and learner for comparison.
 
 use super::bridge;
-use super::checkpoint::{self, EpisodeRow};
 use super::replay::{StepTensors, TensorNStep};
 use super::sac::Losses;
-use super::train::{eval_line, evaluate_and_keep, next_episodes, say, write_metrics, ResidentCounts, Run, TrainOutcome, TrainSetup};
+use super::train::{end_run, evaluate_now, push_episode, save_run, Pace, ResidentCounts, Run, TrainOutcome, TrainSetup};
 use crate::task::gpu::{O_DONE, O_END_OPENING, O_END_RETURN, O_FINAL_OBS, O_OBS, O_REWARD, O_SUCCESS, O_WORDS};
 use crate::task::OBS_DIM;
 use burn::module::Module;
 use burn::tensor::{Distribution, Tensor, TensorData};
-use indicatif::{ProgressBar, ProgressStyle};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
@@ -34,7 +32,7 @@ const END_WORDS: [usize; 4] = [O_DONE, O_END_RETURN, O_END_OPENING, O_SUCCESS];
 
 pub(super) fn train_resident(setup: &TrainSetup, run: Run, stop: &AtomicBool) -> anyhow::Result<TrainOutcome> {
     let cfg = &setup.cfg;
-    let Run { mut env, mut eval_env, mut sac, mut replay, nstep: _, mut progress, obs, learner, regime, ckpt_path } = run;
+    let Run { mut env, mut eval_env, mut sac, mut replay, nstep: _, mut progress, obs, learner, regime } = run;
     let (n, k) = (env.envs(), env.action_dim());
     let device = sac.device.clone();
     let ctx = env.engine.as_gpu().expect("the device-resident loop runs on the GPU engine").ctx.clone();
@@ -43,7 +41,6 @@ pub(super) fn train_resident(setup: &TrainSetup, run: Run, stop: &AtomicBool) ->
     // counter-based), but not the same ones again.
     device.seed(setup.seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) ^ progress.vector_steps);
     let scale = cfg.sac.reward_scale as f32;
-    let eval_every = cfg.sac.eval.every_env_steps as u64;
 
     // The loop's one upload: the observations to act on first.
     let mut obs_t = Tensor::<2>::from_data(TensorData::new(obs.concat(), [n, OBS_DIM]), &device).inner();
@@ -65,16 +62,7 @@ pub(super) fn train_resident(setup: &TrainSetup, run: Run, stop: &AtomicBool) ->
     let mut counts = ResidentCounts::default();
 
     let (traffic_before, traffic_start) = (progress.gpu_traffic.unwrap_or_default(), ctx.traffic.count());
-    let bar = if setup.progress_bar { ProgressBar::new(regime.total_env_steps as u64) } else { ProgressBar::hidden() };
-    bar.set_style(ProgressStyle::with_template("train (on the device) {bar:30} {pos}/{len} env-steps {msg}").unwrap());
-    bar.set_position(progress.env_steps);
-    let started = Instant::now();
-    let wall_before = progress.wall_time_s;
-    let mut next_checkpoint = (progress.updates / regime.checkpoint_updates as u64 + 1) * regime.checkpoint_updates as u64;
-    let next_eval = |env_steps: u64| (env_steps / eval_every.max(1) + 1) * eval_every.max(1);
-    let mut eval_due = next_eval(progress.env_steps);
-    let mut due_since: Option<u64> = None;
-    let (mut rate_steps, mut rate_updates, mut rate_t) = (progress.env_steps, progress.updates, Instant::now());
+    let mut pace = Pace::new(setup, &regime, &progress, "train (on the device)");
     let mut finished = true;
 
     while progress.env_steps < regime.total_env_steps as u64 {
@@ -110,6 +98,8 @@ pub(super) fn train_resident(setup: &TrainSetup, run: Run, stop: &AtomicBool) ->
         }
         ends.push(Tensor::cat(END_WORDS.iter().map(|w| col(*w, 1)).collect(), 1));
         obs_t = next_obs;
+        // The host's time to record and submit the step: the device works asynchronously, so this loop's
+        // split of wall time into simulation and learning says little (its wall time is what counts).
         progress.sim_time_s += t_sim.elapsed().as_secs_f64();
         progress.vector_steps += 1;
         progress.env_steps += n as u64;
@@ -154,98 +144,35 @@ pub(super) fn train_resident(setup: &TrainSetup, run: Run, stop: &AtomicBool) ->
             last_host = std::array::from_fn(|i| l[i] as f64);
         }
         progress.gpu_traffic = Some(traffic_before.plus(&ctx.traffic.count().since(&traffic_start)));
-        let wall = wall_before + started.elapsed().as_secs_f64();
+        let wall = pace.wall();
         let word = |e: usize, s: usize, w: usize| words[(e * steps + s) * END_WORDS.len() + w];
         let mut episodes_ended = 0;
-        for (s, (env_steps, updates)) in marks.drain(..).enumerate() {
-            for e in 0..n {
-                if word(e, s, 0) < 0.5 {
-                    continue;
-                }
+        for (s, at) in marks.drain(..).enumerate() {
+            for e in (0..n).filter(|e| word(*e, s, 0) > 0.5) {
                 episodes_ended += 1;
-                let r = word(e, s, 1) as f64;
-                let smoothed = progress.rows.last().map_or(r, |p| 0.375 * p.smoothed_return + 0.625 * r);
-                progress.rows.push(EpisodeRow {
-                    episode: progress.rows.len() as u64,
-                    env_steps,
-                    updates,
-                    wall_time_s: wall,
-                    episode_return: r,
-                    smoothed_return: smoothed,
-                    opening: word(e, s, 2) as f64,
-                    success: word(e, s, 3) > 0.5,
-                    critic_loss: last_host[0],
-                    actor_loss: last_host[1],
-                    alpha: last_host[3],
-                    entropy: last_host[4],
-                    q: last_host[5],
-                    bc: last_host[6],
-                    gpu_traffic: progress.gpu_traffic,
-                });
+                let end = (word(e, s, 1) as f64, word(e, s, 2) as f64, word(e, s, 3) > 0.5);
+                push_episode(&mut progress, at, wall, end, &last_host);
             }
         }
         let all_restarted = (0..n).all(|e| word(e, steps - 1, 0) > 0.5);
         if episodes_ended > 0 {
-            let recent = &progress.rows[progress.rows.len().saturating_sub(n.max(20))..];
-            let dt = rate_t.elapsed().as_secs_f64().max(1e-9);
-            bar.set_message(format!(
-                "| {} episodes, return {:.1}, success {:.0}%, {:.0} env-steps/s, {:.0} updates/s",
-                progress.rows.len(),
-                recent.iter().map(|r| r.episode_return).sum::<f64>() / recent.len() as f64,
-                100.0 * recent.iter().filter(|r| r.success).count() as f64 / recent.len() as f64,
-                (progress.env_steps - rate_steps) as f64 / dt,
-                (progress.updates - rate_updates) as f64 / dt,
-            ));
-            (rate_steps, rate_updates, rate_t) = (progress.env_steps, progress.updates, Instant::now());
+            pace.show(&progress, n);
         }
-        bar.set_position(progress.env_steps);
+        pace.bar.set_position(progress.env_steps);
 
-        if let Some(eval_env) = eval_env.as_mut().filter(|_| progress.env_steps >= eval_due) {
-            let row = evaluate_and_keep(eval_env, &mut sac, &mut progress, wall)?;
-            say(&bar, setup.progress_bar, eval_line(&row));
-            eval_due = next_eval(progress.env_steps);
-            let success: Vec<f64> = progress.evals.iter().map(|e| e.success_rate).collect();
-            if cfg.sac.eval.solved(&success) {
-                say(&bar, setup.progress_bar, format!("solved; training ends at {} env-steps", progress.env_steps));
+        if let Some(eval_env) = eval_env.as_mut().filter(|_| pace.eval_due(&progress)) {
+            let solved = evaluate_now(setup, eval_env, &mut sac, &mut progress, &mut pace)?;
+            if solved {
                 break;
             }
         }
 
-        if progress.updates >= next_checkpoint {
-            due_since.get_or_insert(progress.vector_steps);
-            if all_restarted || progress.vector_steps - due_since.unwrap() >= env.task.episode_steps as u64 {
-                env.sync_bookkeeping()?;
-                progress.wall_time_s = wall_before + started.elapsed().as_secs_f64();
-                progress.next_episodes = next_episodes(&env, all_restarted);
-                checkpoint::save(&ckpt_path, &sac, &replay, &progress)?;
-                write_metrics(&setup.out, &progress)?;
-                next_checkpoint += regime.checkpoint_updates as u64;
-                due_since = None;
-            }
+        if pace.checkpoint_due(&progress, all_restarted, env.task.episode_steps) {
+            env.sync_bookkeeping()?;
+            save_run(setup, &env, &sac, &replay, &mut progress, all_restarted, pace.wall())?;
         }
     }
-    if let Some(eval_env) =
-        eval_env.as_mut().filter(|_| finished && progress.evals.last().map(|e| e.env_steps) != Some(progress.env_steps))
-    {
-        let row = evaluate_and_keep(eval_env, &mut sac, &mut progress, wall_before + started.elapsed().as_secs_f64())?;
-        say(&bar, setup.progress_bar, eval_line(&row));
-    }
-    bar.finish_and_clear();
     env.sync_bookkeeping()?;
-    progress.wall_time_s = wall_before + started.elapsed().as_secs_f64();
     progress.gpu_traffic = Some(traffic_before.plus(&ctx.traffic.count().since(&traffic_start)));
-    progress.next_episodes = next_episodes(&env, env.step_in_episode.iter().all(|s| *s == 0));
-    checkpoint::save(&ckpt_path, &sac, &replay, &progress)?;
-    write_metrics(&setup.out, &progress)?;
-    let device_allocated_bytes = ctx.allocated_bytes();
-    Ok(TrainOutcome {
-        sac,
-        progress,
-        device: env.describe(),
-        learner,
-        envs: n,
-        finished,
-        device_allocated_bytes,
-        resident: Some(counts),
-    })
+    end_run(setup, env, eval_env.as_mut(), sac, &replay, progress, &pace, finished, learner, Some(counts))
 }

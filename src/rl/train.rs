@@ -72,7 +72,6 @@ pub struct ResidentCounts {
     pub learner_reads: u64,
 }
 
-
 /// What both training loops (host-mediated here, device-resident in `rl::resident`) start from: the
 /// environments, the agent, the replay with its demonstration part, and the run's counters.
 pub(super) struct Run {
@@ -86,7 +85,6 @@ pub(super) struct Run {
     pub obs: Vec<[f32; OBS_DIM]>,
     pub learner: String,
     pub regime: super::config::Regime,
-    pub ckpt_path: PathBuf,
 }
 
 /// Builds the run: fresh (the demonstration collected into the replay), or from the checkpoint in
@@ -152,7 +150,7 @@ fn begin(setup: &TrainSetup, resume: bool) -> anyhow::Result<Run> {
             obs = next_obs;
         }
     }
-    Ok(Run { env, eval_env, sac, replay, nstep, progress, obs, learner, regime, ckpt_path })
+    Ok(Run { env, eval_env, sac, replay, nstep, progress, obs, learner, regime })
 }
 
 /// Whether `train` runs the device-resident loop: with the GPU engine and the GPU learner on its
@@ -170,27 +168,15 @@ pub fn train(setup: &TrainSetup, resume: bool, stop: &AtomicBool) -> anyhow::Res
         return super::resident::train_resident(setup, run, stop);
     }
     let cfg = &setup.cfg;
-    let Run { mut env, mut eval_env, mut sac, mut replay, mut nstep, mut progress, mut obs, learner, regime, ckpt_path } = run;
+    let Run { mut env, mut eval_env, mut sac, mut replay, mut nstep, mut progress, mut obs, learner, regime } = run;
     let (n, k) = (env.envs(), env.action_dim());
-    let eval_every = cfg.sac.eval.every_env_steps as u64;
 
     // This process's traffic adds to what a resumed run had counted before.
     let (traffic_before, traffic_start) = (progress.gpu_traffic.unwrap_or_default(), env.traffic());
     let traffic_now = |env: &CabinetEnv| env.traffic().map(|t| traffic_before.plus(&t.since(&traffic_start.unwrap_or_default())));
-    let bar = if setup.progress_bar { ProgressBar::new(regime.total_env_steps as u64) } else { ProgressBar::hidden() };
-    bar.set_style(ProgressStyle::with_template("train {bar:30} {pos}/{len} env-steps {msg}").unwrap());
-    bar.set_position(progress.env_steps);
-    let started = Instant::now();
-    let wall_before = progress.wall_time_s;
-    let mut next_checkpoint = (progress.updates / regime.checkpoint_updates as u64 + 1) * regime.checkpoint_updates as u64;
-    // The first multiple of the interval past the last step: on resume, the evaluation the uninterrupted
-    // run would have run next (evaluations come before checkpoints within a step).
-    let next_eval = |env_steps: u64| (env_steps / eval_every.max(1) + 1) * eval_every.max(1);
-    let mut eval_due = next_eval(progress.env_steps);
-    let mut due_since: Option<u64> = None;
+    let mut pace = Pace::new(setup, &regime, &progress, "train");
     let mut last: Option<Losses> = None;
     let mut last_host = [0.0f64; 7];
-    let (mut rate_steps, mut rate_updates, mut rate_t) = (progress.env_steps, progress.updates, Instant::now());
     let mut finished = true;
 
     while progress.env_steps < regime.total_env_steps as u64 {
@@ -235,92 +221,219 @@ pub fn train(setup: &TrainSetup, resume: bool, stop: &AtomicBool) -> anyhow::Res
             if let Some(l) = &last {
                 last_host = l.to_host()?;
             }
-            let wall = wall_before + started.elapsed().as_secs_f64();
+            let (at, wall) = ((progress.env_steps, progress.updates), pace.wall());
             for s in &ended {
-                let r = s.episode_return as f64;
-                let smoothed = progress.rows.last().map_or(r, |p| 0.375 * p.smoothed_return + 0.625 * r);
-                progress.rows.push(EpisodeRow {
-                    episode: progress.rows.len() as u64,
-                    env_steps: progress.env_steps,
-                    updates: progress.updates,
-                    wall_time_s: wall,
-                    episode_return: r,
-                    smoothed_return: smoothed,
-                    opening: s.opening as f64,
-                    success: s.success,
-                    critic_loss: last_host[0],
-                    actor_loss: last_host[1],
-                    alpha: last_host[3],
-                    entropy: last_host[4],
-                    q: last_host[5],
-                    bc: last_host[6],
-                    gpu_traffic: progress.gpu_traffic,
-                });
+                push_episode(&mut progress, at, wall, (s.episode_return as f64, s.opening as f64, s.success), &last_host);
             }
-            let recent = &progress.rows[progress.rows.len().saturating_sub(n.max(20))..];
-            let dt = rate_t.elapsed().as_secs_f64().max(1e-9);
-            bar.set_message(format!(
-                "| {} episodes, return {:.1}, success {:.0}%, {:.0} env-steps/s, {:.0} updates/s",
-                progress.rows.len(),
-                recent.iter().map(|r| r.episode_return).sum::<f64>() / recent.len() as f64,
-                100.0 * recent.iter().filter(|r| r.success).count() as f64 / recent.len() as f64,
-                (progress.env_steps - rate_steps) as f64 / dt,
-                (progress.updates - rate_updates) as f64 / dt,
-            ));
-            (rate_steps, rate_updates, rate_t) = (progress.env_steps, progress.updates, Instant::now());
+            pace.show(&progress, n);
         }
-        bar.set_position(progress.env_steps);
+        pace.bar.set_position(progress.env_steps);
 
-        if let Some(eval_env) = eval_env.as_mut().filter(|_| progress.env_steps >= eval_due) {
-            let wall = wall_before + started.elapsed().as_secs_f64();
-            let row = evaluate_and_keep(eval_env, &mut sac, &mut progress, wall)?;
-            say(&bar, setup.progress_bar, eval_line(&row));
-            eval_due = next_eval(progress.env_steps);
-            let success: Vec<f64> = progress.evals.iter().map(|e| e.success_rate).collect();
-            if cfg.sac.eval.solved(&success) {
-                say(
-                    &bar,
-                    setup.progress_bar,
-                    format!(
-                        "solved: {} evaluations in a row at {:.0}% or more; training ends at {} env-steps",
-                        cfg.sac.eval.stop_after,
-                        100.0 * cfg.sac.eval.stop_at_success.unwrap_or(1.0),
-                        progress.env_steps
-                    ),
-                );
+        if let Some(eval_env) = eval_env.as_mut().filter(|_| pace.eval_due(&progress)) {
+            let solved = evaluate_now(setup, eval_env, &mut sac, &mut progress, &mut pace)?;
+            if solved {
                 break;
             }
         }
 
-        if progress.updates >= next_checkpoint {
-            due_since.get_or_insert(progress.vector_steps);
-            // At an episode boundary every environment restarts exactly as on resume; if failures have
-            // desynchronised the environments, checkpoint anyway after one episode's wait.
-            let boundary = out.done.iter().all(|d| *d);
-            if boundary || progress.vector_steps - due_since.unwrap() >= env.task.episode_steps as u64 {
-                progress.wall_time_s = wall_before + started.elapsed().as_secs_f64();
-                progress.next_episodes = next_episodes(&env, boundary);
-                checkpoint::save(&ckpt_path, &sac, &replay, &progress)?;
-                write_metrics(&setup.out, &progress)?;
-                next_checkpoint += regime.checkpoint_updates as u64;
-                due_since = None;
-            }
+        let boundary = out.done.iter().all(|d| *d);
+        if pace.checkpoint_due(&progress, boundary, env.task.episode_steps) {
+            save_run(setup, &env, &sac, &replay, &mut progress, boundary, pace.wall())?;
         }
     }
-    // The last actor competes too, unless the step it was evaluated at was the last.
-    if let Some(eval_env) =
-        eval_env.as_mut().filter(|_| finished && progress.evals.last().map(|e| e.env_steps) != Some(progress.env_steps))
-    {
-        let row = evaluate_and_keep(eval_env, &mut sac, &mut progress, wall_before + started.elapsed().as_secs_f64())?;
-        say(&bar, setup.progress_bar, eval_line(&row));
+    end_run(setup, env, eval_env.as_mut(), sac, &replay, progress, &pace, finished, learner, None)
+}
+
+/// What both loops keep beside the learning: the progress bar, the wall clock, and when the next
+/// evaluation and checkpoint are due.
+pub(super) struct Pace {
+    pub bar: ProgressBar,
+    started: Instant,
+    wall_before: f64,
+    eval_every: u64,
+    eval_due: u64,
+    checkpoint_every: u64,
+    next_checkpoint: u64,
+    /// The control step a due checkpoint began waiting for an episode boundary.
+    due_since: Option<u64>,
+    /// The counters (env-steps, updates) and time of the bar's last rates.
+    rate: (u64, u64, Instant),
+}
+
+impl Pace {
+    pub fn new(setup: &TrainSetup, regime: &super::config::Regime, progress: &Progress, label: &str) -> Pace {
+        let bar = if setup.progress_bar { ProgressBar::new(regime.total_env_steps as u64) } else { ProgressBar::hidden() };
+        bar.set_style(ProgressStyle::with_template(&format!("{label} {{bar:30}} {{pos}}/{{len}} env-steps {{msg}}")).unwrap());
+        bar.set_position(progress.env_steps);
+        let every = regime.checkpoint_updates as u64;
+        let mut pace = Pace {
+            bar,
+            started: Instant::now(),
+            wall_before: progress.wall_time_s,
+            eval_every: (setup.cfg.sac.eval.every_env_steps as u64).max(1),
+            eval_due: 0,
+            checkpoint_every: every,
+            next_checkpoint: (progress.updates / every + 1) * every,
+            due_since: None,
+            rate: (progress.env_steps, progress.updates, Instant::now()),
+        };
+        pace.evaluated(progress);
+        pace
     }
-    bar.finish_and_clear();
-    progress.wall_time_s = wall_before + started.elapsed().as_secs_f64();
-    progress.next_episodes = next_episodes(&env, env.step_in_episode.iter().all(|s| *s == 0));
-    checkpoint::save(&ckpt_path, &sac, &replay, &progress)?;
-    write_metrics(&setup.out, &progress)?;
+
+    /// The run's wall time, this process's and that of the runs it resumes.
+    pub fn wall(&self) -> f64 {
+        self.wall_before + self.started.elapsed().as_secs_f64()
+    }
+
+    pub fn eval_due(&self, progress: &Progress) -> bool {
+        progress.env_steps >= self.eval_due
+    }
+
+    /// The next evaluation: the first multiple of the interval past the last step (on resume, the one
+    /// the uninterrupted run would have run next; evaluations come before checkpoints within a step).
+    fn evaluated(&mut self, progress: &Progress) {
+        self.eval_due = (progress.env_steps / self.eval_every + 1) * self.eval_every;
+    }
+
+    /// Whether to checkpoint now: `checkpoint_updates` have passed, and every environment has just
+    /// restarted (`boundary`: it restarts exactly so on resume) or, if failures have desynchronised
+    /// the environments, after one episode's wait. Counts the checkpoint as taken.
+    pub fn checkpoint_due(&mut self, progress: &Progress, boundary: bool, episode_steps: usize) -> bool {
+        if progress.updates < self.next_checkpoint {
+            return false;
+        }
+        let since = *self.due_since.get_or_insert(progress.vector_steps);
+        if !(boundary || progress.vector_steps - since >= episode_steps as u64) {
+            return false;
+        }
+        self.next_checkpoint += self.checkpoint_every;
+        self.due_since = None;
+        true
+    }
+
+    /// The bar's message: the recent episodes' return and success, the rates since the last message.
+    pub fn show(&mut self, progress: &Progress, envs: usize) {
+        let recent = &progress.rows[progress.rows.len().saturating_sub(envs.max(20))..];
+        let n = recent.len().max(1) as f64;
+        let dt = self.rate.2.elapsed().as_secs_f64().max(1e-9);
+        self.bar.set_message(format!(
+            "| {} episodes, return {:.1}, success {:.0}%, {:.0} env-steps/s, {:.0} updates/s",
+            progress.rows.len(),
+            recent.iter().map(|r| r.episode_return).sum::<f64>() / n,
+            100.0 * recent.iter().filter(|r| r.success).count() as f64 / n,
+            (progress.env_steps - self.rate.0) as f64 / dt,
+            (progress.updates - self.rate.1) as f64 / dt,
+        ));
+        self.rate = (progress.env_steps, progress.updates, Instant::now());
+    }
+}
+
+/// Logs an episode end (`end`: return, opening, success) at `at` (env-steps, updates), with the
+/// latest losses the host holds.
+pub(super) fn push_episode(progress: &mut Progress, at: (u64, u64), wall: f64, end: (f64, f64, bool), losses: &[f64; 7]) {
+    let r = end.0;
+    let smoothed = progress.rows.last().map_or(r, |p| 0.375 * p.smoothed_return + 0.625 * r);
+    progress.rows.push(EpisodeRow {
+        episode: progress.rows.len() as u64,
+        env_steps: at.0,
+        updates: at.1,
+        wall_time_s: wall,
+        episode_return: r,
+        smoothed_return: smoothed,
+        opening: end.1,
+        success: end.2,
+        critic_loss: losses[0],
+        actor_loss: losses[1],
+        alpha: losses[3],
+        entropy: losses[4],
+        q: losses[5],
+        bc: losses[6],
+        gpu_traffic: progress.gpu_traffic,
+    });
+}
+
+/// A held-out evaluation now (the policy kept where it is the best), and the next one scheduled; true
+/// where the run is solved.
+pub(super) fn evaluate_now(
+    setup: &TrainSetup,
+    eval_env: &mut CabinetEnv,
+    sac: &mut Sac,
+    progress: &mut Progress,
+    pace: &mut Pace,
+) -> anyhow::Result<bool> {
+    let row = evaluate_and_keep(eval_env, sac, progress, pace.wall())?;
+    pace.evaluated(progress);
+    say(&pace.bar, setup.progress_bar, eval_line(&row));
+    let eval = &setup.cfg.sac.eval;
+    let success: Vec<f64> = progress.evals.iter().map(|e| e.success_rate).collect();
+    let solved = eval.solved(&success);
+    if solved {
+        say(
+            &pace.bar,
+            setup.progress_bar,
+            format!(
+                "solved: {} evaluations in a row at {:.0}% or more; training ends at {} env-steps",
+                eval.stop_after,
+                100.0 * eval.stop_at_success.unwrap_or(1.0),
+                progress.env_steps
+            ),
+        );
+    }
+    Ok(solved)
+}
+
+/// Saves the checkpoint and metrics.csv; `boundary`: every environment has just begun an episode.
+pub(super) fn save_run(
+    setup: &TrainSetup,
+    env: &CabinetEnv,
+    sac: &Sac,
+    replay: &Replay,
+    progress: &mut Progress,
+    boundary: bool,
+    wall: f64,
+) -> anyhow::Result<()> {
+    progress.wall_time_s = wall;
+    progress.next_episodes = next_episodes(env, boundary);
+    checkpoint::save(&setup.out.join(CHECKPOINT), sac, replay, progress)?;
+    write_metrics(&setup.out, progress)
+}
+
+/// The end of either loop: the last actor competes too, unless the step it was evaluated at was the
+/// last; then the final checkpoint and metrics.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn end_run(
+    setup: &TrainSetup,
+    env: CabinetEnv,
+    eval_env: Option<&mut CabinetEnv>,
+    mut sac: Sac,
+    replay: &Replay,
+    mut progress: Progress,
+    pace: &Pace,
+    finished: bool,
+    learner: String,
+    resident: Option<ResidentCounts>,
+) -> anyhow::Result<TrainOutcome> {
+    if let Some(eval_env) =
+        eval_env.filter(|_| finished && progress.evals.last().map(|e| e.env_steps) != Some(progress.env_steps))
+    {
+        let row = evaluate_and_keep(eval_env, &mut sac, &mut progress, pace.wall())?;
+        say(&pace.bar, setup.progress_bar, eval_line(&row));
+    }
+    pace.bar.finish_and_clear();
+    let boundary = env.step_in_episode.iter().all(|s| *s == 0);
+    save_run(setup, &env, &sac, &replay, &mut progress, boundary, pace.wall())?;
     let device_allocated_bytes = env.engine.as_gpu().and_then(|g| g.ctx.allocated_bytes());
-    Ok(TrainOutcome { sac, progress, device: env.describe(), learner, envs: n, finished, device_allocated_bytes, resident: None })
+    Ok(TrainOutcome {
+        sac,
+        progress,
+        device: env.describe(),
+        learner,
+        envs: env.envs(),
+        finished,
+        device_allocated_bytes,
+        resident,
+    })
 }
 
 /// Success rate, mean opening and mean return of the deterministic policy, one episode per environment
@@ -335,7 +448,7 @@ pub fn held_out_eval(env: &mut CabinetEnv, sac: &Sac, actor: &Actor) -> anyhow::
 
 /// Evaluates the current policy (the actor, or its average) on the held-out episodes, logs the result in
 /// `progress` and keeps it as `sac.best_actor` if it beats the best so far.
-pub(super) fn evaluate_and_keep(env: &mut CabinetEnv, sac: &mut Sac, progress: &mut Progress, wall: f64) -> anyhow::Result<EvalRow> {
+fn evaluate_and_keep(env: &mut CabinetEnv, sac: &mut Sac, progress: &mut Progress, wall: f64) -> anyhow::Result<EvalRow> {
     let t = Instant::now();
     let policy = sac.policy().clone();
     let (episodes_evaluated, success_rate, mean_opening, mean_return) = held_out_eval(env, sac, &policy)?;
@@ -361,7 +474,7 @@ pub(super) fn evaluate_and_keep(env: &mut CabinetEnv, sac: &mut Sac, progress: &
 
 /// A line above the progress bar; on a terminal-less run (output to a log) the bar is hidden and would
 /// swallow it, so it goes to stderr.
-pub(super) fn say(bar: &ProgressBar, progress_bar: bool, line: String) {
+fn say(bar: &ProgressBar, progress_bar: bool, line: String) {
     match (progress_bar, bar.is_hidden()) {
         (false, _) => {}
         (true, false) => bar.println(line),
@@ -369,7 +482,7 @@ pub(super) fn say(bar: &ProgressBar, progress_bar: bool, line: String) {
     }
 }
 
-pub(super) fn eval_line(r: &EvalRow) -> String {
+fn eval_line(r: &EvalRow) -> String {
     format!(
         "eval at {} env-steps: {:.0}% of {} held-out episodes, opening {:.3} m, return {:.1}{}",
         r.env_steps,
@@ -383,7 +496,7 @@ pub(super) fn eval_line(r: &EvalRow) -> String {
 
 /// The episode each environment starts on resume: the current one at a boundary (it has just begun),
 /// else the next (the interrupted episode is abandoned; its transitions are already in the replay).
-pub(super) fn next_episodes(env: &CabinetEnv, boundary: bool) -> Vec<u32> {
+fn next_episodes(env: &CabinetEnv, boundary: bool) -> Vec<u32> {
     env.episode.iter().zip(&env.step_in_episode).map(|(ep, step)| if boundary || *step == 0 { *ep } else { ep + 1 }).collect()
 }
 

@@ -414,8 +414,10 @@ impl CabinetEnv {
                 buffer.size().saturating_sub(offset)
             );
         }
-        let copy_in = BufferCopy { from: actions.0, from_offset: actions.1, to: &device.actions, to_offset: 0, bytes: action_bytes };
-        let copy_out = BufferCopy { from: &device.outputs, from_offset: 0, to: outputs.0, to_offset: outputs.1, bytes: output_bytes };
+        let copy_in =
+            BufferCopy { from: actions.0, from_offset: actions.1, to: &device.actions, to_offset: 0, bytes: action_bytes };
+        let copy_out =
+            BufferCopy { from: &device.outputs, from_offset: 0, to: outputs.0, to_offset: outputs.1, bytes: output_bytes };
         gpu.run_sequence_with(&[copy_in], &["apply_actions", "control_step", "task_observe"], &[copy_out]);
         self.mirrors_stale = true;
         self.bookkeeping_stale = true;
