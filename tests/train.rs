@@ -235,3 +235,35 @@ fn the_run_policy_is_the_best_evaluated_actor() {
     println!("best of {} evaluations: number {} ({best:?})", evals.len(), evals.iter().position(|e| e == best).unwrap() + 1);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `simtwin ablation` end to end on tiny settings given by `--set`: both halves train, and run again
+/// into the same folder it reuses the halves trained to their end instead of training them again;
+/// the loop ablation without the GPU engine says what to give.
+#[test]
+fn an_ablation_run_again_reuses_its_finished_halves() {
+    let dir = std::env::temp_dir().join(format!("simtwin-ablation-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let ablation = |extra: &[&str]| {
+        let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_simtwin"));
+        c.args(["ablation", "--backend", "cpu", "--regime", "paper", "--envs", "1", "--env-steps", "20"]);
+        c.args(["--set", "task.episode_steps=10", "--set", "sac.demo.episodes=1", "--set", "sac.hidden=[8, 8]"]);
+        c.args(["--set", "sac.paper.batch_size=8", "--set", "sac.eval.every_env_steps=0", "--out"]).arg(&dir);
+        c.args(extra).output().unwrap()
+    };
+    let first = ablation(&[]);
+    let said = String::from_utf8_lossy(&first.stdout).to_string();
+    assert!(first.status.success(), "{said}\n{}", String::from_utf8_lossy(&first.stderr));
+    assert!(said.contains("training with-demo") && said.contains("training no-demo"), "{said}");
+    assert!(dir.join("ablation.png").is_file() && dir.join("ablation.json").is_file());
+    let again = ablation(&[]);
+    let said = String::from_utf8_lossy(&again.stdout).to_string();
+    assert!(again.status.success() && !said.contains("ablation: training"), "{said}");
+    assert_eq!(said.matches("its run is reused").count(), 2, "{said}");
+    // Other settings into the same folder train again.
+    let other = ablation(&["--seed", "2"]);
+    assert!(String::from_utf8_lossy(&other.stdout).contains("training with-demo"));
+    let cpu_loop = ablation(&["--of", "loop"]);
+    let err = String::from_utf8_lossy(&cpu_loop.stderr).to_string();
+    assert!(!cpu_loop.status.success() && err.contains("--backend gpu") && err.contains("gpu-learner"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

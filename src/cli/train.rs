@@ -130,6 +130,8 @@ pub fn run_training(s: &TrainSetup, resume: bool) -> anyhow::Result<TrainOutcome
         &s.out.join("train.json"),
         serde_json::to_string_pretty(&ResumeInfo { regime: s.regime.clone(), seed: s.seed, no_demo: s.no_demo })?.as_bytes(),
     )?;
+    // Whatever summary is there describes an earlier run of this folder until this one ends.
+    let _ = std::fs::remove_file(s.out.join("train_summary.json"));
     let outcome = train(s, resume, &stop_flag())?;
     let p = &outcome.progress;
     let summary = serde_json::json!({
@@ -242,15 +244,24 @@ pub fn run_ablation(a: AblationArgs) -> anyhow::Result<()> {
             let folder = if seeds.len() == 1 { half.to_string() } else { format!("{half}-seed{seed}") };
             args.out = Some(out.join(&folder));
             let (s, _) = setup(&args, "train")?;
-            println!("ablation: training {folder}");
-            let o = run_training(&s, false)?;
-            print_outcome(&o, &s.out);
-            // Ctrl-C ends the ablation, not only this half (the flag stays set for the next).
-            anyhow::ensure!(o.finished, "ablation stopped during {folder}; the runs trained so far are in {}", out.display());
-            let rows = o.progress.rows;
+            let progress = match trained_before(&s) {
+                Some(p) => {
+                    println!("ablation: {folder} was trained to its end before with these settings; its run is reused");
+                    p
+                }
+                None => {
+                    println!("ablation: training {folder}");
+                    let o = run_training(&s, false)?;
+                    print_outcome(&o, &s.out);
+                    // Ctrl-C ends the ablation, not only this half (the flag stays set for the next).
+                    anyhow::ensure!(o.finished, "ablation stopped during {folder}; run it again to continue from there");
+                    o.progress
+                }
+            };
+            let rows = progress.rows;
             let late = &rows[rows.len() - rows.len() / 3..];
             let late_return = late.iter().map(|r| r.episode_return).sum::<f64>() / late.len().max(1) as f64;
-            let eval = o.progress.evals.last().map(|e| (e.success_rate, e.mean_return));
+            let eval = progress.evals.last().map(|e| (e.success_rate, e.mean_return));
             done.push(Half { half, seed, rows, eval, late_return });
         }
     }
@@ -261,14 +272,14 @@ pub fn run_ablation(a: AblationArgs) -> anyhow::Result<()> {
     } else {
         use crate::io::plot::{palette, LinePlot, Series};
         let mut plot = LinePlot::new(
-            &format!("SAC: {} and {}, seeds {seeds:?} (smoothed)", halves[0].0, halves[1].0),
+            &format!("SAC: {} and {}, seeds {seeds:?}", halves[0].0, halves[1].0),
             "environment steps",
-            "episodic reward",
+            "mean return of the episodes ending there",
         );
         for h in &done {
             let color = palette(if h.half == halves[0].0 { 0 } else { 1 });
             let label = if h.seed == seeds[0] { h.half.to_string() } else { String::new() };
-            plot.series.push(Series::new(label, h.rows.iter().map(|r| (r.env_steps as f64, r.smoothed_return)).collect(), color));
+            plot.series.push(Series::new(label, mean_by_env_steps(&h.rows), color));
         }
         plot
     };
@@ -316,4 +327,31 @@ pub fn run_ablation(a: AblationArgs) -> anyhow::Result<()> {
     crate::io::write_atomic(&out.join("ablation.json"), serde_json::to_string_pretty(&summary)?.as_bytes())?;
     println!("ablation plot: {}", out.join("ablation.png").display());
     Ok(())
+}
+
+/// The mean return of the episodes that ended at each count of environment steps: with many
+/// environments whole rounds end together, and a smoothing across them would draw vertical bars.
+fn mean_by_env_steps(rows: &[crate::rl::checkpoint::EpisodeRow]) -> Vec<(f64, f64)> {
+    let mut points: Vec<(u64, f64, usize)> = Vec::new();
+    for r in rows {
+        match points.last_mut() {
+            Some(p) if p.0 == r.env_steps => (p.1, p.2) = (p.1 + r.episode_return, p.2 + 1),
+            _ => points.push((r.env_steps, r.episode_return, 1)),
+        }
+    }
+    points.into_iter().map(|(x, sum, n)| (x as f64, sum / n as f64)).collect()
+}
+
+/// The run in `s.out`, if it was trained to its end with the same configuration, seed, regime and
+/// demonstration setting (an ablation run again into its folder continues where it stopped).
+fn trained_before(s: &TrainSetup) -> Option<crate::rl::checkpoint::Progress> {
+    let summary: serde_json::Value = serde_json::from_slice(&std::fs::read(s.out.join("train_summary.json")).ok()?).ok()?;
+    let info: ResumeInfo = serde_json::from_slice(&std::fs::read(s.out.join("train.json")).ok()?).ok()?;
+    let same = summary["finished"] == serde_json::Value::Bool(true)
+        && (info.seed, info.no_demo, &info.regime) == (s.seed, s.no_demo, &s.regime)
+        && run_config(&s.out).ok()? == s.cfg;
+    if !same {
+        return None;
+    }
+    crate::rl::checkpoint::load_progress(&s.out.join(CHECKPOINT)).ok()
 }

@@ -211,6 +211,13 @@ pub fn load(path: &Path, sac: &mut Sac, replay: &mut Replay) -> anyhow::Result<P
     Ok(progress)
 }
 
+/// Only the counters and logs of a checkpoint (episode rows, evaluations), without building the agent.
+pub fn load_progress(path: &Path) -> anyhow::Result<Progress> {
+    let sections = read_sections(path)?;
+    let body = sections.get("progress").ok_or_else(|| damaged(path, "section 'progress' missing".to_string()))?;
+    serde_json::from_slice(body).map_err(|e| damaged(path, format!("progress: {e}")))
+}
+
 /// Only the run's policy, into `sac.actor` (and no average beside it), for evaluation and deployment:
 /// the actor that scored best in the held-out evaluations, or else the last policy (the average if the
 /// run kept one).
