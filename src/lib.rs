@@ -9,6 +9,8 @@
 //! - [`rl`]: soft actor-critic from demonstrations on burn (networks, replay, training, checkpoints);
 //! - [`config`]: the TOML configuration embedded in the binary;
 //! - [`io`]: files, run folders and plots (PNG);
+//! - [`view`]: the 3D view of a run through Rerun (bodies and their shapes, contacts, wrenches; the
+//!   `rerun` feature), from the solver's state;
 //! - [`twin`]: the twin loop (policy in the simulator, a robot following at 100 Hz, observers, safety
 //!   stops) and the emulated Baxter, independent of ROS;
 //! - [`ros`]: the ROS 1 bridge (rosrust): Baxter's messages, the ROS robot, the `emulate` node;
@@ -28,3 +30,4 @@ pub mod ros;
 pub mod sysid;
 pub mod task;
 pub mod twin;
+pub mod view;

@@ -69,7 +69,7 @@ fn case_on(robot: RobotModel, offset: f64, twin: bool, episode: usize, noise_sca
     let policy = |_: &TwinSim| -> anyhow::Result<Box<dyn Policy>> { Ok(Box::new(DemoPolicy)) };
     let path = trained_net().clone();
     let net = move || -> anyhow::Result<TwinNet> { Ok(load(&path)) };
-    run_case(&cfg, &t, &cfg.twin.module, [offset, 0.0], episode, &policy, if twin { Some(&net) } else { None }).unwrap()
+    run_case(&cfg, &t, &cfg.twin.module, [offset, 0.0], episode, &policy, if twin { Some(&net) } else { None }, None).unwrap()
 }
 
 #[test]

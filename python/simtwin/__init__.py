@@ -17,9 +17,9 @@ import gymnasium as gym
 from gymnasium import spaces
 from gymnasium.vector.utils import batch_space
 
-from ._simtwin import OBS_DIM, Batch
+from ._simtwin import HAS_RERUN, OBS_DIM, Batch
 
-__all__ = ["VecEnv", "Env", "DemoPolicy", "Batch", "OBS_DIM"]
+__all__ = ["VecEnv", "Env", "DemoPolicy", "Batch", "OBS_DIM", "HAS_RERUN"]
 
 try:  # Gymnasium 1.1 and later name the autoreset mode; 1.0 knows only its default (next step).
     from gymnasium.vector import AutoresetMode
@@ -45,17 +45,28 @@ class VecEnv(gym.vector.VectorEnv):
     backend: "cpu", "gpu" or "auto"; adapter: "hardware" or "software" (Mesa's lavapipe, for the GPU
     backend without a GPU); config: a TOML file as `simtwin train --config` takes; preset: "released"
     (8 joint actions) or "paper" (6); seed: episode randomisation and sensor noise.
+    render_mode "rerun": `render()` draws the first `rerun_envs` environments in 3D (every link with its
+    collision shapes, the contacts and their forces, the drawer) into a Rerun recording, the file
+    `rerun_path` (`rerun FILE.rrd` opens it) or a running viewer at `rerun_connect`; it needs the
+    extension built with the `rerun` feature (README, From Python).
     """
 
-    metadata = {"render_modes": [], **_SAME_STEP}
+    metadata = {"render_modes": ["rerun"], **_SAME_STEP}
 
-    def __init__(self, num_envs=1024, backend="cpu", adapter="hardware", config=None, preset=None, seed=0):
+    def __init__(self, num_envs=1024, backend="cpu", adapter="hardware", config=None, preset=None, seed=0,
+                 render_mode=None, rerun_path=None, rerun_connect=None, rerun_envs=4):
+        if render_mode not in (None, "rerun"):
+            raise ValueError(f"render_mode={render_mode!r}: the modes are None and 'rerun'")
         self._batch = Batch(num_envs, backend, adapter, None if config is None else str(config), preset, seed)
+        if render_mode == "rerun":
+            if rerun_path is None and rerun_connect is None:
+                raise ValueError("render_mode='rerun' needs rerun_path (an .rrd file) or rerun_connect (a viewer's URL)")
+            self._batch.open_view(None if rerun_path is None else str(rerun_path), rerun_connect, rerun_envs)
         self.num_envs = num_envs
         self.single_observation_space, self.single_action_space = _spaces(self._batch)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
-        self.render_mode = None
+        self.render_mode = render_mode
         self.episode_steps = self._batch.episode_steps
         self.control_dt = self._batch.control_dt
         self.engine = self._batch.engine
@@ -87,6 +98,11 @@ class VecEnv(gym.vector.VectorEnv):
         info["final_obs_array"] = final_obs
         return obs, reward, terminated, done, info
 
+    def render(self):
+        """Draws the batch as it is now into the Rerun view (render_mode "rerun"), as its next frame."""
+        if self.render_mode == "rerun":
+            self._batch.render()
+
     def demo_actions(self):
         """The scripted demonstration's actions for every environment now, `(num_envs, action_dim)`."""
         return self._batch.demo_actions()
@@ -113,13 +129,14 @@ class DemoPolicy:
 class Env(gym.Env):
     """One environment of the cabinet task (a batch of one)."""
 
-    metadata = {"render_modes": []}
+    metadata = {"render_modes": ["rerun"]}
 
-    def __init__(self, backend="cpu", adapter="hardware", config=None, preset=None, seed=0):
-        self._vec = VecEnv(1, backend, adapter, config, preset, seed)
+    def __init__(self, backend="cpu", adapter="hardware", config=None, preset=None, seed=0,
+                 render_mode=None, rerun_path=None, rerun_connect=None):
+        self._vec = VecEnv(1, backend, adapter, config, preset, seed, render_mode, rerun_path, rerun_connect, 1)
         self.observation_space = self._vec.single_observation_space
         self.action_space = self._vec.single_action_space
-        self.render_mode = None
+        self.render_mode = render_mode
         self._reset_obs = None
 
     def reset(self, *, seed=None, options=None):
@@ -136,6 +153,9 @@ class Env(gym.Env):
 
     def demo_actions(self):
         return self._vec.demo_actions()[0]
+
+    def render(self):
+        self._vec.render()
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self._vec.step(np.asarray(action, dtype=np.float32)[None, :])

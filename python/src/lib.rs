@@ -62,6 +62,8 @@ pub struct Batch {
     obs: Vec<[f32; OBS_DIM]>,
     /// Built and not yet reset or stepped: the first reset starts episode 0.
     fresh: bool,
+    /// The 3D view `render` draws into, and the steps drawn so far.
+    view: Option<(simtwin::view::View, u64)>,
 }
 
 impl Batch {
@@ -108,7 +110,7 @@ impl Batch {
         let (backend, adapter) = (backend_kind(backend)?, adapter_kind(adapter)?);
         let mut env = Batch::build(&cfg, backend, adapter, num_envs, seed)?;
         let obs = env.reset_all()?;
-        Ok(Batch { cfg, backend, adapter, envs: num_envs, env, obs, fresh: true })
+        Ok(Batch { cfg, backend, adapter, envs: num_envs, env, obs, fresh: true, view: None })
     }
 
     #[getter]
@@ -196,6 +198,31 @@ impl Batch {
         Ok(Array2::from_shape_vec((self.envs, k), a).expect("envs x action_dim").into_pyarray(py))
     }
 
+    /// Opens the 3D view `render` draws into: a Rerun `.rrd` file at `path`, or a running viewer at
+    /// `connect` (`rerun+http://HOST:PORT/proxy`); `envs`: how many environments it shows. Needs the
+    /// extension built with the `rerun` feature, and says so otherwise.
+    #[pyo3(signature = (path=None, connect=None, envs=4))]
+    fn open_view(&mut self, path: Option<PathBuf>, connect: Option<String>, envs: usize) -> PyResult<()> {
+        let args = simtwin::view::ViewArgs { rerun: path, rerun_connect: connect, rerun_envs: envs };
+        if !args.wanted() {
+            return Err(PyValueError::new_err("open_view: give path (an .rrd file) or connect (a viewer's URL)"));
+        }
+        self.view = simtwin::view::View::open(&args, self.env.scene.clone(), self.envs)?.map(|v| (v, 0));
+        Ok(())
+    }
+
+    /// Draws the batch as it is now (the first environments of the view) as the view's next step.
+    fn render(&mut self) -> PyResult<()> {
+        let Some((view, step)) = self.view.as_mut() else {
+            return Err(PyValueError::new_err("render: no view is open (VecEnv(render_mode=\"rerun\", rerun_path=...))"));
+        };
+        view.at(*step, *step as f64 * self.env.control_dt() as f64);
+        let (states, params) = self.env.snapshot()?;
+        view.batch(&states, params)?;
+        *step += 1;
+        Ok(())
+    }
+
     /// Env-steps per second of `steps` steps with uniform random actions in [-1, 1], looped in Rust:
     /// the figure the Python loop is compared with (the same batch, the same work, no interpreter).
     #[pyo3(signature = (steps, seed=0))]
@@ -238,5 +265,7 @@ fn info_dict<'py>(py: Python<'py>, out: &StepOutput) -> PyResult<Bound<'py, PyDi
 fn _simtwin(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Batch>()?;
     m.add("OBS_DIM", OBS_DIM)?;
+    // Whether `render_mode="rerun"` can draw (the extension built with the `rerun` feature).
+    m.add("HAS_RERUN", cfg!(feature = "rerun"))?;
     Ok(())
 }

@@ -106,6 +106,23 @@ def test_bad_input_is_named():
         env.step(bad)
 
 
+def test_render_draws_the_batch_into_a_rerun_recording(tmp_path):
+    path = tmp_path / "render.rrd"
+    if not simtwin.HAS_RERUN:
+        # The default extension: the mode is refused with how to build one that draws.
+        with pytest.raises(Exception, match="--features rerun"):
+            VecEnv(2, render_mode="rerun", rerun_path=path)
+        return
+    env = VecEnv(2, render_mode="rerun", rerun_path=path, rerun_envs=2, seed=1)
+    env.reset(seed=1)
+    for _ in range(10):
+        env.step(env.demo_actions())
+        env.render()
+    env.close()
+    # Every link of two robots and two cabinets, ten frames: far more than an empty recording's header.
+    assert path.stat().st_size > 20_000
+
+
 def test_the_paper_preset_has_six_actions():
     env = VecEnv(2, preset="paper")
     assert env.single_action_space.shape == (6,)

@@ -82,6 +82,8 @@ pub struct Args {
     /// Print the report as JSON on stdout.
     #[arg(long)]
     pub json: bool,
+    #[command(flatten)]
+    pub view: crate::view::ViewArgs,
 }
 
 pub fn policy(args: &Args, twin: &TwinSim) -> anyhow::Result<Box<dyn Policy>> {
@@ -149,9 +151,20 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let interrupt = Arc::new(AtomicBool::new(false));
     let mut log = SessionLog::default();
     let mut module = twin_module(&args, &cfg, &twin)?;
+    let mut view = crate::view::View::open(&args.view, twin.env.scene.clone(), 1)?;
+    let mut viewed;
     let mut observers: Vec<&mut dyn crate::twin::observer::Observer> = vec![&mut log];
-    if let Some(m) = module.as_mut() {
-        observers.push(m);
+    match view.as_mut() {
+        // The view draws what the module read and changed on each tick, so it calls the module itself.
+        Some(v) => {
+            viewed = crate::twin::view::Viewed::new(v, module.as_mut(), 0);
+            observers.push(&mut viewed);
+        }
+        None => {
+            if let Some(m) = module.as_mut() {
+                observers.push(m);
+            }
+        }
     }
     let (report, emulated, clock) = match args.robot {
         RobotKind::Ros => {
@@ -172,6 +185,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
     };
     drop(observers);
+    if let Some(rrd) = &args.view.rerun {
+        eprintln!(
+            "deploy: wrote {} (the twin and, translucent, the robot; open it with `rerun {}`)",
+            rrd.display(),
+            rrd.display()
+        );
+    }
     let corrections = module.as_ref().map(|m| m.log.clone());
     let report = DeployReport {
         report,

@@ -51,6 +51,8 @@ pub struct Args {
     /// Print report.json to stdout as well.
     #[arg(long)]
     pub json: bool,
+    #[command(flatten)]
+    pub view: crate::view::ViewArgs,
 }
 
 const AFTER_HELP: &str = "\
@@ -83,7 +85,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let bar = ProgressBar::new_spinner();
     bar.set_style(ProgressStyle::with_template("{spinner} {msg} {elapsed}").unwrap());
     bar.enable_steady_tick(std::time::Duration::from_millis(200));
-    let written = crate::sysid::diagnose(&args.measured, &cfg, fit, &out, &|m| bar.set_message(m.to_string()))?;
+    let mut view = crate::view::View::open(&args.view, std::sync::Arc::new(cfg.build()?.0), 2)?;
+    let written =
+        crate::sysid::diagnose_viewed(&args.measured, &cfg, fit, &out, &|m| bar.set_message(m.to_string()), view.as_mut())?;
     bar.finish_and_clear();
     print!("{}", written.table);
     if args.json {
@@ -94,5 +98,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         out.display(),
         written.json["seconds"].as_f64().unwrap_or(0.0)
     );
+    if let Some(rrd) = &args.view.rerun {
+        eprintln!("wrote {} (the replays beside the measured arm; open it with `rerun {}`)", rrd.display(), rrd.display());
+    }
     Ok(())
 }

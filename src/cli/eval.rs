@@ -32,6 +32,8 @@ pub struct Args {
     /// Run folder (default: runs/eval-<unix time>).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    #[command(flatten)]
+    pub view: crate::view::ViewArgs,
 }
 
 impl Default for Args {
@@ -47,6 +49,7 @@ impl Default for Args {
             config: None,
             json: false,
             out: None,
+            view: Default::default(),
         }
     }
 }
@@ -63,12 +66,40 @@ pub struct Evaluation {
 
 /// The scripted demonstration over `episodes` episodes.
 pub fn evaluate_demo(env: &mut CabinetEnv, episodes: usize) -> anyhow::Result<Vec<EpisodeStats>> {
-    evaluate(env, episodes, &mut |env, _| env.demo_actions(), true)
+    evaluate_viewed(env, episodes, None, None)
 }
 
 /// A trained policy, deterministic, over `episodes` episodes.
 pub fn evaluate_sac(env: &mut CabinetEnv, sac: &crate::rl::Sac, episodes: usize) -> anyhow::Result<Vec<EpisodeStats>> {
-    evaluate(env, episodes, &mut |_, obs| sac.act(obs, true, 0), true)
+    evaluate_viewed(env, episodes, Some(sac), None)
+}
+
+/// The demonstration (no `sac`) or a trained policy, each step drawn in `view` before the policy acts.
+fn evaluate_viewed(
+    env: &mut CabinetEnv,
+    episodes: usize,
+    sac: Option<&crate::rl::Sac>,
+    mut view: Option<&mut crate::view::View>,
+) -> anyhow::Result<Vec<EpisodeStats>> {
+    let dt = env.control_dt() as f64;
+    let mut step = 0u64;
+    evaluate(
+        env,
+        episodes,
+        &mut |env, obs| {
+            if let Some(view) = view.as_deref_mut() {
+                view.at(step, step as f64 * dt);
+                let (states, params) = env.snapshot()?;
+                view.batch(&states, params)?;
+            }
+            step += 1;
+            match sac {
+                Some(sac) => sac.act(obs, true, 0),
+                None => env.demo_actions(),
+            }
+        },
+        true,
+    )
 }
 
 pub fn summarize(policy: &str, device: String, stats: &[EpisodeStats]) -> Evaluation {
@@ -90,13 +121,25 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     anyhow::ensure!(envs > 0, "--envs must be at least 1");
     let t0 = std::time::Instant::now();
     let mut env = CabinetEnv::new(&cfg, args.device.backend, args.device.adapter, envs, args.seed)?;
+    let mut view = crate::view::View::open(&args.view, env.scene.clone(), envs)?;
     let (policy, stats) = match &args.run {
         Some(run) => {
             let sac = crate::rl::train::load_policy(run, &cfg, &env)?;
-            (format!("sac ({})", run.display()), evaluate_sac(&mut env, &sac, args.episodes)?)
+            (format!("sac ({})", run.display()), evaluate_viewed(&mut env, args.episodes, Some(&sac), view.as_mut())?)
         }
-        None => ("demo".to_string(), evaluate_demo(&mut env, args.episodes)?),
+        None => ("demo".to_string(), evaluate_viewed(&mut env, args.episodes, None, view.as_mut())?),
     };
+    if let Some(view) = &view {
+        view.finish()?;
+        if let Some(rrd) = &args.view.rerun {
+            eprintln!(
+                "wrote {} (the first {} environments; open it with `rerun {}`)",
+                rrd.display(),
+                view.shown(),
+                rrd.display()
+            );
+        }
+    }
     let mut e = summarize(&policy, env.describe(), &stats);
     e.wall_time_s = t0.elapsed().as_secs_f64();
     let out = crate::io::run_folder("eval", args.out)?;

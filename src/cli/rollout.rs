@@ -54,6 +54,8 @@ pub struct Args {
     /// With --bag: chunk compression.
     #[arg(long, value_enum, default_value = "lz4", requires = "bag")]
     pub compression: BagCompression,
+    #[command(flatten)]
+    pub view: crate::view::ViewArgs,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -67,6 +69,7 @@ pub enum BagCompression {
 fn record_bag(args: &Args, bag: &Path) -> anyhow::Result<()> {
     use crate::backend::{AdapterKind, BackendKind};
     use crate::io::bag::Compression;
+    anyhow::ensure!(!args.view.wanted(), "--rerun and --rerun-connect view a batch rollout; with --bag leave them out");
     // One robot on the reference solver: a GPU would not be used, and saying nothing would let a user
     // believe the shaders made the recording.
     anyhow::ensure!(
@@ -213,6 +216,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     eprintln!("rollout on {device}");
 
+    let mut view = crate::view::View::open(&args.view, scene.clone(), envs)?;
     let file = std::fs::File::create(&tmp).map_err(|e| anyhow::anyhow!("--out {}: {e}", tmp.display()))?;
     let mut out = std::io::BufWriter::new(file);
     writeln!(out, "{}", header.join(","))?;
@@ -223,11 +227,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let bar = ProgressBar::new(args.steps as u64);
     bar.set_style(ProgressStyle::with_template("{bar:40} {pos}/{len} steps {elapsed}").unwrap());
     for step in 0..args.steps {
-        let engine: &mut dyn crate::backend::Engine = match &mut source {
+        match &mut source {
             Source::Demo(env) => {
                 let a = env.demo_actions()?;
                 env.step(&a)?;
-                env.engine.as_mut()
             }
             Source::Open(engine, actions, targets) => {
                 for e in 0..envs {
@@ -252,8 +255,26 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 }
                 engine.set_targets(targets)?;
                 engine.step()?;
-                engine.as_mut()
             }
+        }
+        if let Some(view) = view.as_mut() {
+            view.at(step as u64, (step + 1) as f64 * dt as f64);
+            match &mut source {
+                Source::Demo(env) => {
+                    let (states, params) = env.snapshot()?;
+                    view.batch(&states, params)?;
+                }
+                Source::Open(engine, _, _) => {
+                    let states = engine.read_state()?;
+                    for e in 0..view.shown() {
+                        view.environment(e, &states.get(e), &params)?;
+                    }
+                }
+            }
+        }
+        let engine: &mut dyn crate::backend::Engine = match &mut source {
+            Source::Demo(env) => env.engine.as_mut(),
+            Source::Open(engine, _, _) => engine.as_mut(),
         };
         let q = engine.read_words(q_word, MAX_DOFS)?;
         let qd = engine.read_words(qd_word, MAX_DOFS)?;
@@ -288,6 +309,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Source::Open(engine, _, _) => engine.guard_resets()?.iter().sum(),
     };
     let pngs = plot_trace(&trace, dt, &out_path)?;
+    if let Some(view) = &view {
+        view.finish()?;
+        if let Some(rrd) = &args.view.rerun {
+            eprintln!(
+                "wrote {} (the first {} environments; open it with `rerun {}`)",
+                rrd.display(),
+                view.shown(),
+                rrd.display()
+            );
+        }
+    }
     eprintln!(
         "wrote {} ({} steps x {} envs) and {}; guard resets: {resets}",
         out_path.display(),

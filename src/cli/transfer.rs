@@ -54,6 +54,8 @@ pub struct Args {
     pub out: Option<PathBuf>,
     #[arg(long)]
     pub json: bool,
+    #[command(flatten)]
+    pub view: crate::view::ViewArgs,
 }
 
 #[derive(serde::Serialize)]
@@ -116,8 +118,18 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let cases = t.offsets.len() * t.episodes * 2;
     let bar = ProgressBar::new(cases as u64);
     bar.set_style(ProgressStyle::with_template("transfer {bar:40} {pos}/{len} episodes").unwrap());
-    let results = sweep(&cfg, &t, &cfg.twin.module, &make_policy, Some(&make_net), &|| bar.inc(1))?;
+    let view = crate::view::View::open(&a.view, std::sync::Arc::new(cfg.build()?.0), cases)?;
+    let results = sweep(&cfg, &t, &cfg.twin.module, &make_policy, Some(&make_net), view.as_ref(), &|| bar.inc(1))?;
     bar.finish_and_clear();
+    if let (Some(view), Some(rrd)) = (&view, &a.view.rerun) {
+        view.finish()?;
+        eprintln!(
+            "wrote {} (the first {} cases side by side; open it with `rerun {}`)",
+            rrd.display(),
+            view.shown(),
+            rrd.display()
+        );
+    }
 
     let axis = if a.lateral { "y (sideways)" } else { "x (approach, + toward the robot)" };
     let offsets: Vec<f64> = t.offsets.iter().map(|o| if a.lateral { o[1] } else { o[0] }).collect();

@@ -48,6 +48,9 @@ pub struct Scene<T> {
     pub endpoint_body: usize,
     pub endpoint_local: Vec3<T>,
     pub colliders: Vec<SceneCollider<T>>,
+    /// Every collision element of both models, collided or not (the arm's links, the cabinet's
+    /// walls): what a view draws.
+    pub shapes: Vec<SceneCollider<T>>,
     pub slots: Vec<ContactSlot>,
     /// Index of the handle collider (the capsule on the drawer), for tasks and randomisation.
     pub handle_collider: Option<usize>,
@@ -77,6 +80,14 @@ fn shape_name(s: &Shape) -> &'static str {
         Shape::Box { .. } => "box",
         Shape::Capsule { .. } => "capsule",
         Shape::Sphere { .. } => "sphere",
+    }
+}
+
+fn shape_t<T: Real>(s: &Shape) -> ShapeT<T> {
+    match *s {
+        Shape::Box { half_extents } => ShapeT::Box { half: Vec3::from_f64(half_extents) },
+        Shape::Capsule { radius, half_length } => ShapeT::Capsule { radius: T::of(radius), half_length: T::of(half_length) },
+        Shape::Sphere { radius } => ShapeT::Sphere { radius: T::of(radius) },
     }
 }
 
@@ -124,18 +135,11 @@ impl<T: Real> Scene<T> {
                 file: art.file.display().to_string(),
                 known: art.colliders.iter().map(|c| c.name.as_str()).collect::<Vec<_>>().join(", "),
             })?;
-            let shape = match c.shape {
-                Shape::Box { half_extents } => ShapeT::Box { half: Vec3::from_f64(half_extents) },
-                Shape::Capsule { radius, half_length } => {
-                    ShapeT::Capsule { radius: T::of(radius), half_length: T::of(half_length) }
-                }
-                Shape::Sphere { radius } => ShapeT::Sphere { radius: T::of(radius) },
-            };
             colliders.push(SceneCollider {
                 name: name.to_string(),
                 body: first[k] + c.body,
                 pose: Transform::from_pose(&c.pose),
-                shape,
+                shape: shape_t(&c.shape),
             });
             Ok(colliders.len() - 1)
         };
@@ -162,6 +166,17 @@ impl<T: Real> Scene<T> {
         let handle_collider = colliders
             .iter()
             .position(|c| tree.bodies[c.body].articulation == CABINET && matches!(c.shape, ShapeT::Capsule { .. }));
+        let mut shapes = Vec::new();
+        for (k, art) in [(ROBOT, robot), (CABINET, cabinet)] {
+            for c in &art.colliders {
+                shapes.push(SceneCollider {
+                    name: c.name.clone(),
+                    body: first[k] + c.body,
+                    pose: Transform::from_pose(&c.pose),
+                    shape: shape_t(&c.shape),
+                });
+            }
+        }
         let roots = [yaw_pose(spec.robot_base, spec.robot_yaw), yaw_pose(spec.cabinet_base, spec.cabinet_yaw)];
         Ok(Scene {
             tree,
@@ -173,6 +188,7 @@ impl<T: Real> Scene<T> {
             endpoint_body,
             endpoint_local: endpoint_pose.pos,
             colliders,
+            shapes,
             slots,
             handle_collider,
             gravity: Vec3::new(T::ZERO, T::ZERO, T::of(-9.81)),

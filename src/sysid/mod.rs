@@ -15,6 +15,7 @@ pub mod replay;
 pub mod report;
 pub mod segments;
 pub mod verdict;
+pub mod view;
 
 pub use effect::{library, Effect, ParamSpec, Sample, Scope};
 pub use reality::{EffectInstance, Reality, SensorNoise};
@@ -42,6 +43,18 @@ pub fn diagnose(
     out: &Path,
     progress: &dyn Fn(&str),
 ) -> anyhow::Result<report::Written> {
+    diagnose_viewed(measured, cfg, fit, out, progress, None)
+}
+
+/// [`diagnose`], and the replays beside the measured arm drawn in `view` ([`view::draw`]).
+pub fn diagnose_viewed(
+    measured: &Path,
+    cfg: &Config,
+    fit: fit::FitConfig,
+    out: &Path,
+    progress: &dyn Fn(&str),
+    view: Option<&mut crate::view::View>,
+) -> anyhow::Result<report::Written> {
     let started = std::time::Instant::now();
     let (scene, nominal) = cfg.build()?;
     let rec = Recording::read(measured, &channels(cfg))?;
@@ -60,5 +73,10 @@ pub fn diagnose(
     }
     let mut searcher = fit::Searcher::new(&replay, nominal, fit, progress);
     let search = searcher.run(&start)?;
-    report::write(out, &rec, &replay, &search, cfg, started.elapsed().as_secs_f64())
+    let written = report::write(out, &rec, &replay, &search, cfg, started.elapsed().as_secs_f64())?;
+    if let Some(view) = view {
+        progress("drawing the 3D view");
+        view::draw(view, &replay, &search, &nominal)?;
+    }
+    Ok(written)
 }

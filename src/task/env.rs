@@ -443,6 +443,13 @@ impl CabinetEnv {
         Ok(())
     }
 
+    /// Every environment's state and parameters as they are now (read back from a GPU), for a view of
+    /// the batch.
+    pub fn snapshot(&mut self) -> anyhow::Result<(Soa<State<f32>>, &Soa<Params<f32>>)> {
+        self.refresh_mirrors()?;
+        Ok((self.engine.read_state()?, &self.params))
+    }
+
     /// Brings the host mirrors (targets, parameters, features, handle start) up to date with the device.
     fn refresh_mirrors(&mut self) -> anyhow::Result<()> {
         if !self.mirrors_stale {

@@ -33,6 +33,7 @@ pub mod safety;
 pub mod sim;
 pub mod training;
 pub mod transfer;
+pub mod view;
 
 pub use looper::{play_script, run_loop, LoopConfig, LoopReport, Script};
 pub use robot::Robot;

@@ -16,6 +16,7 @@ use super::sim::TwinSim;
 use super::{run_loop, LoopConfig};
 use crate::config::Config;
 use crate::sysid::reality::Reality;
+use crate::view::View;
 use rayon::prelude::*;
 use serde::Serialize;
 use std::sync::atomic::AtomicBool;
@@ -111,6 +112,7 @@ pub fn run_case(
     episode: usize,
     policy: &PolicyFactory,
     net: Option<&NetFactory>,
+    view: Option<(View, usize)>,
 ) -> anyhow::Result<CaseResult> {
     let seed = t.seed.wrapping_mul(1000).wrapping_add(episode as u64);
     let reality = Reality::from_toml_str(&reality_toml(t, offset, seed), "transfer reality")?;
@@ -123,9 +125,26 @@ pub fn run_case(
         Some(make) => Some(TwinModule::new(make()?, module, &twin)),
         None => None,
     };
+    let mut view = view;
+    let mut viewed;
     let mut observers: Vec<&mut dyn Observer> = Vec::new();
-    if let Some(m) = twin_module.as_mut() {
-        observers.push(m);
+    match view.as_mut() {
+        Some((v, e)) => {
+            v.at(0, 0.0);
+            let module = if net.is_some() { "on" } else { "off" };
+            let what = format!(
+                "env_{e}: the cabinet {:+.3} m, {:+.3} m from where the twin believes; episode {episode}; Twin module {module}",
+                offset[0], offset[1]
+            );
+            v.event(crate::view::Level::Info, &what)?;
+            viewed = super::view::Viewed::new(v, twin_module.as_mut(), *e);
+            observers.push(&mut viewed);
+        }
+        None => {
+            if let Some(m) = twin_module.as_mut() {
+                observers.push(m);
+            }
+        }
     }
     let loop_cfg = LoopConfig { wait_for_arm: t.wait_for_arm, ..LoopConfig::default() };
     let report = run_loop(&mut robot, &mut twin, policy.as_mut(), &mut observers, &loop_cfg, &AtomicBool::new(false))?;
@@ -144,13 +163,15 @@ pub fn run_case(
     })
 }
 
-/// Every offset x episode, with the module (if `net` is given) and without, in parallel.
+/// Every offset x episode, with the module (if `net` is given) and without, in parallel; the first
+/// `view.shown()` cases drawn in the view.
 pub fn sweep(
     cfg: &Config,
     t: &TransferConfig,
     module: &ModuleConfig,
     policy: &PolicyFactory,
     net: Option<&NetFactory>,
+    view: Option<&View>,
     progress: &(dyn Fn() + Sync),
 ) -> anyhow::Result<Vec<CaseResult>> {
     let mut cases = Vec::new();
@@ -164,8 +185,11 @@ pub fn sweep(
     }
     cases
         .into_par_iter()
-        .map(|(offset, episode, with)| {
-            let r = run_case(cfg, t, module, offset, episode, policy, if with { net } else { None });
+        .enumerate()
+        .map(|(k, (offset, episode, with))| {
+            // The first cases, side by side in the view (each on its own thread).
+            let view = view.filter(|v| k < v.shown()).map(|v| (v.share(), k));
+            let r = run_case(cfg, t, module, offset, episode, policy, if with { net } else { None }, view);
             progress();
             r
         })
