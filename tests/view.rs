@@ -23,6 +23,23 @@ fn tmp(name: &str) -> PathBuf {
     dir.join(name)
 }
 
+/// `rollout --policy demo` of `envs` environments for `steps` steps (seed 3), the first `shown` in the
+/// view: the recording and the CSV.
+fn demo_rollout(name: &str, envs: usize, steps: usize, shown: usize) -> (PathBuf, PathBuf) {
+    let (rrd, csv) = (tmp(&format!("{name}.rrd")), tmp(&format!("{name}.csv")));
+    let out = Command::new(env!("CARGO_BIN_EXE_simtwin"))
+        .args(["rollout", "--policy", "demo", "--seed", "3"])
+        .args(["--envs", &envs.to_string(), "--steps", &steps.to_string(), "--rerun-envs", &shown.to_string()])
+        .arg("--out")
+        .arg(&csv)
+        .arg("--rerun")
+        .arg(&rrd)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    (rrd, csv)
+}
+
 /// Per entity: the `step` values its temporal rows were logged at, and its chunks.
 struct Recording {
     steps: BTreeMap<String, BTreeSet<i64>>,
@@ -76,16 +93,7 @@ impl Recording {
 
 #[test]
 fn a_demonstration_rollout_writes_a_view_with_every_body_and_one_frame_per_step() {
-    let (rrd, csv) = (tmp("demo.rrd"), tmp("demo.csv"));
-    let out = Command::new(env!("CARGO_BIN_EXE_simtwin"))
-        .args(["rollout", "--policy", "demo", "--envs", &ENVS.to_string(), "--steps", &STEPS.to_string(), "--seed", "3"])
-        .arg("--out")
-        .arg(&csv)
-        .arg("--rerun")
-        .arg(&rrd)
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let (rrd, csv) = demo_rollout("demo", ENVS, STEPS, ENVS);
     let rec = read(&rrd);
 
     // Each environment: the arm's and the cabinet's links, the gripper's fingers and the handle among
@@ -153,15 +161,7 @@ fn rerun_s_own_loader_verifies_the_recording() {
     if Command::new(&rerun).arg("--version").output().is_err() {
         return ci::missing("rerun_s_own_loader_verifies_the_recording", "the `rerun` command", "pip install rerun-sdk==0.36.3");
     }
-    let (rrd, csv) = (tmp("verify.rrd"), tmp("verify.csv"));
-    let out = Command::new(env!("CARGO_BIN_EXE_simtwin"))
-        .args(["rollout", "--policy", "demo", "--envs", "3", "--steps", "40", "--rerun-envs", "3", "--out"])
-        .arg(&csv)
-        .arg("--rerun")
-        .arg(&rrd)
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let (rrd, _) = demo_rollout("verify", 3, 40, 3);
     let verify = Command::new(&rerun).args(["rrd", "verify"]).arg(&rrd).output().unwrap();
     assert!(
         verify.status.success(),

@@ -130,15 +130,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         None => ("demo".to_string(), evaluate_viewed(&mut env, args.episodes, None, view.as_mut())?),
     };
     if let Some(view) = &view {
-        view.finish()?;
-        if let Some(rrd) = &args.view.rerun {
-            eprintln!(
-                "wrote {} (the first {} environments; open it with `rerun {}`)",
-                rrd.display(),
-                view.shown(),
-                rrd.display()
-            );
-        }
+        view.close(&args.view, &format!("the first {} environments", view.shown()))?;
     }
     let mut e = summarize(&policy, env.describe(), &stats);
     e.wall_time_s = t0.elapsed().as_secs_f64();

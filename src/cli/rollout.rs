@@ -310,15 +310,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     let pngs = plot_trace(&trace, dt, &out_path)?;
     if let Some(view) = &view {
-        view.finish()?;
-        if let Some(rrd) = &args.view.rerun {
-            eprintln!(
-                "wrote {} (the first {} environments; open it with `rerun {}`)",
-                rrd.display(),
-                view.shown(),
-                rrd.display()
-            );
-        }
+        view.close(&args.view, &format!("the first {} environments", view.shown()))?;
     }
     eprintln!(
         "wrote {} ({} steps x {} envs) and {}; guard resets: {resets}",

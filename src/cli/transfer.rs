@@ -121,14 +121,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let view = crate::view::View::open(&a.view, std::sync::Arc::new(cfg.build()?.0), cases)?;
     let results = sweep(&cfg, &t, &cfg.twin.module, &make_policy, Some(&make_net), view.as_ref(), &|| bar.inc(1))?;
     bar.finish_and_clear();
-    if let (Some(view), Some(rrd)) = (&view, &a.view.rerun) {
-        view.finish()?;
-        eprintln!(
-            "wrote {} (the first {} cases side by side; open it with `rerun {}`)",
-            rrd.display(),
-            view.shown(),
-            rrd.display()
-        );
+    if let Some(view) = &view {
+        view.close(&a.view, &format!("the first {} cases side by side", view.shown()))?;
     }
 
     let axis = if a.lateral { "y (sideways)" } else { "x (approach, + toward the robot)" };

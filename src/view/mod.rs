@@ -250,6 +250,15 @@ impl View {
         self.stream.finish()
     }
 
+    /// Finishes the view and, for a file, says where it is and what it shows.
+    pub fn close(&self, args: &ViewArgs, what: &str) -> anyhow::Result<()> {
+        self.finish()?;
+        if let Some(rrd) = &args.rerun {
+            eprintln!("wrote {} ({what}; open it with `rerun {}`)", rrd.display(), rrd.display());
+        }
+        Ok(())
+    }
+
     fn kinematics(&self, q: &[f32], p: &Params<f32>) -> Kinematics<f32> {
         let roots = [base_transform(&p.robot_base), base_transform(&p.cabinet_base)];
         let mut kin = Kinematics::default();
