@@ -62,14 +62,16 @@ fn read(path: &PathBuf) -> Recording {
 }
 
 impl Recording {
-    /// The values of one scalar series in step order.
-    fn scalars(&self, entity: &str) -> Vec<(i64, f64)> {
+    /// Line `line` of one plot, in step order.
+    fn scalars(&self, entity: &str, line: usize) -> Vec<(i64, f64)> {
         let component = rerun::Scalars::descriptor_scalars().component;
         let mut out = Vec::new();
         for c in self.chunks.iter().filter(|c| c.entity_path().to_string() == entity) {
-            let steps = c.timelines().get(&"step".into()).expect("a temporal series").times_raw().to_vec();
+            // The line names are static: no step, no values.
+            let Some(steps) = c.timelines().get(&"step".into()) else { continue };
+            let steps = steps.times_raw().to_vec();
             for (s, v) in steps.iter().zip(c.iter_slices::<f64>(component)) {
-                out.push((*s, v[0]));
+                out.push((*s, v[line]));
             }
         }
         out.sort_by_key(|p| p.0);
@@ -120,8 +122,10 @@ fn a_demonstration_rollout_writes_a_view_with_every_body_and_one_frame_per_step(
         .filter(|f| f[1] == "0")
         .map(|f| f[drawer].parse::<f32>().unwrap() as f64)
         .collect();
-    let opening = rec.scalars("/plots/env_0/opening");
+    let opening = rec.scalars("/plots/opening", 0);
     assert_eq!(opening.len(), STEPS);
+    let other = rec.scalars("/plots/opening", ENVS - 1);
+    assert!(other.last().unwrap().1 > 0.3, "the last environment shown opens its drawer too");
     for ((step, v), c) in opening.iter().zip(&from_csv) {
         assert!((v - c).abs() < 1e-6, "step {step}: view {v} against CSV {c}");
     }

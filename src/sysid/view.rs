@@ -1,6 +1,6 @@
 //! The diagnosis in the 3D view: at each measured sample, the model's replay of the recorded commands
 //! (the nominal model in `env_0`, the corrected one in `env_1`) with the measured arm beside each as a
-//! translucent ghost, and every channel's measured, nominal and corrected signal as plots.
+//! translucent ghost, and every channel's measured, nominal and corrected signal as one plot.
 
 use super::fit::Search;
 use super::replay::{Replay, Signals};
@@ -31,6 +31,7 @@ pub fn draw(view: &mut View, replay: &Replay, search: &Search, nominal: &Params<
         }
         q
     };
+    let lines = ["measured", "nominal", "corrected"].map(String::from);
     view.at(0, replay.t.first().copied().unwrap_or(0.0));
     view.event(
         Level::Info,
@@ -46,14 +47,8 @@ pub fn draw(view: &mut View, replay: &Replay, search: &Search, nominal: &Params<
             view.ghost(e, &measured, nominal)?;
         }
         for (c, name) in layout.names.iter().enumerate() {
-            for (which, signals) in
-                [("measured", &replay.measured), ("nominal", &search.baseline.predicted), ("corrected", &search.model.predicted)]
-            {
-                let v = signals[i][c];
-                if v.is_finite() {
-                    view.scalar(&format!("plots/{name}/{which}"), v)?;
-                }
-            }
+            let values = [&replay.measured, &search.baseline.predicted, &search.model.predicted].map(|s| s[i][c]);
+            view.plot(&format!("plots/{name}"), &lines, &values)?;
         }
     }
     view.finish()

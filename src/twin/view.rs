@@ -18,20 +18,22 @@ pub struct Viewed<'a> {
     readings_seen: usize,
     corrections_seen: usize,
     undone_seen: usize,
+    /// The abstract state the Twin-Net read last (NaN before its first reading).
+    measured_state: f64,
 }
 
 impl<'a> Viewed<'a> {
     pub fn new(view: &'a mut View, module: Option<&'a mut TwinModule>, env: usize) -> Viewed<'a> {
-        Viewed { view, module, env, readings_seen: 0, corrections_seen: 0, undone_seen: 0 }
+        Viewed { view, module, env, readings_seen: 0, corrections_seen: 0, undone_seen: 0, measured_state: f64::NAN }
     }
 
     fn module_news(&mut self) -> anyhow::Result<()> {
         let Some(m) = self.module.as_deref() else { return Ok(()) };
+        let states: Vec<String> = AbstractState::ALL.iter().map(|s| s.name().to_string()).collect();
         for r in &m.readings[self.readings_seen..] {
-            self.view.scalar(&format!("plots/env_{}/abstract_state/measured", self.env), r.measured.index() as f64)?;
-            for s in AbstractState::ALL {
-                self.view.scalar(&format!("plots/env_{}/twin_net/{}", self.env, s.name()), r.probabilities[s.index()] as f64)?;
-            }
+            self.measured_state = r.measured.index() as f64;
+            let p: Vec<f64> = AbstractState::ALL.iter().map(|s| r.probabilities[s.index()] as f64).collect();
+            self.view.plot(&format!("plots/env_{}/twin_net", self.env), &states, &p)?;
         }
         self.readings_seen = m.readings.len();
         for c in &m.log[self.corrections_seen..] {
@@ -64,10 +66,13 @@ impl Observer for Viewed<'_> {
             m.observe(sample, twin)?;
         }
         self.view.at(sample.tick, sample.t);
+        self.module_news()?;
         let state = *twin.state();
         let params = twin.params();
         self.view.environment(self.env, &state, &params)?;
         let scene = twin.env.scene.clone();
+        let sources = ["measured".to_string(), "simulated".to_string()];
+        let e = self.env;
         if sample.measured_q.len() == scene.arm_dofs.len() {
             let mut q = state.q;
             for (&d, &m) in scene.arm_dofs.iter().zip(sample.measured_q) {
@@ -77,23 +82,24 @@ impl Observer for Viewed<'_> {
                 let dof = &scene.tree.dofs[scene.gripper_dof];
                 q[scene.gripper_dof] = dof.lower + (g.position_percent as f32 / 100.0) * (dof.upper - dof.lower);
             }
-            self.view.ghost(self.env, &q, &params)?;
+            self.view.ghost(e, &q, &params)?;
             for (i, name) in sample.names.iter().enumerate() {
-                self.view.scalar(&format!("plots/env_{}/joints/{name}/measured", self.env), sample.measured_q[i])?;
-                self.view.scalar(&format!("plots/env_{}/joints/{name}/simulated", self.env), sample.simulated.q[i])?;
+                self.view.plot(
+                    &format!("plots/env_{e}/joint/{name}"),
+                    &sources,
+                    &[sample.measured_q[i], sample.simulated.q[i]],
+                )?;
             }
         }
-        if let Some(w) = sample.wrench {
-            let f = w.force.map(|v| v as f32);
-            self.view.series(&format!("plots/env_{}/force/measured", self.env), &[("fx", f[0]), ("fy", f[1]), ("fz", f[2])])?;
+        let measured = sample.wrench.map(|w| w.force).unwrap_or([f64::NAN; 3]);
+        for (k, axis) in ["fx", "fy", "fz"].iter().enumerate() {
+            let path = format!("plots/env_{e}/force/{axis}");
+            self.view.plot(&path, &sources, &[measured[k], sample.simulated.estimated_wrench[k]])?;
         }
-        let e = sample.simulated.estimated_wrench.map(|v| v as f32);
-        self.view.series(&format!("plots/env_{}/force/simulated", self.env), &[("fx", e[0]), ("fy", e[1]), ("fz", e[2])])?;
-        self.view.scalar(
-            &format!("plots/env_{}/abstract_state/simulated", self.env),
-            sample.simulated.abstract_state.index() as f64,
-        )?;
-        self.module_news()
+        let states = [self.measured_state, sample.simulated.abstract_state.index() as f64];
+        let names = ["measured (Twin-Net)".to_string(), "simulated".to_string()];
+        self.view.plot(&format!("plots/env_{e}/abstract_state"), &names, &states)?;
+        self.view.plot(&format!("plots/env_{e}/opening"), &["twin".to_string()], &[sample.simulated.opening])
     }
 
     fn end(&mut self, arrived: &[Feedback]) -> anyhow::Result<()> {

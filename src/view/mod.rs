@@ -12,7 +12,8 @@
 //! - `world/env_<e>/<robot|cabinet>/<link>`: each link's pose per step, its collision shapes below it;
 //! - `world/env_<e>/contacts`: contact points and force arrows (`ARROW_M_PER_N`);
 //! - `world/env_<e>/real/<link>`: the measured arm, translucent, beside the twin (deploy, transfer);
-//! - `plots/...`: scalar series (opening, forces, joints, probabilities); `events`: text.
+//! - `plots/...`: one plot per quantity, a line per environment or per source (measured, simulated);
+//!   `events`: text.
 //!
 //! Timelines: `step` (control steps of the simulator) and `time` (seconds).
 
@@ -86,6 +87,8 @@ pub struct View {
     /// The handle drawn per environment (radius, half length): randomisation changes it per episode.
     handles: Vec<Option<(f32, f32)>>,
     ghost_drawn: Vec<bool>,
+    /// The plots whose lines are named.
+    named: std::collections::HashSet<String>,
 }
 
 fn articulation_name(a: usize) -> &'static str {
@@ -108,7 +111,8 @@ impl View {
         };
         anyhow::ensure!(args.rerun_envs > 0, "--rerun-envs must be at least 1");
         let shown = envs.min(args.rerun_envs);
-        let view = View { stream, scene, shown, handles: vec![None; shown], ghost_drawn: vec![false; shown] };
+        let view =
+            View { stream, scene, shown, handles: vec![None; shown], ghost_drawn: vec![false; shown], named: Default::default() };
         view.stream.z_up("world")?;
         let columns = (shown as f64).sqrt().ceil() as usize;
         for e in 0..shown {
@@ -127,6 +131,7 @@ impl View {
             shown: self.shown,
             handles: vec![None; self.shown],
             ghost_drawn: vec![false; self.shown],
+            named: Default::default(),
         }
     }
 
@@ -198,19 +203,24 @@ impl View {
                 arrows.push([v.x, v.y, v.z]);
             }
         }
-        self.stream.arrows(&format!("world/env_{e}/contacts"), &points, &arrows, [40, 200, 80, 255])?;
-        let w = &state.contact_wrench;
-        self.series(&format!("plots/env_{e}/contact_force"), &[("fx", w[0]), ("fy", w[1]), ("fz", w[2])])?;
-        self.stream.scalar(&format!("plots/env_{e}/opening"), state.q[self.scene.drawer_dof] as f64)?;
-        Ok(())
+        self.stream.arrows(&format!("world/env_{e}/contacts"), &points, &arrows, [40, 200, 80, 255])
     }
 
-    /// A batch's state: the environments shown, in one call.
+    /// A batch's state: the environments shown, and the drawer's opening and the contact force on
+    /// the gripper of each as one plot apiece (`plots/opening`, `plots/contact_force`; a line per
+    /// environment).
     pub fn batch(&mut self, states: &Soa<State<f32>>, params: &Soa<Params<f32>>) -> anyhow::Result<()> {
-        for e in 0..self.shown.min(states.envs()) {
-            self.environment(e, &states.get(e), &params.get(e))?;
+        let n = self.shown.min(states.envs());
+        let (mut opening, mut force) = (Vec::with_capacity(n), Vec::with_capacity(n));
+        for e in 0..n {
+            let s = states.get(e);
+            self.environment(e, &s, &params.get(e))?;
+            opening.push(s.q[self.scene.drawer_dof] as f64);
+            force.push(s.contact_wrench[..3].iter().map(|f| (f * f) as f64).sum::<f64>().sqrt());
         }
-        Ok(())
+        let envs: Vec<String> = (0..n).map(|e| format!("env_{e}")).collect();
+        self.plot("plots/opening", &envs, &opening)?;
+        self.plot("plots/contact_force", &envs, &force)
     }
 
     /// The measured robot beside environment `e`'s twin: its links from `q` (the twin's DOF vector with
@@ -228,16 +238,13 @@ impl View {
         self.poses(e, "real/", &kin, |b| tree.bodies[b].articulation == ROBOT)
     }
 
-    /// One scalar per named channel, as `path/<name>`.
-    pub fn series(&self, path: &str, channels: &[(&str, f32)]) -> anyhow::Result<()> {
-        for (name, v) in channels {
-            self.stream.scalar(&format!("{path}/{name}"), *v as f64)?;
+    /// The plot at `path` now: one line per name (named once, on the plot's first values).
+    pub fn plot(&mut self, path: &str, names: &[String], values: &[f64]) -> anyhow::Result<()> {
+        debug_assert_eq!(names.len(), values.len());
+        if self.named.insert(path.to_string()) {
+            self.stream.line_names(path, names)?;
         }
-        Ok(())
-    }
-
-    pub fn scalar(&self, path: &str, v: f64) -> anyhow::Result<()> {
-        self.stream.scalar(path, v)
+        self.stream.scalars(path, values)
     }
 
     /// A line of text on the `events` log at the current time.

@@ -73,7 +73,8 @@ mod with_rerun {
                     path,
                     &rerun::Capsules3D::from_lengths_and_radii([2.0 * half_length], [radius])
                         .with_translations([[0.0, 0.0, -half_length]])
-                        .with_colors([color]),
+                        .with_colors([color])
+                        .with_fill_mode(solid),
                     fixed,
                 ),
                 ShapeT::Box { half } => self.log(
@@ -95,8 +96,14 @@ mod with_rerun {
             self.log(path, &arrows, false)
         }
 
-        pub fn scalar(&self, path: &str, v: f64) -> anyhow::Result<()> {
-            self.log(path, &rerun::Scalars::single(v), false)
+        /// One value per line of the plot at `path` (NaN: a gap).
+        pub fn scalars(&self, path: &str, values: &[f64]) -> anyhow::Result<()> {
+            self.log(path, &rerun::Scalars::new(values.iter().copied()), false)
+        }
+
+        /// The names of the plot's lines, in the order of `scalars`' values.
+        pub fn line_names(&self, path: &str, names: &[String]) -> anyhow::Result<()> {
+            self.log(path, &rerun::SeriesLines::new().with_names(names.iter().map(|n| n.as_str())), true)
         }
 
         pub fn text(&self, path: &str, text: &str, level: Level) -> anyhow::Result<()> {
@@ -146,7 +153,10 @@ mod without {
         pub fn arrows(&self, _: &str, _: &[[f32; 3]], _: &[[f32; 3]], _: [u8; 4]) -> anyhow::Result<()> {
             match *self {}
         }
-        pub fn scalar(&self, _: &str, _: f64) -> anyhow::Result<()> {
+        pub fn scalars(&self, _: &str, _: &[f64]) -> anyhow::Result<()> {
+            match *self {}
+        }
+        pub fn line_names(&self, _: &str, _: &[String]) -> anyhow::Result<()> {
             match *self {}
         }
         pub fn text(&self, _: &str, _: &str, _: Level) -> anyhow::Result<()> {
