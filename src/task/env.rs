@@ -262,11 +262,16 @@ impl CabinetEnv {
         if self.device.is_some() {
             return self.step_on_device(&acts);
         }
-        let mut noise = vec![0.0f32; k];
-        for e in 0..n {
+        // The noise of each environment is its own counter-based stream, so drawing it in parallel
+        // changes no number (twelve uniforms per normal make it a good part of the task's step).
+        let mut noisy = acts.clone();
+        noisy.par_chunks_mut(k).enumerate().for_each(|(e, a)| {
+            let mut noise = vec![0.0f32; k];
             action_noise(&self.task.randomization, self.seed, e as u32, self.episode[e], self.step_in_episode[e], &mut noise);
-            let a: Vec<f32> = (0..k).map(|j| acts[e * k + j] + noise[j]).collect();
-            self.apply(e, &a);
+            a.iter_mut().zip(noise.iter()).for_each(|(a, w)| *a += w);
+        });
+        for e in 0..n {
+            self.apply(e, &noisy[e * k..(e + 1) * k]);
         }
         self.engine.set_targets(&self.targets)?;
         self.engine.step()?;
@@ -281,7 +286,11 @@ impl CabinetEnv {
                 let f = features(&self.scene, &self.frames, &p, &s);
                 let r = reward(&self.task.reward, &f, &acts[e * k..(e + 1) * k]).total;
                 let a = abstract_state(&self.task.abstract_state, &s, f.opening_rate);
-                (s, f, r, a)
+                // The observation at the step this one ends (the episode's counter moves on below).
+                let mut o = observe(self.task.preset, &self.scene, &self.frames, &s, &f);
+                let step = self.step_in_episode[e] + 1;
+                observation_noise(self.task.observation_noise, self.seed, e as u32, self.episode[e], step, &mut o);
+                (s, f, r, a, o)
             })
             .collect();
         let mut out = StepOutput {
@@ -292,7 +301,7 @@ impl CabinetEnv {
             info: Vec::with_capacity(n),
         };
         let mut mask = vec![false; n];
-        for (e, (s, f, r, a)) in results.into_iter().enumerate() {
+        for (e, (s, f, r, a, mut obs)) in results.into_iter().enumerate() {
             self.step_in_episode[e] += 1;
             self.returns[e] += r;
             let failed = guard[e] != self.guard_seen[e];
@@ -305,7 +314,6 @@ impl CabinetEnv {
                 episode_end: None,
             };
             self.last_features[e] = f;
-            let mut obs = self.observation(e, &s, &f);
             out.final_obs.push(obs);
             if failed || self.step_in_episode[e] as usize >= self.task.episode_steps {
                 info.episode_end = Some(EpisodeStats {
