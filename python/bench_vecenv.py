@@ -11,12 +11,19 @@ the two, and the medians and their ratio are printed as JSON (and written to --o
 
 import argparse
 import json
+import os
 import statistics
+import sys
 import time
 
 import numpy as np
 
-from simtwin import VecEnv
+# Python puts this script's folder first on the path, and there `simtwin/` is the package's source
+# without its compiled extension: import the installed package instead.
+_here = os.path.dirname(os.path.abspath(__file__))
+sys.path = [p for p in sys.path if os.path.abspath(p or os.curdir) != _here]
+
+from simtwin import VecEnv  # noqa: E402
 
 
 def main():
