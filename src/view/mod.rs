@@ -103,13 +103,15 @@ impl View {
     /// The view the flags ask for, or `None` when they ask for none. `envs`: the batch's size; the view
     /// shows the first `--rerun-envs` of them.
     pub fn open(args: &ViewArgs, scene: Arc<Scene<f32>>, envs: usize) -> anyhow::Result<Option<View>> {
-        let stream = match (&args.rerun, &args.rerun_connect) {
-            (None, None) => return Ok(None),
-            (Some(_), Some(_)) => anyhow::bail!("--rerun FILE and --rerun-connect: give one of them"),
-            (Some(path), None) => Stream::save(path)?,
-            (None, Some(url)) => Stream::connect(url)?,
-        };
+        if !args.wanted() {
+            return Ok(None);
+        }
         anyhow::ensure!(args.rerun_envs > 0, "--rerun-envs must be at least 1");
+        let stream = match (&args.rerun, &args.rerun_connect) {
+            (Some(_), Some(_)) => anyhow::bail!("--rerun FILE and --rerun-connect: give one of them"),
+            (Some(path), _) => Stream::save(path)?,
+            (None, url) => Stream::connect(url.as_deref().unwrap_or(DEFAULT_URL))?,
+        };
         let shown = envs.min(args.rerun_envs);
         let view =
             View { stream, scene, shown, handles: vec![None; shown], ghost_drawn: vec![false; shown], named: Default::default() };
