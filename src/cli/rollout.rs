@@ -217,6 +217,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     eprintln!("rollout on {device}");
 
     let mut view = crate::view::View::open(&args.view, scene.clone(), envs)?;
+    // Open-loop actions run every environment on the configuration's parameters.
+    let open_params = crate::backend::layout::Soa::new(if view.is_some() { envs } else { 0 }, &params);
     let file = std::fs::File::create(&tmp).map_err(|e| anyhow::anyhow!("--out {}: {e}", tmp.display()))?;
     let mut out = std::io::BufWriter::new(file);
     writeln!(out, "{}", header.join(","))?;
@@ -264,12 +266,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     let (states, params) = env.snapshot()?;
                     view.batch(&states, params)?;
                 }
-                Source::Open(engine, _, _) => {
-                    let states = engine.read_state()?;
-                    for e in 0..view.shown() {
-                        view.environment(e, &states.get(e), &params)?;
-                    }
-                }
+                Source::Open(engine, _, _) => view.batch(&engine.read_state()?, &open_params)?,
             }
         }
         let engine: &mut dyn crate::backend::Engine = match &mut source {

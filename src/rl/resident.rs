@@ -19,7 +19,7 @@
 use super::bridge;
 use super::replay::{StepTensors, TensorNStep};
 use super::sac::Losses;
-use super::train::{end_run, evaluate_now, push_episode, save_run, Pace, ResidentCounts, Run, TrainOutcome, TrainSetup};
+use super::train::{end_run, evaluate_if_due, push_episode, save_run, Pace, ResidentCounts, Run, TrainOutcome, TrainSetup};
 use crate::task::gpu::{O_DONE, O_END_OPENING, O_END_RETURN, O_FINAL_OBS, O_OBS, O_REWARD, O_SUCCESS, O_WORDS};
 use crate::task::OBS_DIM;
 use burn::module::Module;
@@ -158,13 +158,8 @@ pub(super) fn train_resident(setup: &TrainSetup, run: Run, stop: &AtomicBool) ->
         if episodes_ended > 0 {
             pace.show(&progress, n);
         }
-        pace.bar.set_position(progress.env_steps);
-
-        if let Some(eval_env) = eval_env.as_mut().filter(|_| pace.eval_due(&progress)) {
-            let solved = evaluate_now(setup, eval_env, &mut sac, &mut progress, &mut pace)?;
-            if solved {
-                break;
-            }
+        if evaluate_if_due(setup, eval_env.as_mut(), &mut sac, &mut progress, &mut pace)? {
+            break;
         }
 
         if pace.checkpoint_due(&progress, all_restarted, env.task.episode_steps) {

@@ -227,13 +227,8 @@ pub fn train(setup: &TrainSetup, resume: bool, stop: &AtomicBool) -> anyhow::Res
             }
             pace.show(&progress, n);
         }
-        pace.bar.set_position(progress.env_steps);
-
-        if let Some(eval_env) = eval_env.as_mut().filter(|_| pace.eval_due(&progress)) {
-            let solved = evaluate_now(setup, eval_env, &mut sac, &mut progress, &mut pace)?;
-            if solved {
-                break;
-            }
+        if evaluate_if_due(setup, eval_env.as_mut(), &mut sac, &mut progress, &mut pace)? {
+            break;
         }
 
         let boundary = out.done.iter().all(|d| *d);
@@ -353,15 +348,17 @@ pub(super) fn push_episode(progress: &mut Progress, at: (u64, u64), wall: f64, e
     });
 }
 
-/// A held-out evaluation now (the policy kept where it is the best), and the next one scheduled; true
-/// where the run is solved.
-pub(super) fn evaluate_now(
+/// The bar moved to the run's env-steps and, where one is due, a held-out evaluation (the policy kept
+/// where it is the best) with the next one scheduled; true where the run is solved.
+pub(super) fn evaluate_if_due(
     setup: &TrainSetup,
-    eval_env: &mut CabinetEnv,
+    eval_env: Option<&mut CabinetEnv>,
     sac: &mut Sac,
     progress: &mut Progress,
     pace: &mut Pace,
 ) -> anyhow::Result<bool> {
+    pace.bar.set_position(progress.env_steps);
+    let Some(eval_env) = eval_env.filter(|_| pace.eval_due(progress)) else { return Ok(false) };
     let row = evaluate_and_keep(eval_env, sac, progress, pace.wall())?;
     pace.evaluated(progress);
     say(&pace.bar, setup.progress_bar, eval_line(&row));

@@ -88,6 +88,22 @@ pub struct CabinetEnv {
     action_dofs: Vec<usize>,
 }
 
+/// The observation of environment `e` at step `step` of episode `episode` (`at`), with its sensor
+/// noise (each environment's own counter-based stream).
+fn noisy_observation(
+    task: &TaskConfig,
+    scene: &Scene<f32>,
+    frames: &TaskFrames,
+    seed: u64,
+    (e, episode, step): (usize, u32, u32),
+    s: &State<f32>,
+    f: &Features,
+) -> [f32; OBS_DIM] {
+    let mut o = observe(task.preset, scene, frames, s, f);
+    observation_noise(task.observation_noise, seed, e as u32, episode, step, &mut o);
+    o
+}
+
 impl CabinetEnv {
     /// The control step (s).
     pub fn control_dt(&self) -> f32 {
@@ -189,9 +205,7 @@ impl CabinetEnv {
     }
 
     fn observation(&self, e: usize, s: &State<f32>, f: &Features) -> [f32; OBS_DIM] {
-        let mut o = observe(self.task.preset, &self.scene, &self.frames, s, f);
-        observation_noise(self.task.observation_noise, self.seed, e as u32, self.episode[e], self.step_in_episode[e], &mut o);
-        o
+        noisy_observation(&self.task, &self.scene, &self.frames, self.seed, (e, self.episode[e], self.step_in_episode[e]), s, f)
     }
 
     /// Starts every environment's first episode; returns the observations.
@@ -287,9 +301,8 @@ impl CabinetEnv {
                 let r = reward(&self.task.reward, &f, &acts[e * k..(e + 1) * k]).total;
                 let a = abstract_state(&self.task.abstract_state, &s, f.opening_rate);
                 // The observation at the step this one ends (the episode's counter moves on below).
-                let mut o = observe(self.task.preset, &self.scene, &self.frames, &s, &f);
-                let step = self.step_in_episode[e] + 1;
-                observation_noise(self.task.observation_noise, self.seed, e as u32, self.episode[e], step, &mut o);
+                let at = (e, self.episode[e], self.step_in_episode[e] + 1);
+                let o = noisy_observation(&self.task, &self.scene, &self.frames, self.seed, at, &s, &f);
                 (s, f, r, a, o)
             })
             .collect();
@@ -454,8 +467,11 @@ impl CabinetEnv {
     /// Every environment's state and parameters as they are now (read back from a GPU), for a view of
     /// the batch.
     pub fn snapshot(&mut self) -> anyhow::Result<(Soa<State<f32>>, &Soa<Params<f32>>)> {
-        self.refresh_mirrors()?;
-        Ok((self.engine.read_state()?, &self.params))
+        let state = self.engine.read_state()?;
+        if self.mirrors_stale {
+            self.refresh_mirrors_from(&state)?;
+        }
+        Ok((state, &self.params))
     }
 
     /// Brings the host mirrors (targets, parameters, features, handle start) up to date with the device.
@@ -464,6 +480,10 @@ impl CabinetEnv {
             return Ok(());
         }
         let state = self.engine.read_state()?;
+        self.refresh_mirrors_from(&state)
+    }
+
+    fn refresh_mirrors_from(&mut self, state: &Soa<State<f32>>) -> anyhow::Result<()> {
         let gpu = self.engine.as_gpu().expect("mirrors go stale only on the GPU engine");
         self.params = gpu.read_params()?;
         for e in 0..self.envs {

@@ -17,14 +17,15 @@ pub struct Viewed<'a> {
     env: usize,
     readings_seen: usize,
     corrections_seen: usize,
-    undone_seen: usize,
+    /// Per correction record, whether its undoing has been drawn.
+    undone_drawn: Vec<bool>,
     /// The abstract state the Twin-Net read last (NaN before its first reading).
     measured_state: f64,
 }
 
 impl<'a> Viewed<'a> {
     pub fn new(view: &'a mut View, module: Option<&'a mut TwinModule>, env: usize) -> Viewed<'a> {
-        Viewed { view, module, env, readings_seen: 0, corrections_seen: 0, undone_seen: 0, measured_state: f64::NAN }
+        Viewed { view, module, env, readings_seen: 0, corrections_seen: 0, undone_drawn: Vec::new(), measured_state: f64::NAN }
     }
 
     fn module_news(&mut self) -> anyhow::Result<()> {
@@ -51,11 +52,13 @@ impl<'a> Viewed<'a> {
             self.view.event(Level::Warn, &text)?;
         }
         self.corrections_seen = m.log.len();
-        let undone: Vec<&str> = m.log.iter().filter_map(|c| c.undone_because.as_deref()).collect();
-        for why in &undone[self.undone_seen.min(undone.len())..] {
-            self.view.event(Level::Warn, &format!("env_{}: correction undone: {why}", self.env))?;
+        self.undone_drawn.resize(m.log.len(), false);
+        for (c, drawn) in m.log.iter().zip(self.undone_drawn.iter_mut()) {
+            if let (Some(why), false) = (&c.undone_because, *drawn) {
+                self.view.event(Level::Warn, &format!("env_{}: correction ({}) undone: {why}", self.env, c.correction))?;
+                *drawn = true;
+            }
         }
-        self.undone_seen = undone.len();
         Ok(())
     }
 }
