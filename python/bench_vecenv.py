@@ -3,10 +3,11 @@
     python python/bench_vecenv.py --envs 1024 --backend cpu
     python python/bench_vecenv.py --envs 1024 --backend gpu --adapter software
 
-Both loops step the same batch with uniform random actions in [-1, 1]; the Python one makes them with
-NumPy and calls `VecEnv.step` (actions in, observations, rewards, flags and the info arrays out), the
-Rust one (`VecEnv.bench_rust`) loops `CabinetEnv::step` with no interpreter. Repeats alternate between
-the two, and the medians and their ratio are printed as JSON (and written to --out if given).
+The loops step the same batch with uniform random actions in [-1, 1]; the Python ones make them with
+NumPy and call `VecEnv.step` (actions in, new arrays of observations, rewards, flags and the info out,
+with Gymnasium's masks) or `VecEnv.step_into` (the same written into arrays made once), the Rust one
+(`VecEnv.bench_rust`) loops `CabinetEnv::step` with no interpreter. Repeats alternate between the
+three, and the medians and their ratios to Rust are printed as JSON (and written to --out if given).
 """
 
 import argparse
@@ -47,11 +48,21 @@ def main():
             env.step(rng.uniform(-1.0, 1.0, shape).astype(np.float32))
         return a.steps * a.envs / (time.perf_counter() - t)
 
+    out = env.make_buffers()
+
+    def into_loop():
+        t = time.perf_counter()
+        for _ in range(a.steps):
+            env.step_into(rng.uniform(-1.0, 1.0, shape).astype(np.float32), out)
+        return a.steps * a.envs / (time.perf_counter() - t)
+
     python_loop()  # warm-up: first contacts, pipeline caches
+    into_loop()
     env.bench_rust(max(1, a.steps // 5))
-    py, rust = [], []
+    py, into, rust = [], [], []
     for r in range(a.repeats):
         py.append(python_loop())
+        into.append(into_loop())
         rust.append(env.bench_rust(a.steps, r))
     result = {
         "backend": a.backend,
@@ -60,11 +71,14 @@ def main():
         "envs": a.envs,
         "steps_per_repeat": a.steps,
         "python_env_steps_per_s": statistics.median(py),
+        "python_step_into_env_steps_per_s": statistics.median(into),
         "rust_env_steps_per_s": statistics.median(rust),
         "python_all": py,
+        "python_step_into_all": into,
         "rust_all": rust,
     }
     result["ratio"] = result["python_env_steps_per_s"] / result["rust_env_steps_per_s"]
+    result["ratio_step_into"] = result["python_step_into_env_steps_per_s"] / result["rust_env_steps_per_s"]
     text = json.dumps(result, indent=2)
     print(text)
     if a.out:

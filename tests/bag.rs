@@ -148,12 +148,15 @@ fn truncated_bag_names_file_offset_and_time() {
 #[test]
 fn missing_topic_unknown_joint_and_stamps_going_back() {
     let mut r = recording(50);
-    // A bag without the endpoint state.
+    // A bag without the endpoint state reads, with the wrench absent (never zero) and a warning
+    // that names the file and the topic.
     r.wrench = Series::new(&["fx", "fy", "fz", "tx", "ty", "tz"]);
     let path = tmp("no_endpoint.bag");
     r.write_bag(&path, Compression::None, "drawer_top_joint").unwrap();
-    let e = Recording::read(&path, &channels()).unwrap_err().to_string();
-    assert!(e.contains("no_endpoint.bag") && e.contains(topics::ENDPOINT_STATE), "{e}");
+    let read = Recording::read(&path, &channels()).unwrap();
+    assert!(read.wrench.is_empty());
+    let w = read.warnings.join("\n");
+    assert!(w.contains("no_endpoint.bag") && w.contains(topics::ENDPOINT_STATE) && w.contains("absent"), "{w}");
 
     let mut r = recording(50);
     r.command.names[2] = "left_e0".into();

@@ -91,8 +91,12 @@ fn the_twin_opens_the_drawer_at_offsets_where_the_loop_without_it_fails() {
             "with the module: {:.3} m, stop {:?}, corrections {:#?}",
             with.opening, with.stop, with.corrections
         );
-        // The module's estimate of where the cabinet stands is the hidden offset, to a centimetre.
+        // The module's estimate of where the cabinet stands is the hidden offset, to a centimetre, and
+        // the offsets its evidence allows hold the truth.
         assert!((with.estimated_offset - offset).abs() < 0.01, "estimate {:+.3} m for {offset:+.2} m", with.estimated_offset);
+        let e = with.estimate.as_ref().expect("the module reports its estimate");
+        assert_eq!(with.truth_allowed, Some(true), "{e:#?}");
+        assert!(e.gave_up.is_none() && !e.evidence.is_empty(), "{e:#?}");
     }
 }
 
@@ -102,7 +106,37 @@ fn agreement_and_sensor_noise_alone_make_no_correction() {
         let r = case(0.0, true, episode, noise);
         assert!(r.success, "nominal cabinet, noise x{noise}: opened {:.3} m, stop {:?}", r.opening, r.stop);
         assert!(r.corrections.is_empty(), "noise x{noise} made corrections: {:#?}", r.corrections);
+        assert_eq!(r.truth_allowed, Some(true), "{:#?}", r.estimate);
     }
+}
+
+/// No handle within the module's reach (the cabinet 30 cm farther than believed): every grasp closes
+/// on air, each search step is tried once, and when the corrections' budget is spent the module hands
+/// the policy the nominal model for good, instead of cycling between places.
+#[test]
+fn a_search_that_finds_nothing_hands_back_the_nominal_model() {
+    let cfg = Config::default_embedded();
+    let t = TransferConfig::sweep(false, 1, 11, cfg.task.success_opening);
+    let reality =
+        simtwin::sysid::reality::Reality::from_toml_str(&simtwin::twin::transfer::reality_toml(&t, [-0.30, 0.0], 11), "reality")
+            .unwrap();
+    let emulator = simtwin::twin::emulator::BaxterEmulator::new(&cfg, &reality, Default::default()).unwrap();
+    let mut robot = simtwin::twin::emulator::EmulatedRobot::new(emulator);
+    robot.latency = t.latency;
+    let mut twin = TwinSim::new(&cfg).unwrap();
+    let x0 = twin.params().cabinet_base[0];
+    let mut module = simtwin::twin::module::TwinModule::new(load(trained_net()), &cfg.twin.module, &twin);
+    demo_with_module(&mut robot, &mut twin, &mut module);
+    eprintln!("corrections {:#?}\nestimate {:#?}", module.log, module.estimate(&twin));
+    assert!(module.gave_up.is_some(), "the module never gave up: {:#?}", module.log);
+    assert!(module.log.len() <= cfg.twin.module.max_corrections, "{:#?}", module.log);
+    assert!(module.log.iter().all(|c| c.change.after < x0 as f64), "a search nearer than believed: {:#?}", module.log);
+    let places: Vec<f64> = module.log.iter().map(|c| c.change.after).collect();
+    for (i, a) in places.iter().enumerate() {
+        assert!(places[..i].iter().all(|b| (a - b).abs() > 1e-4), "a place tried twice: {places:?}");
+    }
+    assert!(module.log.iter().all(|c| c.undone_at.is_some()), "a correction kept after giving up: {:#?}", module.log);
+    assert_eq!(twin.params().cabinet_base[0], x0, "the nominal model was not handed back");
 }
 
 #[test]

@@ -19,7 +19,8 @@ def main():
     t = time.perf_counter()
     for _ in range(env.episode_steps):
         _, _, _, truncated, info = env.step(policy())
-        opened |= truncated & info["success"]
+        if truncated.any():
+            opened |= truncated & info["final_info"]["success"]
     seconds = time.perf_counter() - t
     print(f"{env.engine}: {n} environments, {opened.sum()} of {n} drawers opened by the demonstration "
           f"({n * env.episode_steps / seconds:,.0f} env-steps/s)")

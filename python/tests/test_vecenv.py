@@ -67,11 +67,11 @@ def test_an_episode_ends_at_the_time_limit_with_its_final_observation():
         if step < env.episode_steps - 1:
             assert not trunc.any()
     assert trunc.all() and not term.any()
-    assert info["_final_obs"].all()
+    assert info["_final_obs"].all() and info["_final_info"].all()
     final = np.stack(info["final_obs"])
     # The next episode's first observation is returned; the one that ended the episode is apart.
     assert np.abs(final - obs).max() > 1e-3
-    assert np.isfinite(info["episode_return"]).all()
+    assert np.isfinite(info["final_info"]["episode_return"]).all() and info["final_info"]["_episode_return"].all()
     # The next episode starts where episodes start (randomised afresh: near, not equal to, the first).
     assert np.abs(obs - first).max() < 0.5
 
@@ -84,7 +84,7 @@ def test_the_demonstration_opens_drawers_from_python():
     for _ in range(env.episode_steps):
         _, _, _, trunc, info = env.step(policy())
         if trunc.any():
-            successes.extend(info["success"][trunc])
+            successes.extend(info["final_info"]["success"][trunc])
     assert len(successes) == 4
     assert sum(successes) >= 3, successes
 

@@ -23,7 +23,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Instant;
 
-#[derive(clap::Args, Debug)]
+#[derive(clap::Args, Debug, Clone)]
 pub struct Args {
     /// Backends to measure, comma separated: cpu, gpu, auto.
     #[arg(long, value_enum, value_delimiter = ',', default_value = "cpu")]
@@ -66,6 +66,16 @@ pub struct Args {
     /// device-resident one.
     #[arg(long)]
     pub host_loop: bool,
+    /// The device check, everything a GPU should be measured on in one run of a few minutes: physics
+    /// alone from 1,024 to 65,536 environments (the CPU engine beside it at 1,024 and 4,096), the
+    /// training loop at 4,096 (device-resident with `--features gpu-learner`), the learner's updates
+    /// per second at batch 256 and 4,096, and the GPU's parity with the CPU reference; one device.json
+    /// and one device.png. Takes `--adapter`; ignores the other sizes.
+    #[arg(long)]
+    pub all: bool,
+    /// With `--all`: small sizes (64 and 256 environments, a few steps), for a software adapter in CI.
+    #[arg(long)]
+    pub small: bool,
 }
 
 pub struct Measurement {
@@ -110,6 +120,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if args.pipeline {
         return run_pipeline(&args);
     }
+    if args.all {
+        return run_all(&args);
+    }
     let cfg = Config::load(args.config.as_deref())?;
     let (scene, params) = cfg.build()?;
     let scene = Arc::new(scene);
@@ -128,89 +141,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         });
         for envs in sizes {
             anyhow::ensure!(envs > 0, "--envs must be at least 1");
-            let spec = EngineSpec::new(scene.clone(), &params, &start, envs, &cfg.physics);
-            let rss_before = resident_bytes();
-            let mut engine = match create(kind, args.adapter, spec) {
-                Ok(e) => e,
-                // Too many environments for this device's buffers: the sweep ends here for it.
-                Err(e)
-                    if e.downcast_ref::<crate::backend::gpu::GpuError>()
-                        .is_some_and(|g| matches!(g, crate::backend::gpu::GpuError::BufferLimit { .. })) =>
-                {
-                    eprintln!("{kind:?} at {envs} environments: {e}");
-                    break;
-                }
-                Err(e) => return Err(e),
-            };
-            let dt = cfg.physics.control_dt as f32;
-            let mut targets = vec![0.0f32; MAX_DOFS * envs];
-            let reset_targets = |t: &mut [f32]| {
-                for d in 0..MAX_DOFS {
-                    t[d * envs..(d + 1) * envs].fill(start.q_target[d]);
-                }
-            };
-            reset_targets(&mut targets);
-            let mut rates = Vec::new();
-            let (mut step_count, mut in_episode) = (0u32, 0usize);
-            // One untimed repeat warms caches, the thread pool and the shader pipeline.
-            for repeat in 0..=args.repeats {
-                let t0 = Instant::now();
-                for _ in 0..args.steps {
-                    if args.episode_steps > 0 && in_episode == args.episode_steps {
-                        engine.reset(&vec![true; envs])?;
-                        reset_targets(&mut targets);
-                        in_episode = 0;
-                    }
-                    // Random actions drawn per environment in parallel, then laid out [dof][env].
-                    let actions: Vec<[f32; ACTION_DIM]> = (0..envs)
-                        .into_par_iter()
-                        .map(|e| {
-                            let mut d = Draws::new(args.seed, e as u32, step_count, Stream::Action);
-                            let mut a = [0.0f32; ACTION_DIM];
-                            for v in a.iter_mut().take(7) {
-                                *v = 2.0 * d.uniform() - 1.0;
-                            }
-                            a[7] = -1.0;
-                            a
-                        })
-                        .collect();
-                    for (e, a) in actions.iter().enumerate() {
-                        apply_action(&scene, a, dt, &mut targets, envs, e);
-                    }
-                    engine.set_targets(&targets)?;
-                    engine.step()?;
-                    step_count += 1;
-                    in_episode += 1;
-                }
-                engine.finish()?;
-                if repeat > 0 {
-                    rates.push((envs * args.steps) as f64 / t0.elapsed().as_secs_f64());
-                }
-            }
-            let measured = match engine.as_gpu().and_then(|g| g.ctx.allocated_bytes()) {
-                Some(b) => Some(b as f64 / envs as f64),
-                None if engine.as_gpu().is_none() => {
-                    resident_bytes().zip(rss_before).map(|(after, before)| after.saturating_sub(before) as f64 / envs as f64)
-                }
-                None => None,
-            };
-            let forces =
-                engine.read_words(std::mem::offset_of!(State<f32>, contact_force) / 4, crate::physics::scene::MAX_CONTACTS)?;
-            let contacts = forces.iter().filter(|f| **f > 0.0).count() as f64 / envs as f64;
-            let guard_resets: u32 = engine.guard_resets()?.iter().sum();
-            let mut sorted = rates.clone();
-            sorted.sort_by(|a, b| a.partial_cmp(b).unwrap());
-            let m = Measurement {
-                backend: format!("{kind:?}").to_lowercase(),
-                adapter: engine.describe(),
-                envs,
-                env_steps_per_s: sorted[sorted.len() / 2],
-                all: rates,
-                record_bytes_per_env: record_bytes_per_env(),
-                measured_bytes_per_env: measured,
-                mean_active_contacts: contacts,
-                guard_resets,
-            };
+            let sizes =
+                PhysicsSizes { steps: args.steps, repeats: args.repeats, episode_steps: args.episode_steps, seed: args.seed };
+            let Some(m) = measure_physics(kind, args.adapter, envs, &sizes, &cfg, &scene, &params, &start)? else { break };
             if args.json {
                 println!("{}", json(&m, &args, &cfg));
             } else {
@@ -225,7 +158,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     m.measured_bytes_per_env.map_or("-".to_string(), |b| format!("{b:.0}"))
                 );
             }
-            anyhow::ensure!(guard_resets == 0, "{guard_resets} solver failures during the benchmark on {}", m.adapter);
+            anyhow::ensure!(m.guard_resets == 0, "{} solver failures during the benchmark on {}", m.guard_resets, m.adapter);
             results.push(m);
         }
     }
@@ -235,6 +168,112 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         println!("run folder: {}", out.display());
     }
     Ok(())
+}
+
+/// Control steps and repeats of one physics measurement.
+pub struct PhysicsSizes {
+    pub steps: usize,
+    pub repeats: usize,
+    pub episode_steps: usize,
+    pub seed: u64,
+}
+
+/// Env-steps/s of one engine at `envs` environments (the median of `repeats` timed repeats after an
+/// untimed one), its memory and contacts; `None` where the device's buffers cannot hold that many.
+#[allow(clippy::too_many_arguments)]
+pub fn measure_physics(
+    kind: BackendKind,
+    adapter: AdapterKind,
+    envs: usize,
+    sizes: &PhysicsSizes,
+    cfg: &Config,
+    scene: &Arc<crate::physics::Scene<f32>>,
+    params: &Params<f32>,
+    start: &State<f32>,
+) -> anyhow::Result<Option<Measurement>> {
+    let spec = EngineSpec::new(scene.clone(), params, start, envs, &cfg.physics);
+    let rss_before = resident_bytes();
+    let mut engine = match create(kind, adapter, spec) {
+        Ok(e) => e,
+        // Too many environments for this device's buffers: the sweep ends here for it.
+        Err(e)
+            if e.downcast_ref::<crate::backend::gpu::GpuError>()
+                .is_some_and(|g| matches!(g, crate::backend::gpu::GpuError::BufferLimit { .. })) =>
+        {
+            eprintln!("{kind:?} at {envs} environments: {e}");
+            return Ok(None);
+        }
+        Err(e) => return Err(e),
+    };
+    let dt = cfg.physics.control_dt as f32;
+    let mut targets = vec![0.0f32; MAX_DOFS * envs];
+    let reset_targets = |t: &mut [f32]| {
+        for d in 0..MAX_DOFS {
+            t[d * envs..(d + 1) * envs].fill(start.q_target[d]);
+        }
+    };
+    reset_targets(&mut targets);
+    let mut rates = Vec::new();
+    let (mut step_count, mut in_episode) = (0u32, 0usize);
+    // One untimed repeat warms caches, the thread pool and the shader pipeline.
+    for repeat in 0..=sizes.repeats {
+        let t0 = Instant::now();
+        for _ in 0..sizes.steps {
+            if sizes.episode_steps > 0 && in_episode == sizes.episode_steps {
+                engine.reset(&vec![true; envs])?;
+                reset_targets(&mut targets);
+                in_episode = 0;
+            }
+            // Random actions drawn per environment in parallel, then laid out [dof][env].
+            let actions: Vec<[f32; ACTION_DIM]> = (0..envs)
+                .into_par_iter()
+                .map(|e| {
+                    let mut d = Draws::new(sizes.seed, e as u32, step_count, Stream::Action);
+                    let mut a = [0.0f32; ACTION_DIM];
+                    for v in a.iter_mut().take(7) {
+                        *v = 2.0 * d.uniform() - 1.0;
+                    }
+                    a[7] = -1.0;
+                    a
+                })
+                .collect();
+            for (e, a) in actions.iter().enumerate() {
+                apply_action(scene, a, dt, &mut targets, envs, e);
+            }
+            engine.set_targets(&targets)?;
+            engine.step()?;
+            step_count += 1;
+            in_episode += 1;
+        }
+        engine.finish()?;
+        if repeat > 0 {
+            rates.push((envs * sizes.steps) as f64 / t0.elapsed().as_secs_f64());
+        }
+    }
+    let measured = match engine.as_gpu().and_then(|g| g.ctx.allocated_bytes()) {
+        Some(b) => Some(b as f64 / envs as f64),
+        None if engine.as_gpu().is_none() => {
+            resident_bytes().zip(rss_before).map(|(after, before)| after.saturating_sub(before) as f64 / envs as f64)
+        }
+        None => None,
+    };
+    let forces = engine.read_words(std::mem::offset_of!(State<f32>, contact_force) / 4, crate::physics::scene::MAX_CONTACTS)?;
+    let contacts = forces.iter().filter(|f| **f > 0.0).count() as f64 / envs as f64;
+    let guard_resets: u32 = engine.guard_resets()?.iter().sum();
+    let mut sorted = rates.clone();
+    sorted.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    let m = Measurement {
+        backend: format!("{kind:?}").to_lowercase(),
+        adapter: engine.describe(),
+        envs,
+        env_steps_per_s: sorted[sorted.len() / 2],
+        all: rates,
+        record_bytes_per_env: record_bytes_per_env(),
+        measured_bytes_per_env: measured,
+        mean_active_contacts: contacts,
+        guard_resets,
+    };
+    Ok(Some(m))
 }
 
 fn json(m: &Measurement, args: &Args, cfg: &Config) -> serde_json::Value {
@@ -346,21 +385,7 @@ fn run_learner(args: &Args, batches: &[usize]) -> anyhow::Result<()> {
     let cfg = Config::load(args.config.as_deref())?;
     let mut rows = Vec::new();
     for &kind in &args.backend {
-        let env = crate::task::CabinetEnv::new(&cfg, kind, args.adapter, 1, args.seed)?;
-        let (device, name) = crate::rl::device::learner_device(&env)?;
-        for &batch in batches {
-            anyhow::ensure!(batch > 0, "--learner: batch sizes must be positive");
-            let mut bench = LearnerBench::new(&cfg, &device, env.action_dim(), batch, args.seed);
-            bench.seconds_per_update(args.steps)?;
-            let mut rates = Vec::new();
-            for _ in 0..args.repeats {
-                rates.push(1.0 / bench.seconds_per_update(args.steps)?);
-            }
-            let mut sorted = rates.clone();
-            sorted.sort_by(|a, b| a.partial_cmp(b).unwrap());
-            let median = sorted[sorted.len() / 2];
-            rows.push(serde_json::json!({"learner": name, "batch": batch, "updates_per_s": median, "all": rates, "hidden": cfg.sac.hidden}));
-        }
+        rows.extend(learner_rows(&cfg, kind, args.adapter, batches, args.steps, args.repeats, args.seed)?);
     }
     // The same measurement on one thread, in a child process (matrixmultiply sizes its pool once per
     // process), so that the table says what the threads bring on this machine, now.
@@ -392,7 +417,10 @@ fn run_learner(args: &Args, batches: &[usize]) -> anyhow::Result<()> {
         }
     }
     if !args.json {
-        println!("{:<40} {:>7} {:>12} {:>22}", "learner", "batch", "updates/s", "one thread (speedup)");
+        println!(
+            "{:<40} {:>7} {:>12} {:>22} {:>9} {:>22}",
+            "learner", "batch", "updates/s", "one thread (speedup)", "GFLOP/s", "of the product rate"
+        );
     }
     for row in &rows {
         if args.json {
@@ -403,12 +431,15 @@ fn run_learner(args: &Args, batches: &[usize]) -> anyhow::Result<()> {
             (Some(b), Some(x)) => format!("{b:.1} ({x:.2}x)"),
             _ => "-".into(),
         };
+        let f = |k: &str| row[k].as_f64().unwrap_or(f64::NAN);
         println!(
-            "{:<40} {:>7} {:>12.1} {:>22}",
+            "{:<40} {:>7} {:>12.1} {:>22} {:>9.1} {:>22}",
             format!("{} ({threads} threads)", row["learner"].as_str().unwrap_or("")).chars().take(40).collect::<String>(),
             row["batch"],
-            row["updates_per_s"].as_f64().unwrap_or(0.0),
-            one
+            f("updates_per_s"),
+            one,
+            f("gflops"),
+            format!("{:.0}% layer, {:.0}% 1024^3", 100.0 * f("share_of_layer_rate"), 100.0 * f("share_of_1024_rate"))
         );
     }
     let out = crate::io::run_folder("bench", args.out.clone())?;
@@ -417,6 +448,77 @@ fn run_learner(args: &Args, batches: &[usize]) -> anyhow::Result<()> {
         println!("run folder: {}", out.display());
     }
     Ok(())
+}
+
+/// Updates per second of the learner beside `kind`'s engine at each batch size: the median of
+/// `repeats` timed blocks of `steps` updates after an untimed block.
+fn learner_rows(
+    cfg: &Config,
+    kind: BackendKind,
+    adapter: AdapterKind,
+    batches: &[usize],
+    steps: usize,
+    repeats: usize,
+    seed: u64,
+) -> anyhow::Result<Vec<serde_json::Value>> {
+    let env = crate::task::CabinetEnv::new(cfg, kind, adapter, 1, seed)?;
+    let (device, name) = crate::rl::device::learner_device(&env)?;
+    let mut rows = Vec::new();
+    for &batch in batches {
+        anyhow::ensure!(batch > 0, "--learner: batch sizes must be positive");
+        let mut bench = LearnerBench::new(cfg, &device, env.action_dim(), batch, seed);
+        bench.seconds_per_update(steps)?;
+        let mut rates = Vec::new();
+        for _ in 0..repeats {
+            rates.push(1.0 / bench.seconds_per_update(steps)?);
+        }
+        let updates_per_s = median(&rates);
+        let flops = bench.sac().update_flops(batch);
+        // The machine's own rate for the update's largest product (a batch of rows through a hidden
+        // layer) and for a large square one, on the same backend.
+        let h = cfg.sac.hidden.iter().copied().max().unwrap_or(1);
+        let layer = matmul_gflops(&device, batch, h, h)?;
+        let square = matmul_gflops(&device, 1024, 1024, 1024)?;
+        let gflops = flops * updates_per_s / 1e9;
+        rows.push(serde_json::json!({
+            "learner": name, "batch": batch, "updates_per_s": updates_per_s, "all": rates, "hidden": cfg.sac.hidden,
+            "flops_per_update": flops, "gflops": gflops,
+            "matmul_gflops_layer": layer, "matmul_gflops_1024": square,
+            "share_of_layer_rate": gflops / layer, "share_of_1024_rate": gflops / square,
+        }));
+    }
+    Ok(rows)
+}
+
+/// GFLOP/s of an `[m, k] x [k, n]` product on the learner's backend (outside autodiff): the median of
+/// five timed blocks of as many products as take 20 ms (found by doubling, untimed).
+fn matmul_gflops(device: &burn::tensor::Device, m: usize, k: usize, n: usize) -> anyhow::Result<f64> {
+    use burn::tensor::{Distribution, Tensor};
+    let a = Tensor::<2>::random([m, k], Distribution::Uniform(-1.0, 1.0), device).inner();
+    let b = Tensor::<2>::random([k, n], Distribution::Uniform(-1.0, 1.0), device).inner();
+    let block = |reps: usize| -> anyhow::Result<f64> {
+        let t0 = Instant::now();
+        let mut sum = Tensor::<2>::zeros([1, 1], &a.device());
+        for _ in 0..reps {
+            // One corner of each product kept, so that no product can be skipped.
+            sum = sum + a.clone().matmul(b.clone()).slice([0..1, 0..1]);
+        }
+        let _: Vec<f32> = sum.into_data().try_into_vec().map_err(|e| anyhow::anyhow!("reading a product: {e:?}"))?;
+        Ok(t0.elapsed().as_secs_f64())
+    };
+    let mut reps = 1;
+    while block(reps)? < 0.02 && reps < 1 << 20 {
+        reps *= 2;
+    }
+    let flops = 2.0 * (m * k * n) as f64 * reps as f64;
+    let rates = (0..5).map(|_| block(reps).map(|t| flops / t / 1e9)).collect::<anyhow::Result<Vec<f64>>>()?;
+    Ok(median(&rates))
+}
+
+fn median(values: &[f64]) -> f64 {
+    let mut sorted = values.to_vec();
+    sorted.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    sorted[sorted.len() / 2]
 }
 
 /// `--pipeline`: the training loop itself (`rl::train`), so that the figures are the loop's, transfers
@@ -446,7 +548,7 @@ fn run_pipeline(args: &Args) -> anyhow::Result<()> {
     }
     for &(kind, envs) in &pairs {
         let row = if pairs.len() == 1 {
-            pipeline_row(args, kind, envs, &out.join(name(kind, envs)))?
+            pipeline_row(args, kind, envs, args.steps, None, &out.join(name(kind, envs)))?
         } else {
             let mut child = std::process::Command::new(std::env::current_exe()?);
             child.args(["bench", "--pipeline", "--json", "--backend"]).arg(format!("{kind:?}").to_lowercase());
@@ -518,13 +620,24 @@ fn run_pipeline(args: &Args) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// One training run of `--steps` control steps at `envs` environments, the `large` regime's settings
-/// otherwise, no demonstration and no evaluation.
-fn pipeline_row(args: &Args, kind: BackendKind, envs: usize, out: &std::path::Path) -> anyhow::Result<serde_json::Value> {
+/// One training run of `steps` control steps at `envs` environments, the `large` regime's settings
+/// otherwise (`learn`: its batch size and update-to-data ratio replaced), no demonstration and no
+/// evaluation.
+fn pipeline_row(
+    args: &Args,
+    kind: BackendKind,
+    envs: usize,
+    steps: usize,
+    learn: Option<(usize, f64)>,
+    out: &std::path::Path,
+) -> anyhow::Result<serde_json::Value> {
     let mut cfg = Config::load(args.config.as_deref())?;
     let regime = &mut cfg.sac.large;
+    if let Some((batch, ratio)) = learn {
+        (regime.batch_size, regime.updates_per_env_step) = (batch, ratio);
+    }
     regime.envs = envs;
-    regime.total_env_steps = envs * args.steps;
+    regime.total_env_steps = envs * steps;
     regime.random_steps = 0;
     regime.checkpoint_updates = usize::MAX;
     // Room for the whole run and no more: the replay is allocated whole, and saved at the end.
@@ -557,4 +670,237 @@ fn pipeline_row(args: &Args, kind: BackendKind, envs: usize, out: &std::path::Pa
         "device_allocated_bytes": o.device_allocated_bytes,
         "device_resident_loop": o.resident,
     }))
+}
+
+/// The sizes of `bench --all`: the full check for a hardware GPU, or the small one for lavapipe in CI.
+struct CheckSizes {
+    physics_envs: Vec<usize>,
+    cpu_envs: Vec<usize>,
+    physics: PhysicsSizes,
+    loop_envs: usize,
+    loop_steps: usize,
+    /// The loop's batch and update-to-data ratio where the large regime's would not update at all.
+    loop_learn: Option<(usize, f64)>,
+    learner_batches: Vec<usize>,
+    learner_steps: usize,
+    learner_repeats: usize,
+    parity_envs: usize,
+    parity_steps: usize,
+}
+
+impl CheckSizes {
+    fn new(small: bool, seed: u64) -> CheckSizes {
+        match small {
+            false => CheckSizes {
+                physics_envs: vec![1024, 4096, 16384, 65536],
+                cpu_envs: vec![1024, 4096],
+                physics: PhysicsSizes { steps: 100, repeats: 3, episode_steps: 100, seed },
+                loop_envs: 4096,
+                loop_steps: 150,
+                loop_learn: None,
+                learner_batches: vec![256, 4096],
+                learner_steps: 50,
+                learner_repeats: 3,
+                parity_envs: 1024,
+                parity_steps: 300,
+            },
+            true => CheckSizes {
+                physics_envs: vec![64, 256],
+                cpu_envs: vec![64],
+                physics: PhysicsSizes { steps: 10, repeats: 1, episode_steps: 100, seed },
+                loop_envs: 64,
+                loop_steps: 20,
+                loop_learn: Some((256, 0.02)),
+                learner_batches: vec![256],
+                learner_steps: 3,
+                learner_repeats: 1,
+                parity_envs: 16,
+                parity_steps: 100,
+            },
+        }
+    }
+}
+
+/// The GPU engine against the CPU reference on this adapter, the protocol and bounds of
+/// `tests/gpu_parity.rs`: from the grasp, the same slow pull with a per-environment wiggle on both for
+/// `steps` control steps, the worst differences of joints, drawer and contact force every 50 steps.
+fn parity(
+    cfg: &Config,
+    adapter: AdapterKind,
+    envs: usize,
+    steps: usize,
+    scene: &Arc<crate::physics::Scene<f32>>,
+    params: &Params<f32>,
+    start: &State<f32>,
+) -> anyhow::Result<serde_json::Value> {
+    let spec = |n| EngineSpec::new(scene.clone(), params, start, n, &cfg.physics);
+    let mut cpu = create(BackendKind::Cpu, AdapterKind::Hardware, spec(envs))?;
+    let mut gpu = create(BackendKind::Gpu, adapter, spec(envs))?;
+    let (mut worst_q, mut worst_drawer, mut worst_force, mut peak_force) = (0.0f32, 0.0f32, 0.0f32, 0.0f32);
+    for k in 0..steps {
+        let mut targets = vec![0.0f32; MAX_DOFS * envs];
+        for e in 0..envs {
+            for d in 0..MAX_DOFS {
+                targets[d * envs + e] = start.q_target[d];
+            }
+            for (i, &d) in scene.arm_dofs.iter().enumerate() {
+                let wiggle = 0.05 * (k as f32 * 0.05 + e as f32 * 0.3 + i as f32).sin();
+                targets[d * envs + e] += wiggle - if i == 1 { 0.0005 * k as f32 } else { 0.0 };
+            }
+        }
+        cpu.set_targets(&targets)?;
+        gpu.set_targets(&targets)?;
+        cpu.step()?;
+        gpu.step()?;
+        if k % 50 == 49 || k + 1 == steps {
+            let (a, b) = (cpu.read_state()?, gpu.read_state()?);
+            for e in 0..envs {
+                let (a, b) = (a.get(e), b.get(e));
+                for d in 0..scene.n_dofs() {
+                    worst_q = worst_q.max((a.q[d] - b.q[d]).abs());
+                }
+                worst_drawer = worst_drawer.max((a.q[scene.drawer_dof] - b.q[scene.drawer_dof]).abs());
+                for i in 0..3 {
+                    worst_force = worst_force.max((a.contact_wrench[i] - b.contact_wrench[i]).abs());
+                    peak_force = peak_force.max(a.contact_wrench[i].abs());
+                }
+            }
+        }
+    }
+    let failures: u32 = gpu.guard_resets()?.iter().chain(cpu.guard_resets()?.iter()).sum();
+    // The bounds of tests/gpu_parity.rs, where they are explained.
+    let (joint_bound, drawer_bound, force_share_bound) = (1e-3f32, 1e-4f32, 0.03f32);
+    let force_share = worst_force / peak_force.max(1e-9);
+    Ok(serde_json::json!({
+        "envs": envs, "control_steps": steps, "device": gpu.describe(),
+        "worst_joint_rad": worst_q, "worst_drawer_m": worst_drawer,
+        "worst_contact_force_n": worst_force, "peak_contact_force_n": peak_force,
+        "worst_contact_force_share": force_share,
+        "bounds": {"joint_rad": joint_bound, "drawer_m": drawer_bound, "contact_force_share": force_share_bound},
+        "solver_failures": failures,
+        "within_bounds": failures == 0 && worst_q < joint_bound && worst_drawer < drawer_bound && force_share < force_share_bound,
+    }))
+}
+
+/// `--all`: the device check (see [`Args::all`]), each part timed; device.json and device.png in the
+/// run folder.
+fn run_all(args: &Args) -> anyhow::Result<()> {
+    let t0 = Instant::now();
+    let cfg = Config::load(args.config.as_deref())?;
+    let sizes = CheckSizes::new(args.small, args.seed);
+    let out = crate::io::run_folder("device", args.out.clone())?;
+    let (scene, params) = cfg.build()?;
+    let scene = Arc::new(scene);
+    let start = grasped_state(&scene, &params, &cfg.physics)?;
+    let mut seconds = serde_json::Map::new();
+    let mut part = |name: &str, t: Instant| {
+        let s = t.elapsed().as_secs_f64();
+        println!("{name}: {s:.1} s");
+        seconds.insert(name.to_string(), s.into());
+    };
+
+    let t = Instant::now();
+    let mut physics = Vec::new();
+    let runs = [(BackendKind::Gpu, &sizes.physics_envs), (BackendKind::Cpu, &sizes.cpu_envs)];
+    for (kind, counts) in runs {
+        for &envs in counts {
+            let Some(m) = measure_physics(kind, args.adapter, envs, &sizes.physics, &cfg, &scene, &params, &start)? else {
+                break;
+            };
+            println!("physics, {}: {envs} environments, {:.0} env-steps/s", m.adapter, m.env_steps_per_s);
+            anyhow::ensure!(m.guard_resets == 0, "{} solver failures in the physics check on {}", m.guard_resets, m.adapter);
+            physics.push(m);
+        }
+    }
+    part("physics", t);
+
+    let t = Instant::now();
+    let training_loop =
+        pipeline_row(args, BackendKind::Gpu, sizes.loop_envs, sizes.loop_steps, sizes.loop_learn, &out.join("training-loop"))?;
+    println!(
+        "training loop, {} with {}: {} environments, {:.0} env-steps/s, {:.1} updates/s{}",
+        training_loop["backend"].as_str().unwrap_or(""),
+        training_loop["learner"].as_str().unwrap_or(""),
+        sizes.loop_envs,
+        training_loop["env_steps_per_s"].as_f64().unwrap_or(f64::NAN),
+        training_loop["updates_per_s"].as_f64().unwrap_or(f64::NAN),
+        if training_loop["device_resident_loop"].is_null() { " (host-mediated)" } else { " (device-resident)" }
+    );
+    part("training_loop", t);
+
+    let t = Instant::now();
+    let learner = learner_rows(
+        &cfg,
+        BackendKind::Gpu,
+        args.adapter,
+        &sizes.learner_batches,
+        sizes.learner_steps,
+        sizes.learner_repeats,
+        args.seed,
+    )?;
+    for row in &learner {
+        println!(
+            "learner, {}: batch {}, {:.1} updates/s",
+            row["learner"].as_str().unwrap_or(""),
+            row["batch"],
+            row["updates_per_s"].as_f64().unwrap_or(f64::NAN)
+        );
+    }
+    part("learner", t);
+
+    let t = Instant::now();
+    let parity = parity(&cfg, args.adapter, sizes.parity_envs, sizes.parity_steps, &scene, &params, &start)?;
+    println!(
+        "parity with the CPU reference: {} environments, {} control steps, worst joint {:.2e} rad, drawer {:.2e} m, contact force {:.2}% of its peak: {}",
+        sizes.parity_envs,
+        sizes.parity_steps,
+        parity["worst_joint_rad"].as_f64().unwrap_or(f64::NAN),
+        parity["worst_drawer_m"].as_f64().unwrap_or(f64::NAN),
+        100.0 * parity["worst_contact_force_share"].as_f64().unwrap_or(f64::NAN),
+        if parity["within_bounds"].as_bool() == Some(true) { "within the parity test's bounds" } else { "OUTSIDE the parity test's bounds" }
+    );
+    part("parity", t);
+
+    let gpu = physics.iter().find(|m| m.backend == "gpu").map_or_else(|| "no GPU".to_string(), |m| m.adapter.clone());
+    let report = serde_json::json!({
+        "check": "simtwin bench --all",
+        "small": args.small,
+        "device": gpu,
+        "cpu_threads": rayon::current_num_threads(),
+        "physics": physics.iter().map(|m| json(m, &Args { steps: sizes.physics.steps, repeats: sizes.physics.repeats, episode_steps: sizes.physics.episode_steps, ..args.clone() }, &cfg)).collect::<Vec<_>>(),
+        "training_loop": training_loop,
+        "learner": learner,
+        "parity": parity,
+        "seconds": seconds,
+        "wall_time_s": t0.elapsed().as_secs_f64(),
+    });
+    crate::io::write_atomic(&out.join("device.json"), serde_json::to_string_pretty(&report)?.as_bytes())?;
+
+    // One picture: env-steps/s against environments for the physics on each engine and for the
+    // training loop; the learner's rate and the parity in the title.
+    let learner_rate = learner.first().map_or(String::new(), |r| {
+        format!(", learner {:.0} updates/s at batch {}", r["updates_per_s"].as_f64().unwrap_or(f64::NAN), r["batch"])
+    });
+    let verdict = if report["parity"]["within_bounds"].as_bool() == Some(true) { "parity ok" } else { "PARITY FAILED" };
+    let mut plot = LinePlot::new(format!("device check: {verdict}{learner_rate}"), "environments", "env-steps/s");
+    plot.x_scale = Scale::Log10;
+    plot.y_scale = Scale::Log10;
+    for (i, backend) in ["gpu", "cpu"].iter().enumerate() {
+        let points: Vec<(f64, f64)> =
+            physics.iter().filter(|m| m.backend == *backend).map(|m| (m.envs as f64, m.env_steps_per_s)).collect();
+        if let Some(m) = physics.iter().find(|m| m.backend == *backend) {
+            let label = format!("physics only, {}", m.adapter).chars().take(52).collect();
+            plot.series.push(Series { label, points, color: palette(i), markers: true });
+        }
+    }
+    let loop_rate = report["training_loop"]["env_steps_per_s"].as_f64().unwrap_or(f64::NAN);
+    plot.series.push(Series {
+        label: format!("training loop ({:.1} updates/s)", report["training_loop"]["updates_per_s"].as_f64().unwrap_or(f64::NAN)),
+        points: vec![(sizes.loop_envs as f64, loop_rate)],
+        color: palette(2),
+        markers: true,
+    });
+    plot.save_png(&out.join("device.png"))?;
+    println!("{:.0} s in all; run folder: {} (device.json, device.png)", t0.elapsed().as_secs_f64(), out.display());
+    Ok(())
 }

@@ -111,6 +111,9 @@ pub struct DeployReport {
     /// What the module calibrated on the free-space approach, and every reading it doubted, with why.
     pub twin_calibration: Option<crate::twin::module::Calibration>,
     pub twin_doubts: Vec<crate::twin::module::Doubt>,
+    /// Where the module believes the cabinet stands (offset from the nominal place along the approach
+    /// axis) and the offsets its evidence still allows.
+    pub twin_estimate: Option<crate::twin::module::EstimateReport>,
 }
 
 /// The Twin module of a deploy (and where its net came from), unless `--no-twin`.
@@ -202,6 +205,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         twin_cabinet_offset_m: twin.params().cabinet_base[0] as f64 - nominal_x,
         twin_calibration: module.as_ref().and_then(|m| m.calibration.clone()),
         twin_doubts: module.as_ref().map(|m| m.doubts.clone()).unwrap_or_default(),
+        twin_estimate: module.as_ref().and_then(|m| m.estimate(&twin)),
     };
     if let Some(m) = &module {
         crate::io::write_atomic(&out.join("twin_readings.csv"), m.readings_csv().as_bytes())?;
@@ -419,6 +423,17 @@ fn print_report(r: &DeployReport, out: &Path) {
                 (_, Some(why)) => eprintln!("      undone: {why}"),
                 _ => eprintln!("      not confirmed by a contact before the end"),
             }
+        }
+        if let Some(e) = &r.twin_estimate {
+            let allowed: Vec<String> =
+                e.allowed_m.iter().map(|[lo, hi]| format!("{:+.1}..{:+.1}", 100.0 * lo, 100.0 * hi)).collect();
+            eprintln!(
+                "twin estimate      {:+.1} cm; the evidence ({} pieces) allows {} cm{}",
+                100.0 * e.offset_m,
+                e.evidence.len(),
+                if allowed.is_empty() { "nothing".to_string() } else { allowed.join(", ") },
+                e.gave_up.as_ref().map(|w| format!("; the nominal model handed back {w}")).unwrap_or_default()
+            );
         }
         if let Some(c) = &r.twin_calibration {
             eprintln!(

@@ -32,14 +32,21 @@ pub struct Args {
     pub no_effort_calibration: bool,
     /// Treat the endpoint wrench's offset as a nuisance (fitted to every hypothesis, like a tare) rather
     /// than as the effect `force_sensor_bias`: for a wrench estimated from joint torques whose
-    /// standing offset is unknown.
+    /// standing offset is unknown. Overrides the convention diagnose would choose from the data.
     #[arg(long)]
     pub wrench_offset_nuisance: bool,
-    /// The endpoint wrench comes from a force-torque sensor of its own, not from the joint torques
-    /// (by default it is Baxter's estimate from them, and is scored against the model's estimate from
-    /// the measured efforts, so that their residual counts once).
+    /// The endpoint wrench comes from a force-torque sensor of its own, scored against the model's
+    /// own estimate rather than its estimate from the measured efforts. Overrides the convention
+    /// diagnose would choose from the data (by default it tries Baxter's estimate from the efforts, a
+    /// tared wrist sensor and a wrist sensor carrying the tool's weight, and keeps the best on
+    /// held-out segments).
     #[arg(long)]
     pub wrench_from_sensor: bool,
+    /// Score only these channel groups (comma-separated: positions, velocities, efforts, wrench,
+    /// drawer); the others are left out of the fit and the report says so. Default: every group the
+    /// recording measured (an empty CSV cell, a missing topic or a NaN is never a value).
+    #[arg(long, value_delimiter = ',')]
+    pub channels: Option<Vec<String>>,
     /// Support an effect only where it removes `min_share` of the excess over the noise, even when its
     /// gain repeats on all three folds.
     #[arg(long)]
@@ -80,6 +87,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         consistent_folds: !args.share_rule_only,
         joints_per_effect: args.joints_per_effect,
         wrench_from_efforts: !args.wrench_from_sensor,
+        find_conventions: !(args.wrench_from_sensor || args.wrench_offset_nuisance),
+        channels: args.channels.as_ref().map(|names| groups(names)).transpose()?,
         ..FitConfig::default()
     };
     let bar = ProgressBar::new_spinner();
@@ -102,4 +111,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         eprintln!("wrote {} (the replays beside the measured arm; open it with `rerun {}`)", rrd.display(), rrd.display());
     }
     Ok(())
+}
+
+/// `--channels`' names as channel groups.
+fn groups(names: &[String]) -> anyhow::Result<Vec<usize>> {
+    names
+        .iter()
+        .map(|n| {
+            crate::sysid::replay::group_named(n).ok_or_else(|| {
+                anyhow::anyhow!("--channels: unknown channel group `{n}`; use positions, velocities, efforts, wrench or drawer")
+            })
+        })
+        .collect()
 }

@@ -30,9 +30,19 @@ pub struct Args {
     pub out: Option<PathBuf>,
 }
 
+/// The final evaluation's seed is the run's seed plus this: training draws its episodes from the seed
+/// itself and the held-out evaluations that choose the policy from seed + `EVAL_SEED_OFFSET`
+/// (2,000,000), so these episodes played no part in training or in choosing the policy.
+pub const FRESH_SEED_OFFSET: u64 = 1_000_000;
+
 #[derive(Debug, serde::Serialize)]
 pub struct Summary {
+    /// The kept policy's success rate on `eval_episodes` fresh episodes (seed `eval_seed`): episodes
+    /// that played no part in training it or in choosing it, so that `simtwin eval --run RUN --seed S`
+    /// on any other seed agrees with it within `success_interval_95`.
     pub success_rate: f64,
+    /// Wilson's 95% interval of `success_rate` over the `eval_episodes` episodes.
+    pub success_interval_95: [f64; 2],
     pub mean_opening: f64,
     pub min_opening: f64,
     pub mean_return: f64,
@@ -44,9 +54,11 @@ pub struct Summary {
     pub eval_share: f64,
     /// When the evaluated policy was trained (environment steps; the last step without evaluations).
     pub policy_env_steps: u64,
-    /// Its success rate on the held-out episodes that picked it (not the figure above: those are other
-    /// episodes).
+    /// Its success rate on the held-out episodes that picked it (seed + 2,000,000), the best of
+    /// several evaluations and so biased upward: not the figure above, which is on other episodes.
     pub policy_held_out_success: Option<f64>,
+    /// How many held-out episodes each of those evaluations ran.
+    pub policy_held_out_episodes: Option<usize>,
     pub device: String,
     pub learner: String,
     pub envs: usize,
@@ -194,7 +206,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let trained = run_training(&setup, false)?;
     anyhow::ensure!(trained.finished, "training was stopped; continue with: simtwin train --resume {}", setup.out.display());
 
-    let eval_seed = args.seed + 1_000_000;
+    let eval_seed = args.seed + FRESH_SEED_OFFSET;
     let mut env = crate::task::CabinetEnv::new(
         &setup.cfg,
         args.device.backend,
@@ -226,8 +238,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         &twin_dir,
     )?;
     let p = &trained.progress;
+    let successes = stats.iter().filter(|s| s.success).count();
     let summary = Summary {
         success_rate: e.success_rate,
+        success_interval_95: wilson_95(successes, stats.len()),
         mean_opening: e.mean_opening,
         min_opening: e.min_opening,
         mean_return: e.mean_return,
@@ -238,6 +252,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         eval_share: p.eval_time_s / p.wall_time_s.max(1e-9),
         policy_env_steps: p.best_eval().map_or(p.env_steps, |b| b.env_steps),
         policy_held_out_success: p.best_eval().map(|b| b.success_rate),
+        policy_held_out_episodes: p.best_eval().map(|b| b.episodes_evaluated),
         device: trained.device.clone(),
         learner: trained.learner.clone(),
         envs: trained.envs,
@@ -257,12 +272,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     training_plot("SAC from demonstrations: episodic reward", p).save_png(&setup.out.join("reward.png"))?;
 
     println!(
-        "| device | learner | envs | env steps | wall time | success (>= {} m) | mean opening | min opening |",
+        "| device | learner | envs | env steps | wall time | success (>= {} m) on fresh episodes | mean opening | min opening |",
         setup.cfg.task.success_opening
     );
     println!("|---|---|---|---|---|---|---|---|");
+    let [lo, hi] = summary.success_interval_95;
     println!(
-        "| {} | {} | {} | {} | {:.0} s | {:.1}% of {} | {:.3} m | {:.3} m |",
+        "| {} | {} | {} | {} | {:.0} s | {:.1}% of {} (95% interval {:.1}-{:.1}%) | {:.3} m | {:.3} m |",
         summary.device,
         summary.learner,
         summary.envs,
@@ -270,16 +286,24 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         summary.wall_time_s,
         100.0 * summary.success_rate,
         summary.eval_episodes,
+        100.0 * lo,
+        100.0 * hi,
         summary.mean_opening,
         summary.min_opening
     );
+    println!(
+        "fresh episodes: {} of seed {eval_seed}, none of them used to train the policy or to choose it (check on others: simtwin eval --run {} --seed S --episodes N)",
+        summary.eval_episodes,
+        setup.out.display()
+    );
     if let Some(b) = p.best_eval() {
         println!(
-            "policy: the actor of {} environment steps ({:.0}% of {} held-out episodes during training; {} evaluations in all)",
+            "policy: the actor of {} environment steps, chosen as the best of {} evaluations on {} held-out episodes (seed {}; it scored {:.0}% there, a figure that chose it and so runs high)",
             b.env_steps,
-            100.0 * b.success_rate,
+            p.evals.len(),
             b.episodes_evaluated,
-            p.evals.len()
+            args.seed + crate::rl::train::EVAL_SEED_OFFSET,
+            100.0 * b.success_rate
         );
     }
     let acc: Vec<String> = summary.twin_per_class_accuracy.iter().map(|a| format!("{:.1}%", 100.0 * a)).collect();
@@ -289,8 +313,21 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         summary.twin_wall_time_s
     );
     println!("wall time {:.0} s against the {:.0} s estimated at the start", summary.wall_time_s, estimated);
-    println!("run folder: {} (evaluate again: simtwin eval --run {} --seed S)", setup.out.display(), setup.out.display());
+    println!("run folder: {}", setup.out.display());
     Ok(())
+}
+
+/// Wilson's score interval at 95% for `successes` of `n` trials: unlike the normal approximation it stays
+/// inside [0, 1] and is honest near 100%, where the main job's figures are.
+pub fn wilson_95(successes: usize, n: usize) -> [f64; 2] {
+    if n == 0 {
+        return [0.0, 1.0];
+    }
+    let (z, n_f) = (1.959_964, n as f64);
+    let p = successes as f64 / n_f;
+    let centre = (p + z * z / (2.0 * n_f)) / (1.0 + z * z / n_f);
+    let half = z / (1.0 + z * z / n_f) * (p * (1.0 - p) / n_f + z * z / (4.0 * n_f * n_f)).sqrt();
+    [(centre - half).max(0.0), (centre + half).min(1.0)]
 }
 
 /// `about 14 min`, or seconds under two minutes.

@@ -79,6 +79,10 @@ struct Summary {
     corrections_at_nominal: usize,
     undone_at_nominal: usize,
     doubted_runs_at_nominal: usize,
+    /// Episodes with the module whose hidden offset (along the approach axis) lies outside what the
+    /// module's evidence allowed, and episodes in which it handed back the nominal model.
+    truth_outside_estimate: usize,
+    gave_up: usize,
     wall_time_s: f64,
 }
 
@@ -141,6 +145,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         corrections_at_nominal: nominal.iter().map(|r| r.corrections.len()).sum(),
         undone_at_nominal: nominal.iter().flat_map(|r| &r.corrections).filter(|c| c.undone_at.is_some()).count(),
         doubted_runs_at_nominal: nominal.iter().map(|r| r.doubts.len()).sum(),
+        truth_outside_estimate: twin_cases.iter().filter(|r| r.truth_allowed == Some(false)).count(),
+        gave_up: twin_cases.iter().filter(|r| r.estimate.as_ref().is_some_and(|e| e.gave_up.is_some())).count(),
         policy: a.run.as_ref().map(|r| format!("sac ({})", r.display())).unwrap_or_else(|| "demo".into()),
         axis,
         tolerable_with_twin_m: with_range,
@@ -154,10 +160,14 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         wall_time_s: t0.elapsed().as_secs_f64(),
     };
 
-    let mut csv = String::from("offset_x_m,offset_y_m,twin,episode,opening_m,success,corrections,estimated_offset_m,stop\n");
+    let mut csv = String::from(
+        "offset_x_m,offset_y_m,twin,episode,opening_m,success,corrections,estimated_offset_m,allowed_lo_m,allowed_hi_m,truth_allowed,gave_up,stop\n",
+    );
     for r in &results {
+        let interval = r.estimate.as_ref().and_then(|e| e.interval_m);
+        let bound = |i: usize| interval.map(|iv| format!("{:.4}", iv[i])).unwrap_or_default();
         csv += &format!(
-            "{},{},{},{},{:.4},{},{},{:.4},\"{}\"\n",
+            "{},{},{},{},{:.4},{},{},{:.4},{},{},{},{},\"{}\"\n",
             r.offset[0],
             r.offset[1],
             r.twin,
@@ -166,6 +176,10 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             r.success,
             r.corrections.len(),
             r.estimated_offset,
+            bound(0),
+            bound(1),
+            r.truth_allowed.map(|b| b.to_string()).unwrap_or_default(),
+            r.estimate.as_ref().is_some_and(|e| e.gave_up.is_some()),
             r.stop.clone().unwrap_or_default().replace('"', "'")
         );
     }
@@ -202,6 +216,12 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         summary.corrections_at_nominal,
         summary.undone_at_nominal,
         summary.doubted_runs_at_nominal
+    );
+    eprintln!(
+        "the module's estimate: the hidden offset outside what its evidence allowed in {} of {} episodes; the nominal model handed back in {}",
+        summary.truth_outside_estimate,
+        twin_cases.len(),
+        summary.gave_up
     );
     println!("{}", out.display());
     Ok(())

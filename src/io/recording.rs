@@ -64,6 +64,26 @@ impl Series {
         let i = self.t.partition_point(|&x| x <= t + 1e-9);
         Some(&self.values[i.saturating_sub(1)])
     }
+    /// [`Series::at`] where the series covers `t`: within `gap` of a sample at each end, and between
+    /// samples no more than `gap` apart. A channel that stopped (a topic that went quiet, a sensor
+    /// unplugged) is absent there, not held at its last value.
+    pub fn at_within(&self, t: f64, gap: f64) -> Option<Vec<f64>> {
+        let i = self.t.partition_point(|&x| x <= t);
+        let before = i.checked_sub(1).map(|k| self.t[k]);
+        let after = self.t.get(i).copied();
+        let covered = match (before, after) {
+            (Some(b), Some(a)) => a - b <= gap,
+            (Some(b), None) => t - b <= gap,
+            (None, Some(a)) => a - t <= gap,
+            (None, None) => false,
+        };
+        if covered {
+            self.at(t)
+        } else {
+            None
+        }
+    }
+
     /// Linear interpolation of every channel at `t`, held at the ends.
     pub fn at(&self, t: f64) -> Option<Vec<f64>> {
         if self.t.is_empty() {
@@ -317,9 +337,15 @@ impl Recording {
             rec.drawer.push(t, vec![x]);
         }
 
-        for (topic, series) in
-            [(topics::JOINT_COMMAND, &rec.command), (topics::JOINT_STATES, &rec.position), (topics::ENDPOINT_STATE, &rec.wrench)]
-        {
+        // The wrench is optional: a robot without a force estimate is diagnosed from its joints.
+        if rec.wrench.is_empty() {
+            rec.warnings.push(format!(
+                "{}: no usable message on {}: the wrench is absent, and only the joints are scored",
+                file.display(),
+                topics::ENDPOINT_STATE
+            ));
+        }
+        for (topic, series) in [(topics::JOINT_COMMAND, &rec.command), (topics::JOINT_STATES, &rec.position)] {
             if series.is_empty() {
                 return Err(RecordingError::MissingTopic {
                     file: file.clone(),
@@ -436,8 +462,11 @@ impl Recording {
             rec.velocity.push(t, vel.iter().map(|&c| num(c)).collect::<Result<_, _>>()?);
             rec.effort.push(t, eff.iter().map(|&c| num(c)).collect::<Result<_, _>>()?);
             if wrench.iter().any(|w| w.is_some()) {
-                rec.wrench
-                    .push(t, wrench.iter().map(|&c| num(c).map(|x| if x.is_nan() { 0.0 } else { x })).collect::<Result<_, _>>()?);
+                // An empty cell is a value nobody measured: it stays NaN, and the fit leaves it out.
+                let w: Vec<f64> = wrench.iter().map(|&c| num(c)).collect::<Result<_, _>>()?;
+                if w.iter().any(|x| x.is_finite()) {
+                    rec.wrench.push(t, w);
+                }
             }
             if drawer.is_some() {
                 let d = num(drawer)?;

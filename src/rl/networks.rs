@@ -60,13 +60,14 @@ impl Mlp {
     }
 
     /// Polyak averaging toward `online`: every parameter becomes tau * online + (1 - tau) * self. The
-    /// parameters keep their identities (the optimiser and the checkpoints key on them).
+    /// parameters keep their identities (the optimiser and the checkpoints key on them). Computed
+    /// outside autodiff (the result needs no gradient), which records nothing.
     pub fn soft_update(self, online: &Mlp, tau: f64) -> Mlp {
         let blend = |target: Param<Tensor<2>>, online: &Param<Tensor<2>>| {
-            Param::initialized(target.id, (online.val().detach() * tau + target.val().detach() * (1.0 - tau)).detach())
+            Param::initialized(target.id, (online.val().inner() * tau + target.val().inner() * (1.0 - tau)).autodiff())
         };
         let blend1 = |target: Param<Tensor<1>>, online: &Param<Tensor<1>>| {
-            Param::initialized(target.id, (online.val().detach() * tau + target.val().detach() * (1.0 - tau)).detach())
+            Param::initialized(target.id, (online.val().inner() * tau + target.val().inner() * (1.0 - tau)).autodiff())
         };
         let layers = self
             .layers

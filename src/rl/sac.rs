@@ -142,11 +142,15 @@ impl Sac {
 
     /// The critic loss: both Q networks regress onto the soft Bellman target
     /// y = ret + discount * (min_i Q'_i(s', a') - alpha log pi(a' | s')), a' ~ pi(. | s').
+    ///
+    /// The target is computed outside autodiff (the actor and the target networks on the inner
+    /// backend): no gradient flows into it, and every operation recorded for autodiff costs time.
     pub fn critic_loss(&self, b: &Batch, next_noise: Tensor<2>) -> (Tensor<1>, Tensor<2>) {
-        let next = self.actor.sample(b.next_obs.clone(), next_noise);
-        let (t1, t2) = self.target.forward(b.next_obs.clone(), next.action);
-        let soft_value = t1.min_pair(t2) - self.temperature.alpha().detach() * next.log_prob;
-        let y = (b.ret.clone() + b.discount.clone() * soft_value).detach();
+        let next_obs = b.next_obs.clone().inner();
+        let next = self.actor.valid().sample(next_obs.clone(), next_noise.inner());
+        let (t1, t2) = self.target.valid().forward(next_obs, next.action);
+        let soft_value = t1.min_pair(t2) - self.temperature.alpha().inner() * next.log_prob;
+        let y = (b.ret.clone().inner() + b.discount.clone().inner() * soft_value).autodiff();
         let (q1, q2) = self.critic.forward(b.obs.clone(), b.action.clone());
         let q_data = q1.clone().min_pair(q2.clone()).detach();
         let loss = (q1 - y.clone()).powi_scalar(2).mean() + (q2 - y).powi_scalar(2).mean();
@@ -157,9 +161,12 @@ impl Sac {
     /// `sac.demo.bc_weight`, a behaviour-cloning term on demonstration rows (with `sac.demo.q_filter`
     /// only where the critic prefers the demonstrated action to the policy's), weighted by mean |Q|.
     /// Also returns log pi of the sampled actions.
+    ///
+    /// The critics enter it as constants (their parameters need no gradient here; the actor's flows
+    /// through them to the action), which spares the backward pass their weight gradients.
     pub fn actor_loss(&self, b: &Batch, noise: Tensor<2>, q_data: Tensor<2>) -> (Tensor<1>, Tensor<2>, Tensor<1>) {
         let s = self.actor.sample(b.obs.clone(), noise);
-        let (q1, q2) = self.critic.forward(b.obs.clone(), s.action.clone());
+        let (q1, q2) = self.critic.clone().no_grad().forward(b.obs.clone(), s.action.clone());
         let q_pi = q1.min_pair(q2);
         let alpha = self.temperature.alpha().detach();
         let sac = (alpha * s.log_prob.clone() - q_pi.clone()).mean();
@@ -221,6 +228,21 @@ impl Sac {
             q: q_data.mean(),
             bc,
         }
+    }
+
+    /// Floating-point operations of the matrix products one [`Sac::update`] computes at `batch` rows
+    /// (two per multiply-add; the elementwise work, a few per cent of it, left out): with `a` and `c`
+    /// the multiply-adds of one row through the actor and through one critic, the critic loss runs the
+    /// actor and both targets forward and both critics forward and back (weights and inputs: twice
+    /// their forward, a little less as no input gradient leaves the first layer), `a + 2c + 2c + 4c`; the actor loss runs the actor forward, both critics forward
+    /// and back to their inputs only and the actor back, `a + 2c + 2c + 2a`. `bench --learner` sets it
+    /// against the machine's own product rate.
+    pub fn update_flops(&self, batch: usize) -> f64 {
+        let macs = |widths: Vec<usize>| widths.windows(2).map(|w| (w[0] * w[1]) as f64).sum::<f64>();
+        let with = |first: usize, last: usize| [vec![first], self.cfg.hidden.clone(), vec![last]].concat();
+        let a = macs(with(self.obs_dim, 2 * self.action_dim));
+        let c = macs(with(self.obs_dim + self.action_dim, 1));
+        2.0 * batch as f64 * (4.0 * a + 12.0 * c)
     }
 
     /// Actions for `obs` (rows of `obs_dim`), in [-1, 1]: sampled (exploration, numbered `draw`) or the

@@ -86,6 +86,7 @@ pub fn library() -> Vec<Box<dyn Effect>> {
         Box::new(force_sensor_bias::ForceSensorBias),
         Box::new(handle_size::HandleSize),
         Box::new(servo_velocity_filter::ServoVelocityFilter),
+        Box::new(servo_damping_scale::ServoDampingScale),
     ]
 }
 

@@ -5,6 +5,7 @@
 //! selection ([`fit`]), what may honestly be said of what remains ([`verdict`]) and the report
 //! ([`report`]).
 
+pub mod conventions;
 pub mod effect;
 pub mod effects;
 pub mod excite;
@@ -61,7 +62,16 @@ pub fn diagnose_viewed(
     for w in &rec.warnings {
         eprintln!("warning: {w}");
     }
-    let replay = replay::Replay::new(Arc::new(scene), cfg.physics.physics_dt(), &rec)?;
+    let mut replay = replay::Replay::new(Arc::new(scene), cfg.physics.physics_dt(), &rec)?;
+    if let Some(keep) = &fit.channels {
+        replay.select(keep);
+    }
+    anyhow::ensure!(
+        replay.uses(replay::POSITION) || replay.uses(replay::VELOCITY),
+        "{}: no joint positions or velocities to score (channels: {}); diagnose needs the arm's joints",
+        measured.display(),
+        replay.groups.iter().map(|u| format!("{} {}", replay::GROUPS[u.group], u.status.name())).collect::<Vec<_>>().join(", ")
+    );
     // A sensor bias already in the model is a sensor effect of the starting model.
     let mut start = Vec::new();
     if cfg.corrections.wrench_bias != [0.0; 3] {
@@ -71,9 +81,20 @@ pub fn diagnose_viewed(
             values: cfg.corrections.wrench_bias.to_vec(),
         });
     }
-    let mut searcher = fit::Searcher::new(&replay, nominal, fit, progress);
-    let search = searcher.run(&start)?;
-    let written = report::write(out, &rec, &replay, &search, cfg, started.elapsed().as_secs_f64())?;
+    let mut fit = fit;
+    let mut choices: Vec<conventions::Choice> =
+        conventions::choose_wrench(&mut replay, nominal, &mut fit, &start, progress)?.into_iter().collect();
+    let phases = segments::label(&rec, &replay);
+    choices.extend(conventions::choose_shaping(&mut replay, nominal, &fit, &start, &phases, progress)?);
+    let mut search = fit::Searcher::new(&replay, nominal, fit.clone(), progress).run(&start)?;
+    // A sensor group that no hypothesis explains stops driving the ranking: the search runs again
+    // without it, and the report says why.
+    if let Some((index, why)) = conventions::unexplained(&replay, &search, &phases, &fit) {
+        progress(&why);
+        replay.leave_out(index, replay::Status::Unexplained, why);
+        search = fit::Searcher::new(&replay, nominal, fit.clone(), progress).run(&start)?;
+    }
+    let written = report::write(out, &rec, &replay, &search, &choices, cfg, started.elapsed().as_secs_f64())?;
     if let Some(view) = view {
         progress("drawing the 3D view");
         view::draw(view, &replay, &search, &nominal)?;

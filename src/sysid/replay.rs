@@ -24,9 +24,64 @@ pub struct Layout {
 }
 
 pub const GROUPS: [&str; 5] = ["position", "velocity", "effort", "force", "drawer"];
-/// The effort and force groups' indices in [`GROUPS`].
+/// The groups' indices in [`GROUPS`].
+pub const POSITION: usize = 0;
+pub const VELOCITY: usize = 1;
 pub const EFFORT: usize = 2;
 pub const FORCE: usize = 3;
+pub const DRAWER: usize = 4;
+
+/// A group by the name a user gives it (`--channels positions,efforts`): [`GROUPS`]' names, their
+/// plurals, and `wrench` for the force.
+pub fn group_named(name: &str) -> Option<usize> {
+    match name.trim().to_ascii_lowercase().as_str() {
+        "position" | "positions" | "q" => Some(POSITION),
+        "velocity" | "velocities" | "qd" => Some(VELOCITY),
+        "effort" | "efforts" | "tau" => Some(EFFORT),
+        "force" | "forces" | "wrench" => Some(FORCE),
+        "drawer" => Some(DRAWER),
+        _ => None,
+    }
+}
+
+/// A wrench or drawer sample further than this (s) from the sample time, or between samples further
+/// apart than this, is stale: the channel is absent there rather than held at its last value.
+pub const STALE: f64 = 0.05;
+
+/// Whether a channel group enters the fit and the scores, and why.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Status {
+    Used,
+    /// Nothing of it was measured (no column, no topic, every value empty or NaN).
+    Absent,
+    /// Left out by the user (`--channels`).
+    Deselected,
+    /// Measured, but no hypothesis of the sensor's convention explains it: it stops driving the fit
+    /// ([`crate::sysid::conventions`]).
+    Unexplained,
+}
+
+impl Status {
+    pub fn name(&self) -> &'static str {
+        match self {
+            Status::Used => "used",
+            Status::Absent => "absent",
+            Status::Deselected => "deselected",
+            Status::Unexplained => "unexplained",
+        }
+    }
+}
+
+/// How one channel group enters the fit.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GroupUse {
+    pub group: usize,
+    /// The share of (sample, channel) pairs of the group that were measured.
+    pub measured: f64,
+    pub status: Status,
+    /// Why, in a sentence.
+    pub reason: String,
+}
 
 impl Layout {
     pub fn new(arm: &[String], drawer: bool) -> Layout {
@@ -79,14 +134,92 @@ impl Layout {
 /// Signals over the recording's samples: `data[sample][channel]`.
 pub type Signals = Vec<Vec<f64>>;
 
+/// What of each group was measured. The first sample's efforts and force are left out by design
+/// (the simulator has none there), so they do not count as missing.
+fn coverage(layout: &Layout, measured: &Signals) -> Vec<GroupUse> {
+    let groups: Vec<usize> = (0..GROUPS.len()).filter(|g| layout.group.contains(g)).collect();
+    groups
+        .into_iter()
+        .map(|g| {
+            let (mut seen, mut all) = (0usize, 0usize);
+            for m in measured.iter().skip(1) {
+                for (c, cg) in layout.group.iter().enumerate() {
+                    if *cg == g {
+                        all += 1;
+                        seen += m[c].is_finite() as usize;
+                    }
+                }
+            }
+            let share = seen as f64 / all.max(1) as f64;
+            let (status, reason) = if seen == 0 {
+                (Status::Absent, "not in the recording (no values, or every value empty or NaN)".to_string())
+            } else if share < 1.0 {
+                (Status::Used, format!("measured in {:.1}% of the samples; the others are left out", 100.0 * share))
+            } else {
+                (Status::Used, "measured throughout".to_string())
+            };
+            GroupUse { group: g, measured: share, status, reason }
+        })
+        .collect()
+}
+
+/// The model's wrench that a recording's wrench is compared with.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ForceSource {
+    /// Estimated from the joint torques as Baxter estimates its endpoint wrench: gravity, inertia and
+    /// friction the model does not explain show in it.
+    Estimate,
+    /// The contact wrench on the gripper: what a wrist sensor reads once tared, zero in free space.
+    Contact,
+}
+
+/// How the robot's servo turns the commands it receives into the position its drives close on. The
+/// model's own servo holds each command until the next (a zero-order hold) and damps the measured
+/// velocity; a robot's may not.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Shaping {
+    /// The derivative term acts on the error, with the command's rate fed forward: `kd (v_cmd - qd)`
+    /// rather than `-kd qd`. Written as a lead of the target by `kd / kp v_cmd`, which is the same
+    /// torque inside the effort limit; `v_cmd` is each tick's command step over the tick.
+    pub feed_forward: bool,
+    /// The target moves toward the command at most this fast (rad/s), as Baxter's speed ratio does.
+    pub rate_limit: Option<f64>,
+}
+
+impl Shaping {
+    pub fn name(&self) -> String {
+        let mut parts =
+            vec![if self.feed_forward { "derivative on the error, rate fed forward" } else { "derivative on the measurement" }
+                .to_string()];
+        if let Some(r) = self.rate_limit {
+            parts.push(format!("target rate-limited to {r:.2} rad/s"));
+        }
+        parts.join(", ")
+    }
+}
+
 /// A recording prepared for replay.
+#[derive(Clone)]
 pub struct Replay {
     pub scene: Arc<Scene<f32>>,
     pub layout: Layout,
     pub h: f64,
     /// Sample times from the start (s).
     pub t: Vec<f64>,
+    /// The measurements the fit scores: NaN where a channel was not measured or is left out
+    /// ([`Replay::groups`]).
     pub measured: Signals,
+    /// The measurements as recorded (only NaN where not measured), for the plots.
+    pub recorded: Signals,
+    /// How each channel group enters the fit, in [`GROUPS`] order (the drawer only where measured).
+    pub groups: Vec<GroupUse>,
+    /// Which of the model's wrenches the force channels are compared with.
+    pub force_source: ForceSource,
+    /// How the commands become the drives' targets ([`Replay::shape`]).
+    pub shaping: Shaping,
+    /// The arm's commands (as recorded) and the replay's start on their clock.
+    command: crate::io::recording::Series,
+    t0: f64,
     initial: State<f32>,
     /// Targets `[physics step][dof]`.
     targets: Vec<[f32; MAX_DOFS]>,
@@ -150,13 +283,15 @@ impl Replay {
         let n = layout.joints;
         let mut measured = Vec::with_capacity(t.len());
         for (i, &ti) in rec.position.t.iter().enumerate() {
-            let wrench = rec.wrench.at(ti).unwrap_or_else(|| vec![0.0; 6]);
+            // A wrench or drawer that was not measured here is NaN, never zero: zero would be a
+            // measurement the robot never made.
+            let wrench = rec.wrench.at_within(ti, STALE).unwrap_or_else(|| vec![f64::NAN; 6]);
             let s = Sample {
                 position: rec.position.values[i][..n].to_vec(),
                 velocity: rec.velocity.values[i][..n].to_vec(),
                 effort: rec.effort.values[i][..n].to_vec(),
                 wrench: [wrench[0], wrench[1], wrench[2], 0.0, 0.0, 0.0],
-                drawer: rec.drawer.at(ti).map(|v| v[0]),
+                drawer: rec.drawer.at_within(ti, STALE).map(|v| v[0]),
             };
             measured.push(layout.flatten(&s));
         }
@@ -242,7 +377,102 @@ impl Replay {
                 (j, (x - j as f64).clamp(0.0, 1.0))
             })
             .collect();
-        Ok(Replay { scene, layout, h, t, measured, initial, targets, sample_at, arm })
+        let groups = coverage(&layout, &measured);
+        Ok(Replay {
+            scene,
+            layout,
+            h,
+            t,
+            recorded: measured.clone(),
+            measured,
+            groups,
+            force_source: ForceSource::Estimate,
+            shaping: Shaping::default(),
+            command: rec.command.clone(),
+            t0,
+            initial,
+            targets,
+            sample_at,
+            arm,
+        })
+    }
+
+    /// The arm's targets under `shaping`, for a servo with the gains of `p` (the feed-forward's lead).
+    /// The default shaping gives the targets [`Replay::new`] made, bit for bit.
+    pub fn shape(&mut self, shaping: Shaping, p: &Params<f32>) {
+        let cmd = &self.command;
+        let mut prev: Option<Vec<f64>> = None;
+        for (j, tg) in self.targets.iter_mut().enumerate() {
+            let tj = self.t0 + j as f64 * self.h;
+            let i = cmd.t.partition_point(|&x| x <= tj + 1e-9).max(1) - 1;
+            let c = &cmd.values[i];
+            // The command's rate over its tick (zero before the second command).
+            let rate: Vec<f64> = match i.checked_sub(1) {
+                Some(k) if cmd.t[i] > cmd.t[k] => {
+                    c.iter().zip(&cmd.values[k]).map(|(a, b)| (a - b) / (cmd.t[i] - cmd.t[k])).collect()
+                }
+                _ => vec![0.0; c.len()],
+            };
+            let mut x: Vec<f64> = c.clone();
+            if let (Some(r), Some(before)) = (shaping.rate_limit, prev.as_ref()) {
+                let step = r * self.h;
+                for (x, b) in x.iter_mut().zip(before) {
+                    *x = b + (*x - b).clamp(-step, step);
+                }
+            }
+            for (k, &d) in self.arm.iter().enumerate() {
+                let mut target = x[k];
+                if shaping.feed_forward && p.kp[d] > 0.0 {
+                    let v = match shaping.rate_limit {
+                        Some(r) => rate[k].clamp(-r, r),
+                        None => rate[k],
+                    };
+                    target += (p.kd[d] / p.kp[d]) as f64 * v;
+                }
+                tg[d] = target as f32;
+            }
+            prev = Some(x);
+        }
+        self.initial.q_target = self.targets[0];
+        self.shaping = shaping;
+    }
+
+    /// The fastest any arm joint is commanded to move (rad/s), tick to tick.
+    pub fn command_rate(&self) -> f64 {
+        let c = &self.command;
+        (1..c.len())
+            .filter(|&i| c.t[i] > c.t[i - 1])
+            .flat_map(|i| c.values[i].iter().zip(&c.values[i - 1]).map(move |(a, b)| (a - b).abs() / (c.t[i] - c.t[i - 1])))
+            .fold(0.0, f64::max)
+    }
+
+    /// Keeps only the channel groups `keep` in the fit (`--channels`); the others are
+    /// [`Status::Deselected`]. A group asked for that was not measured stays [`Status::Absent`].
+    pub fn select(&mut self, keep: &[usize]) {
+        for g in 0..self.groups.len() {
+            if !keep.contains(&self.groups[g].group) && self.groups[g].status == Status::Used {
+                self.leave_out(g, Status::Deselected, "left out by --channels".into());
+            }
+        }
+    }
+
+    /// Takes the group at `index` of [`Replay::groups`] out of the fit and the scores.
+    pub fn leave_out(&mut self, index: usize, status: Status, reason: String) {
+        let group = self.groups[index].group;
+        for m in &mut self.measured {
+            for (c, g) in self.layout.group.iter().enumerate() {
+                if *g == group {
+                    m[c] = f64::NAN;
+                }
+            }
+        }
+        self.groups[index].status = status;
+        self.groups[index].reason = reason;
+    }
+
+    /// Whether channel group `group` is scored.
+    pub fn uses(&self, group: usize) -> bool {
+        self.groups.iter().any(|u| u.group == group && u.status == Status::Used)
     }
 
     pub fn samples(&self) -> usize {
@@ -288,7 +518,10 @@ impl Replay {
             word(offset_of!(State<f32>, q)),
             word(offset_of!(State<f32>, qd)),
             word(offset_of!(State<f32>, tau_actuator)),
-            word(offset_of!(State<f32>, estimated_wrench)),
+            match self.force_source {
+                ForceSource::Estimate => word(offset_of!(State<f32>, estimated_wrench)),
+                ForceSource::Contact => word(offset_of!(State<f32>, contact_wrench)),
+            },
         );
         let drawer = self.scene.drawer_dof;
         let read = |batch: &CpuBatch, out: &mut Vec<Signals>, list: &[(usize, f64)]| {

@@ -4,9 +4,10 @@
 //! (rest, motion, contact; [`super::segments`]) and by signature (what a residual looks like), and the
 //! final model's residual gets an honest verdict ([`super::verdict`]).
 
+use super::conventions::Choice;
 use super::fit::{Candidate, Search};
 use super::reality::named_values;
-use super::replay::{Replay, Signals, GROUPS};
+use super::replay::{Replay, Signals, Status, GROUPS};
 use super::segments::{self, Phase};
 use super::verdict::{self, Outcome, Verdict};
 use crate::config::Config;
@@ -84,8 +85,8 @@ fn signature(replay: &Replay, c: usize, r: &[f64]) -> Value {
     let n = replay.layout.joints;
     let group = replay.layout.group[c];
     let j = if group < 3 { c % n } else { 0 };
-    let qd: Vec<f64> = replay.measured.iter().map(|m| m[n + j]).collect();
-    let q: Vec<f64> = replay.measured.iter().map(|m| m[j]).collect();
+    let qd: Vec<f64> = replay.recorded.iter().map(|m| m[n + j]).collect();
+    let q: Vec<f64> = replay.recorded.iter().map(|m| m[j]).collect();
     let total: f64 = r.iter().map(|x| x * x).sum::<f64>().max(1e-300);
     let explained = |x: &[f64]| -> f64 {
         // Least squares of r on x alone (no intercept): share of sum r^2 removed.
@@ -204,6 +205,7 @@ pub fn write(
     rec: &Recording,
     replay: &Replay,
     search: &Search,
+    choices: &[Choice],
     cfg: &Config,
     seconds: f64,
 ) -> anyhow::Result<Written> {
@@ -228,8 +230,22 @@ pub fn write(
         .chain(search.nuisances.iter().map(|c| c.criterion))
         .take(search.nuisances.len())
         .collect();
-    let nuisances: Vec<Value> =
+    let mut nuisances: Vec<Value> =
         search.nuisances.iter().zip(&nuisance_base).map(|(c, base)| effect_json(c, *base, None, None)).collect();
+    // The conventions tried on the data; one other than the model's own is a nuisance of the comparison.
+    let conventions: Vec<Value> = choices
+        .iter()
+        .map(|c| {
+            json!({
+            "nuisance": c.nuisance,
+            "chosen": c.chosen,
+            "describe": c.describe,
+            "held_out_criteria": c.criteria.iter().map(|(n, x)| (n.to_string(), rounded(*x))).collect::<Map<_, _>>(),
+            "why": c.why,
+            })
+        })
+        .collect();
+    nuisances.extend(choices.iter().zip(&conventions).filter(|(c, _)| !c.kept_default).map(|(_, v)| v.clone()));
 
     // The corrected model: the nuisances and the effects.
     let mut corrected = cfg.clone();
@@ -303,6 +319,7 @@ pub fn write(
         })
         .collect();
     let statement = statement(&v, names, named);
+    let scored = |c: usize| replay.uses(replay.layout.group[c]);
 
     let candidates: Vec<Value> = search
         .rounds
@@ -326,14 +343,20 @@ pub fn write(
         "measured": rec.file.display().to_string(),
         "effects": effects,
         "nuisances": nuisances,
+        "conventions": conventions,
         "no_effect_supported": no_effect,
         "verdict": {
             "outcome": v.outcome.name(),
             "statement": statement,
             "false_alarm": verdict::FALSE_ALARM,
             "remaining_above_noise": remaining,
-            "within_noise": v.channels.iter().filter(|c| !c.above).map(|c| json!(names[c.channel])).collect::<Vec<_>>(),
+            "within_noise": v.channels.iter().filter(|c| !c.above && scored(c.channel)).map(|c| json!(names[c.channel])).collect::<Vec<_>>(),
         },
+        "channels": replay.groups.iter().map(|u| (GROUPS[u.group].to_string(), json!({
+            "status": u.status.name(),
+            "measured_share": rounded(u.measured),
+            "reason": u.reason,
+        }))).collect::<Map<_, _>>(),
         "gap_before": by_name(&before),
         "gap_after": by_name(&after),
         "gap_reduction": rounded(reduction),
@@ -355,6 +378,15 @@ pub fn write(
     plot(dir, replay, search, &worst[..worst.len().min(4)], &before, &after)?;
 
     let mut table = format!("{statement}\n\n");
+    let notes: Vec<String> = replay
+        .groups
+        .iter()
+        .filter(|u| u.status != Status::Used || u.measured < 1.0)
+        .map(|u| format!("{}: {} ({})", GROUPS[u.group], u.status.name(), u.reason))
+        .collect();
+    if !notes.is_empty() {
+        table += &format!("{}\n\n", notes.join("\n"));
+    }
     for (c, base) in search.nuisances.iter().zip(&nuisance_base) {
         table += &format!(
             "nuisance, fitted before the effects and written to the model: {} {} (criterion gain {:.1})\n\n",
@@ -362,6 +394,9 @@ pub fn write(
             params_text(c, 4),
             base - c.criterion
         );
+    }
+    for c in choices.iter().filter(|c| !c.kept_default) {
+        table += &format!("{}, chosen from the data: {} ({}; {})\n\n", c.nuisance, c.chosen, c.describe, c.why);
     }
     table += &format!("{:<40} {:>28} {:>14}\n", "effect", "parameters (+- 1 sigma)", "criterion gain");
     for (r, round) in search.chosen() {
@@ -472,7 +507,7 @@ fn plot(dir: &Path, replay: &Replay, search: &Search, channels: &[usize], before
         // Measured last, on top: where the corrected model matches, only the measurement shows.
         p.series.push(Series::new("simulated (nominal)", pts(&search.baseline.predicted), [214, 39, 40]));
         p.series.push(Series::new("corrected", pts(&search.model.predicted), [31, 119, 180]));
-        p.series.push(Series::new("measured", pts(&replay.measured), [60, 60, 60]));
+        p.series.push(Series::new("measured", pts(&replay.recorded), [60, 60, 60]));
         let panel = p.render();
         let (ox, oy) = ((k as u32 % cols) * w, (k as u32 / cols) * h);
         for y in 0..panel.height.min(h) {

@@ -108,7 +108,7 @@ pub fn label(rec: &Recording, replay: &Replay) -> Vec<Phase> {
         let k = tenth.min((b - a) / 2).max(1);
         let mean = |r: std::ops::Range<usize>| -> (f64, f64) {
             let m = r.len() as f64;
-            (r.clone().map(|j| replay.t[j]).sum::<f64>() / m, r.map(|j| replay.measured[j][c]).sum::<f64>() / m)
+            (r.clone().map(|j| replay.t[j]).sum::<f64>() / m, r.map(|j| replay.recorded[j][c]).sum::<f64>() / m)
         };
         let ((ta, xa), (tb, xb)) = (mean(a..a + k), mean(b - k..b));
         tb > ta && ((xb - xa) / (tb - ta)).abs() > DRAWER_SPEED
@@ -117,7 +117,7 @@ pub fn label(rec: &Recording, replay: &Replay) -> Vec<Phase> {
         let (a, b) = window(i);
         let m = (b - a) as f64;
         let slow = (0..joints).all(|k| {
-            let v: f64 = replay.measured[a..b].iter().map(|s| s[joints + k]).filter(|x| x.is_finite()).sum::<f64>() / m;
+            let v: f64 = replay.recorded[a..b].iter().map(|s| s[joints + k]).filter(|x| x.is_finite()).sum::<f64>() / m;
             v.abs() < REST_SPEED
         });
         let held = rec

@@ -39,7 +39,7 @@ pub fn draw(view: &mut View, replay: &Replay, search: &Search, nominal: &Params<
     )?;
     for (i, &t) in replay.t.iter().enumerate() {
         view.at(i as u64, t);
-        let measured = q_of(&replay.measured, i);
+        let measured = q_of(&replay.recorded, i);
         for (e, predicted) in [&search.baseline.predicted, &search.model.predicted].into_iter().enumerate() {
             let mut s = rest;
             s.q = q_of(predicted, i);
@@ -47,7 +47,7 @@ pub fn draw(view: &mut View, replay: &Replay, search: &Search, nominal: &Params<
             view.ghost(e, &measured, nominal)?;
         }
         for (c, name) in layout.names.iter().enumerate() {
-            let values = [&replay.measured, &search.baseline.predicted, &search.model.predicted].map(|s| s[i][c]);
+            let values = [&replay.recorded, &search.baseline.predicted, &search.model.predicted].map(|s| s[i][c]);
             view.plot(&format!("plots/{name}"), &lines, &values)?;
         }
     }

@@ -612,3 +612,136 @@ impl CabinetEnv {
         Ok(out)
     }
 }
+
+/// One environment's present on the CPU engine: the solver's state and parameters and the task's
+/// bookkeeping, all that [`CabinetEnv::load_envs`] needs to bring the environment back to this instant.
+#[derive(Clone, Copy, Debug)]
+pub struct EnvSnapshot {
+    pub state: State<f32>,
+    pub params: Params<f32>,
+    pub episode: u32,
+    pub step_in_episode: u32,
+    pub episode_return: f32,
+    pub gripped: bool,
+    /// The drives' position targets (the integrated actions), per DOF.
+    pub targets: [f32; MAX_DOFS],
+    /// Where the handle stood when the episode began (the demonstration plans from it).
+    pub handle_start: [f32; 3],
+}
+
+// Hooks for the Python bindings: masked resets, state save and restore, per-environment parameters.
+impl CabinetEnv {
+    /// Starts episode `n` in each listed environment `(e, n)`, as [`CabinetEnv::restart`] does for all
+    /// (the same randomisation and noise as the automatic reset into episode `n`), and leaves the
+    /// others where they are. Returns the listed environments' first observations, in order.
+    pub fn restart_some(&mut self, which: &[(usize, u32)]) -> anyhow::Result<Vec<[f32; OBS_DIM]>> {
+        self.sync_bookkeeping()?;
+        // On a GPU the device's parameters and targets of the other environments must survive the
+        // host's writes below.
+        self.refresh_mirrors()?;
+        let mut mask = vec![false; self.envs];
+        for &(e, n) in which {
+            anyhow::ensure!(e < self.envs, "restart: environment {e} of {}", self.envs);
+            mask[e] = true;
+            self.episode[e] = n;
+            self.begin_episode(e);
+        }
+        self.engine.set_params(&self.params)?;
+        self.engine.reset(&mask)?;
+        self.engine.set_targets(&self.targets)?;
+        let guard = self.engine.guard_resets()?;
+        for &(e, _) in which {
+            self.guard_seen[e] = guard[e];
+        }
+        if let Some(device) = &self.device {
+            use super::gpu::*;
+            let n = self.envs;
+            let gpu = self.engine.as_gpu().expect("the device task runs on the GPU engine");
+            let mut words = gpu.ctx.read(&device.task_state)?;
+            for &(e, _) in which {
+                for w in 0..TS_WORDS {
+                    words[w * n + e] = 0.0;
+                }
+                words[TS_EPISODE * n + e] = self.episode[e] as f32;
+                words[TS_GUARD_SEEN * n + e] = self.guard_seen[e] as f32;
+                let f = &self.last_features[e];
+                words[TS_GRIP_DIST * n + e] = (f.grasp_point - f.handle_point).length();
+            }
+            gpu.ctx.write(&device.task_state, 0, bytemuck::cast_slice(&words));
+        }
+        let s = self.reset_state;
+        Ok(which.iter().map(|&(e, _)| self.observation(e, &s, &self.last_features[e])).collect())
+    }
+
+    /// Every environment's present (the CPU engine; the GPU engine keeps the task's bookkeeping on the
+    /// device).
+    pub fn save_envs(&mut self) -> anyhow::Result<Vec<EnvSnapshot>> {
+        anyhow::ensure!(self.device.is_none(), "get_state: the state is read from the CPU engine (backend \"cpu\")");
+        let state = self.engine.read_state()?;
+        Ok((0..self.envs)
+            .map(|e| {
+                let h = self.handle_start[e];
+                EnvSnapshot {
+                    state: state.get(e),
+                    params: self.params.get(e),
+                    episode: self.episode[e],
+                    step_in_episode: self.step_in_episode[e],
+                    episode_return: self.returns[e],
+                    gripped: self.gripped[e],
+                    targets: std::array::from_fn(|d| self.targets[d * self.envs + e]),
+                    handle_start: [h.x, h.y, h.z],
+                }
+            })
+            .collect())
+    }
+
+    /// Puts each listed environment back where its snapshot found it; returns their observations (those
+    /// the step into the snapshot returned: the sensor noise is keyed by episode and step).
+    pub fn load_envs(&mut self, which: &[(usize, EnvSnapshot)]) -> anyhow::Result<Vec<[f32; OBS_DIM]>> {
+        anyhow::ensure!(self.device.is_none(), "set_state: the state is written on the CPU engine (backend \"cpu\")");
+        let mut state = self.engine.read_state()?;
+        for (e, snap) in which {
+            let e = *e;
+            anyhow::ensure!(e < self.envs, "set_state: environment {e} of {}", self.envs);
+            state.set(e, &snap.state);
+            self.params.set(e, &snap.params);
+            self.episode[e] = snap.episode;
+            self.step_in_episode[e] = snap.step_in_episode;
+            self.returns[e] = snap.episode_return;
+            self.gripped[e] = snap.gripped;
+            for d in 0..MAX_DOFS {
+                self.targets[d * self.envs + e] = snap.targets[d];
+            }
+            self.handle_start[e] = Vec3::new(snap.handle_start[0], snap.handle_start[1], snap.handle_start[2]);
+            self.last_features[e] = features(&self.scene, &self.frames, &snap.params, &snap.state);
+        }
+        self.engine.set_params(&self.params)?;
+        self.engine.write_state(&state)?;
+        self.engine.set_targets(&self.targets)?;
+        Ok(which.iter().map(|(e, snap)| self.observation(*e, &snap.state, &self.last_features[*e])).collect())
+    }
+
+    /// Replaces the physical parameters of each listed environment from now until its episode ends
+    /// (the next episode draws its own from the randomisation table).
+    pub fn set_env_params(&mut self, which: &[(usize, Params<f32>)]) -> anyhow::Result<()> {
+        self.refresh_mirrors()?;
+        for (e, p) in which {
+            anyhow::ensure!(*e < self.envs, "set_params: environment {e} of {}", self.envs);
+            self.params.set(*e, p);
+        }
+        self.engine.set_params(&self.params)?;
+        if self.device.is_none() {
+            let state = self.engine.read_state()?;
+            for (e, p) in which {
+                self.last_features[*e] = features(&self.scene, &self.frames, p, &state.get(*e));
+            }
+        }
+        Ok(())
+    }
+
+    /// Every environment's physical parameters as the engine uses them now.
+    pub fn env_params(&mut self) -> anyhow::Result<&Soa<Params<f32>>> {
+        self.refresh_mirrors()?;
+        Ok(&self.params)
+    }
+}

@@ -4,36 +4,42 @@
 //! twin, a [`Correction`] changes the twin's parameters so that the two agree, and the policy, still
 //! running in the twin, plans again from the corrected world.
 //!
-//! The correction here is the paper's, the cabinet's position along the approach axis, but estimated
-//! rather than stepped: where the real gripper touched the cabinet and the simulated one did not, the
-//! twin's cabinet is moved toward the robot until the simulated gripper touches it too (a line search
-//! with the solver's own narrow phase), which puts it where the touch was felt; where the simulated
-//! gripper holds the handle and the real one closed on air, the handle is farther than believed, and
-//! the cabinet is moved `probe` away so that the next approach meets the real handle by touch.
+//! The correction here is the paper's, the cabinet's position along the approach axis, but searched
+//! for rather than stepped ([`CabinetPosition`]): where the real gripper touched the cabinet and the
+//! simulated one did not, the twin's cabinet is placed where the touch was felt; where the simulated
+//! gripper holds the handle and the real one closed on air, the cabinet is moved to where the handle
+//! may still be. Every piece of evidence narrows a [`CabinetEstimate`] of where the cabinet can stand,
+//! which the report gives per episode; when the corrections' budget is spent with none confirmed, or
+//! nothing is left to try, the module hands the policy the nominal model for good.
 //!
 //! The Twin-Net learned touch on the simulator; a robot that lags, accelerates and senses otherwise can
-//! make it read a touch in free space. So the module acts only on evidence the robot itself gives:
+//! make it read a touch in free space. So the module acts only on evidence the robot itself gives
+//! (the rules, one function each, in [`rules`]):
 //! - the approach to the start pose is free space: there it calibrates the force's bias and noise, and
 //!   how sure the net is of a touch where there is none ([`Calibration`]);
 //! - a touch the twin lacks is believed only with a force change above that calibrated noise;
 //! - a grasp the robot lacks is believed from the gripper's own report (Baxter's end-effector state
 //!   says when a closed gripper missed) where there is one;
-//! - a correction must be confirmed by the next contact: once the corrected twin touches, the robot
-//!   must feel it (a force change, or the gripper gripping) within `confirm_within`, or the correction
-//!   is undone.
+//! - a placement by touch must be confirmed by the next contact: once the corrected twin touches, the
+//!   robot must feel it within `confirm_within`, or it is undone; a search step after a grasp of air
+//!   is confirmed only by a grasp.
 //!
 //! Every reading the module doubted is kept with the reason ([`Doubt`]).
 
+pub mod cabinet;
+pub mod estimate;
+pub mod rules;
+
+pub use cabinet::CabinetPosition;
+pub use estimate::{CabinetEstimate, EstimateReport, Evidence};
+
 use super::condensed::{Condenser, Measured, CONDENSED_DIM, HISTORY};
-use super::config::{ModuleConfig, ReplanFrom};
+use super::config::ModuleConfig;
 use super::net::TwinNet;
 use super::observer::{Observer, Phase, Sample};
 use super::sim::TwinSim;
-use crate::physics::contacts::slot_geometry;
-use crate::physics::kinematics::{forward_kinematics, Kinematics};
-use crate::physics::step::base_transform;
-use crate::physics::Params;
 use crate::task::abstract_state::AbstractState;
+use rules::{touching, Act, Confirmation, Kind, MissSource, Pending, Release, Run, Verdict};
 use serde::Serialize;
 
 /// A sustained disagreement between the robot and its twin.
@@ -64,169 +70,19 @@ pub struct Change {
 
 /// A model change that can explain a mismatch. `correct` changes `twin` (parameters, then a replan)
 /// and says what it changed, or returns `None` when this correction does not explain the mismatch;
-/// `undo` takes the latest change back (the next contact did not confirm it) and replans.
+/// `undo` takes the latest change back (the next contact did not confirm it) and replans; `gripped`
+/// hears that the robot holds the handle with the twin as it is; `give_up` restores the nominal model
+/// and replans; `estimate` reports what the correction believes.
 pub trait Correction: Send {
     fn name(&self) -> &'static str;
     fn correct(&mut self, m: &Mismatch, twin: &mut TwinSim) -> anyhow::Result<Option<Change>>;
     fn undo(&mut self, change: &Change, m: &Mismatch, twin: &mut TwinSim) -> anyhow::Result<()>;
-}
-
-/// Change of the measured gripper opening between the two halves of the window (fraction of the
-/// stroke) below which the gripper counts as settled: three standard deviations of that difference
-/// under Baxter's position noise (0.5 mm on a 20.8 mm stroke, four readings per half).
-const GRIPPER_SETTLED: f32 = 0.05;
-
-fn touching(s: AbstractState) -> bool {
-    s != AbstractState::NotGrasping
-}
-
-/// The cabinet's position along the approach axis (world x, positive toward the robot).
-pub struct CabinetPosition {
-    cfg: ModuleConfig,
-    nominal_x: f32,
-    /// A touch has placed the cabinet: a grasp missed after that is retried where it is, not searched
-    /// for again (it slipped; the cabinet did not move). One entry per change, so that an undo
-    /// restores what was believed before it.
-    placed_by_touch: Vec<bool>,
-}
-
-impl CabinetPosition {
-    pub fn new(cfg: &ModuleConfig, twin: &TwinSim) -> CabinetPosition {
-        CabinetPosition { cfg: cfg.clone(), nominal_x: twin.params().cabinet_base[0], placed_by_touch: vec![false] }
+    fn gripped(&mut self, _t: f64, _twin: &TwinSim) {}
+    fn give_up(&mut self, _m: &Mismatch, _twin: &mut TwinSim) -> anyhow::Result<()> {
+        Ok(())
     }
-
-    /// The smallest move of the cabinet toward the robot, up to `limit`, at which some gripper shape
-    /// touches it with the arm at `arm` (the real arm's pose: the twin's runs ahead of it by the
-    /// arm's tracking lag), preferring a contact that can push the way the robot felt (`felt`, N,
-    /// robot base frame; zero: any contact).
-    ///
-    /// The felt force must lie in that contact's friction cone: a contact pushes along its normal and
-    /// at most `friction` times as much sideways (the largest friction the twin's training admits).
-    /// Without this the search takes whichever shape comes first: a finger pad that grazes the
-    /// model's handle (thicker than the real one) from above touches at a millimetre's move, while
-    /// the robot was pushed back by the drawer's front centimetres closer. Where no contact fits (an
-    /// impact, whose force the estimate from joint torques mixes with the arm's own deceleration),
-    /// the first contact whose push along its normal is itself a touch (`min_touch_force`) places
-    /// the cabinet; a force with no such part (along the bar, say) places nothing.
-    fn first_touch(&self, twin: &TwinSim, p: &Params<f32>, arm: &[f64], felt: &[f64; 3], limit: f32) -> Option<Touch> {
-        let scene = &twin.env.scene;
-        let mut q = twin.state().q;
-        for (i, &d) in scene.arm_dofs.iter().enumerate() {
-            q[d] = arm[i] as f32;
-        }
-        let felt_norm = felt.iter().map(|f| f * f).sum::<f64>().sqrt();
-        // The real contact's friction is known only as well as the policy was trained over it: the
-        // widest cone the task's randomization admits at the module's significance
-        // (`evidence_sigmas`). The twin itself runs without randomization, so `enabled` is not read.
-        let dr = &twin.env.task.randomization.cabinet_friction;
-        let spread = (1.0 + dr.mean + self.cfg.evidence_sigmas * dr.std).max(1.0);
-        let cone = 1.0 / (1.0 + (p.contact.friction as f64 * spread).powi(2)).sqrt();
-        let step = self.cfg.search_step as f32;
-        let n = (limit / step).floor() as usize;
-        // A contact is judged where it begins, one search step deep at most: further in, the normal
-        // of a shape sunk into another turns with the depth, until almost any push fits some
-        // placement centimetres past the real one.
-        let mut began = vec![false; scene.slots.len()];
-        let mut first = None;
-        for s in (1..=n).map(|k| k as f32 * step) {
-            let mut moved = *p;
-            moved.cabinet_base[0] += s;
-            let roots = [base_transform(&moved.robot_base), base_transform(&moved.cabinet_base)];
-            let mut kin = Kinematics::default();
-            forward_kinematics(&scene.tree, &roots, &q, &mut kin);
-            for (slot, began) in began.iter_mut().enumerate() {
-                let c = slot_geometry(scene, &moved, &kin, slot);
-                if *began || c.distance > 0.0 {
-                    continue;
-                }
-                *began = true;
-                // The normal points from the cabinet into the gripper: the push on the robot, in the
-                // base frame the wrench is reported in.
-                let normal = roots[0].rot.tmul_vec(c.normal);
-                let along = felt[0] * normal.x as f64 + felt[1] * normal.y as f64 + felt[2] * normal.z as f64;
-                if felt_norm == 0.0 || along >= cone * felt_norm {
-                    return Some(Touch { shift: s, fits_felt: true });
-                }
-                if along >= self.cfg.min_touch_force {
-                    first.get_or_insert(Touch { shift: s, fits_felt: false });
-                }
-            }
-        }
-        first
-    }
-}
-
-/// Where [`CabinetPosition::first_touch`] placed the cabinet, and whether by a contact that can push
-/// the way the robot felt.
-struct Touch {
-    shift: f32,
-    fits_felt: bool,
-}
-
-impl Correction for CabinetPosition {
-    fn name(&self) -> &'static str {
-        "cabinet_position"
-    }
-
-    fn correct(&mut self, m: &Mismatch, twin: &mut TwinSim) -> anyhow::Result<Option<Change>> {
-        let mut p = twin.params();
-        let before = p.cabinet_base[0];
-        let (lo, hi) = (self.nominal_x - self.cfg.max_shift as f32, self.nominal_x + self.cfg.max_shift as f32);
-        let placed = *self.placed_by_touch.last().unwrap_or(&false);
-        let (after, how) = match (touching(m.measured), touching(m.simulated)) {
-            (true, false) => match self.first_touch(twin, &p, &m.measured_q, &m.force_change, hi - before) {
-                Some(Touch { shift, fits_felt }) => {
-                    self.placed_by_touch.push(true);
-                    let by =
-                        if fits_felt { "" } else { "; the felt force fits no contact's friction cone: by the first that pushes" };
-                    (
-                        before + shift,
-                        format!("moved toward the robot until the twin's gripper touches it ({:.1} mm{by})", 1e3 * shift),
-                    )
-                }
-                None => return Ok(None),
-            },
-            (false, true) if placed => {
-                self.placed_by_touch.push(true);
-                (before, "the grasp slipped where the cabinet was felt: grasp again".to_string())
-            }
-            (false, true) => {
-                let after = (before - self.cfg.probe as f32).max(lo);
-                if after >= before {
-                    return Ok(None);
-                }
-                self.placed_by_touch.push(false);
-                (after, "the real gripper closed on air: moved away to look for the handle by touch".to_string())
-            }
-            // Grasping against pulling: the drawer moves otherwise than modelled, not the cabinet.
-            _ => return Ok(None),
-        };
-        p.cabinet_base[0] = after;
-        twin.set_params(&p)?;
-        self.replan(m, twin)?;
-        Ok(Some(Change { parameter: "cabinet_base.x".into(), before: before as f64, after: after as f64, how }))
-    }
-
-    fn undo(&mut self, change: &Change, m: &Mismatch, twin: &mut TwinSim) -> anyhow::Result<()> {
-        let mut p = twin.params();
-        p.cabinet_base[0] = change.before as f32;
-        twin.set_params(&p)?;
-        if self.placed_by_touch.len() > 1 {
-            self.placed_by_touch.pop();
-        }
-        self.replan(m, twin)
-    }
-}
-
-impl CabinetPosition {
-    fn replan(&self, m: &Mismatch, twin: &mut TwinSim) -> anyhow::Result<()> {
-        match self.cfg.replan_from {
-            ReplanFrom::RealPose => twin.replan(Some(&m.measured_q)),
-            ReplanFrom::StartPose => {
-                let start = twin.start_pose();
-                twin.replan(Some(&start))
-            }
-        }
+    fn estimate(&self, _twin: &TwinSim, _gave_up: Option<String>) -> Option<EstimateReport> {
+        None
     }
 }
 
@@ -319,26 +175,27 @@ impl Accumulator {
     }
 }
 
-/// Readings without force or grip after a correction before a new touch may count: a replan takes the
-/// twin off the cabinet at once, while the real arm, behind it, goes on pressing for a while; that press
-/// is the contact already answered, not a new one. A tenth of a second at the twin's rate.
-const RELEASE_STEPS: usize = 6;
-
-/// A correction waiting for the next contact to confirm it.
-struct Pending {
-    record: usize,
-    /// The correction put the cabinet where a touch was felt: until the corrected twin touches it, a
-    /// touch the twin lacks is that same contact, the real arm behind the twin still pressing, not news.
-    placed_by_touch: bool,
-    /// When the corrected twin first touched the cabinet.
-    twin_touched_at: Option<f64>,
-}
-
 /// Where the module reads the gripper's opening.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum GripperSource {
     EndEffectorState,
     FingerJoint,
+}
+
+/// What one twin step's reading gives the rules.
+struct Step {
+    reading: Reading,
+    /// The net gives its reading at least the configured confidence.
+    sure: bool,
+    felt_beyond_twin: [f64; 3],
+    /// A contact at all, shared with the twin or not (the force from the rest reading above the
+    /// calibrated threshold): confirms a correction, and its end releases the contact that made one.
+    felt: bool,
+    /// The gripper says it grips under a closing command.
+    gripping: bool,
+    /// The gripper state's own `missed` and `gripping`, as it reported them.
+    flags: Option<(bool, bool)>,
+    source: GripperSource,
 }
 
 pub struct TwinModule {
@@ -352,11 +209,8 @@ pub struct TwinModule {
     last_step: Option<usize>,
     /// Loop time of the last free-space reading (the twin does not step during the approach).
     last_approach_reading: f64,
-    /// Believed readings in the current run of a disagreement, and whether the run has had its one
-    /// reading that was not believed: under a hard contact the net's reading can flicker for one
-    /// step (a sure touch, an unsure one, a sure one again), which is not the end of the touch.
-    disagree: usize,
-    lapsed: bool,
+    /// The current run of believed readings of a disagreement.
+    run: Run,
     /// The force beyond the twin's estimate summed over the run's believed touches: their mean is
     /// the push the search must explain (one reading at the impact carries the arm's jolt too).
     run_force: ([f64; 3], usize),
@@ -372,10 +226,9 @@ pub struct TwinModule {
     twin_rest_force: [f64; 3],
     pub calibration: Option<Calibration>,
     pending: Option<Pending>,
-    /// Readings in a row without force evidence or grip, and whether the contact that caused the
-    /// latest correction has ended since.
-    contact_free: usize,
-    released: bool,
+    release: Release,
+    /// Readings in a row in which the robot held the bar.
+    holding: rules::Streak,
     /// The gripper's state has set `gripping` or `missed` at least once this session: a robot whose
     /// gripper never does (a stand-in that reports only the opening) leaves a miss to the net.
     gripper_flags_seen: bool,
@@ -384,6 +237,8 @@ pub struct TwinModule {
     /// arm, following the twin on, has pressed further into the cabinet.
     touch_onset_q: Option<Vec<f64>>,
     open_doubt: Option<Doubt>,
+    /// Why the module handed back the nominal model (no correction after that).
+    pub gave_up: Option<String>,
     pub log: Vec<CorrectionRecord>,
     pub readings: Vec<Reading>,
     pub doubts: Vec<Doubt>,
@@ -414,8 +269,7 @@ impl TwinModule {
             history: Vec::with_capacity(2 * HISTORY),
             last_step: None,
             last_approach_reading: f64::NEG_INFINITY,
-            disagree: 0,
-            lapsed: false,
+            run: Run::default(),
             run_force: ([0.0; 3], 0),
             settle: 0,
             done_opening: twin.env.task.success_opening,
@@ -425,32 +279,27 @@ impl TwinModule {
             twin_rest_force: [0.0; 3],
             calibration: None,
             pending: None,
-            contact_free: 0,
-            released: true,
+            release: Release::default(),
+            holding: rules::Streak::default(),
             gripper_flags_seen: false,
             touch_onset_q: None,
             open_doubt: None,
+            gave_up: None,
             log: Vec::new(),
             readings: Vec::new(),
             doubts: Vec::new(),
         }
     }
 
-    fn end_run(&mut self) {
-        self.disagree = 0;
-        self.lapsed = false;
-        self.run_force = ([0.0; 3], 0);
-        self.touch_onset_q = None;
+    /// Where the module believes the cabinet stands, with what the evidence still allows.
+    pub fn estimate(&self, twin: &TwinSim) -> Option<EstimateReport> {
+        self.corrections.iter().find_map(|c| c.estimate(twin, self.gave_up.clone()))
     }
 
-    /// How many steps a disagreement must last: a touch the twin does not have is felt at once; a
-    /// grasp the robot does not have may be the arm lagging behind the twin.
-    fn persistence(&self, measured: AbstractState, simulated: AbstractState) -> usize {
-        if touching(measured) && !touching(simulated) {
-            self.cfg.persistence
-        } else {
-            self.cfg.persistence_missed_touch
-        }
+    fn end_run(&mut self) {
+        self.run = Run::default();
+        self.run_force = ([0.0; 3], 0);
+        self.touch_onset_q = None;
     }
 
     /// The gripper's opening (fraction of the stroke, 0 closed) from Baxter's end-effector state, or
@@ -559,39 +408,209 @@ impl TwinModule {
         }
     }
 
-    /// The next contact after a correction: what the corrected twin touches, the robot must feel (a
-    /// force change above the calibrated noise, or its gripper gripping) within `confirm_within`.
-    /// Right after a replan from the start pose the twin touches nothing, so the press that caused
-    /// the correction cannot confirm it.
-    fn check_pending(&mut self, sample: &Sample, twin: &mut TwinSim, felt: bool) -> anyhow::Result<()> {
+    /// Rule 1, the reading: one per twin step, through the Twin-Net, with the force the robot feels
+    /// beyond the twin and whether it is a touch.
+    fn read(&mut self, sample: &Sample) -> anyhow::Result<Step> {
+        let sim = sample.simulated;
+        let wrench = sample.wrench.expect("checked by the caller");
+        let cal = self.calibration.clone().expect("calibrated before the policy's first step");
+        let (opening, source) = self.gripper_opening(sample)?;
+        let o = self.condense(sample, opening, cal.force_bias);
+        self.push(o);
+        let (felt_beyond_twin, force_change) = rules::felt_beyond_twin(&wrench.force, &cal.force_bias, &sim.estimated_wrench);
+        let (_, contact_force) = rules::felt_beyond_twin(&wrench.force, &cal.force_bias, &self.twin_rest_force);
+        let (measured, probabilities) = self.net.classify(&self.history)?;
+        let reading = Reading {
+            t: sample.t,
+            sim_step: sim.step,
+            measured,
+            simulated: sim.abstract_state,
+            probabilities,
+            force_change,
+            force_evidence: force_change > cal.touch_threshold,
+        };
+        self.readings.push(reading.clone());
+        self.gripper_flags_seen |= sample.gripper.is_some_and(|g| g.gripping || g.missed);
+        Ok(Step {
+            sure: probabilities[measured.index()] as f64 >= self.cfg.confidence,
+            felt_beyond_twin,
+            felt: contact_force > cal.touch_threshold,
+            gripping: sample.gripper.is_some_and(|g| g.gripping) && sample.gripper_percent < 50.0,
+            flags: sample.gripper.map(|g| (g.missed, g.gripping)),
+            source,
+            reading,
+        })
+    }
+
+    /// Rule 2, a grasp: the robot holding the bar with the twin as it is places the handle near the
+    /// twin's, and confirms a search step or a regrasp.
+    fn note_grasp(&mut self, s: &Step, twin: &TwinSim) -> bool {
+        let holds = rules::held(s.gripping, s.sure, s.reading.measured, s.reading.simulated);
+        let held = self.holding.step(holds) >= self.cfg.persistence_missed_touch;
+        if held && self.gave_up.is_none() {
+            for c in self.corrections.iter_mut() {
+                c.gripped(s.reading.t, twin);
+            }
+        }
+        held
+    }
+
+    /// Rule 3, the confirmation of the pending correction (see [`rules::confirmation`]); a refuted one
+    /// is undone.
+    fn confirm(&mut self, s: &Step, held: bool, twin: &mut TwinSim) -> anyhow::Result<()> {
         let Some(p) = self.pending.as_mut() else { return Ok(()) };
-        if !touching(sample.simulated.abstract_state) {
-            return Ok(());
+        // The corrected twin's contact is confirmed by anything that says the robot touches too: a
+        // force, the gripper gripping, or the net reading a touch (with a gripper that reports only
+        // its opening, a held bar shows no force until the pull).
+        let net_touch = touching(s.reading.measured) && s.sure;
+        let felt = s.felt || s.gripping || net_touch;
+        let t = s.reading.t;
+        match rules::confirmation(p, t, touching(s.reading.simulated), felt, held, self.cfg.confirm_within) {
+            Confirmation::Waiting => Ok(()),
+            Confirmation::Confirmed => {
+                self.log[p.record].confirmed_at = Some(t);
+                self.pending = None;
+                Ok(())
+            }
+            Confirmation::Refuted { twin_touched_at } => {
+                let record = p.record;
+                self.pending = None;
+                let why = format!(
+                    "the corrected twin touched the cabinet at {twin_touched_at:.2} s and the robot felt nothing (no force change above {:.1} N, no grip) for {:.1} s",
+                    self.calibration.as_ref().map_or(f64::NAN, |c| c.touch_threshold),
+                    self.cfg.confirm_within
+                );
+                let rec = &self.log[record];
+                let (change, mismatch) = (rec.change.clone(), rec.mismatch.clone());
+                if let Some(c) = self.corrections.iter_mut().find(|c| c.name() == rec.correction) {
+                    c.undo(&change, &mismatch, twin)?;
+                }
+                let rec = &mut self.log[record];
+                rec.undone_at = Some(t);
+                rec.undone_because = Some(why);
+                self.settle = self.cfg.settle_steps;
+                self.history.clear();
+                Ok(())
+            }
         }
-        if felt {
-            self.log[p.record].confirmed_at = Some(sample.t);
-            self.pending = None;
-            return Ok(());
+    }
+
+    /// Rule 4, the verdicts on a touch the twin lacks and a grasp the robot lacks, with the doubts.
+    fn judge(&mut self, s: &Step) -> (Verdict, Verdict) {
+        let r = &s.reading;
+        let threshold = self.calibration.as_ref().map_or(f64::NAN, |c| c.touch_threshold);
+        let answered = !self.release.released || self.pending.as_ref().is_some_and(|p| p.kind == Kind::Touch);
+        let touch = rules::touch_verdict(s.sure, r.measured, r.simulated, r.force_evidence, answered);
+        let source = match (s.source, s.flags) {
+            (GripperSource::EndEffectorState, Some((missed, gripping))) if self.gripper_flags_seen => {
+                MissSource::Flags { missed, gripping }
+            }
+            _ => MissSource::Net {
+                gripper_settled: rules::gripper_settled(&self.history.iter().map(|h| h[6]).collect::<Vec<_>>()),
+            },
+        };
+        let miss = rules::miss_verdict(s.sure, r.measured, r.simulated, source);
+        let reading = r.clone();
+        match (&touch, &miss) {
+            (Verdict::Doubted(why), _) | (_, Verdict::Doubted(why)) => self.doubt(&reading, threshold, why),
+            // (A believed touch may yet find no placement, below: such a run is one doubt.)
+            (Verdict::Believed, _) => {}
+            _ => self.close_doubt(),
         }
-        let t0 = *p.twin_touched_at.get_or_insert(sample.t);
-        if sample.t - t0 < self.cfg.confirm_within {
-            return Ok(());
+        (touch, miss)
+    }
+
+    /// Rule 5, the run: believed readings in a row (one lapse allowed), and for a touch, where it began
+    /// and the mean force it pushed with.
+    fn track_run(&mut self, s: &Step, touch: &Verdict, miss: &Verdict, measured_q: &[f64]) -> usize {
+        let early_touch = *touch == Verdict::Believed;
+        let believed = early_touch || *miss == Verdict::Believed;
+        let n = self.run.step(believed);
+        if n == 0 {
+            self.end_run();
         }
-        let record = p.record;
+        if early_touch {
+            self.touch_onset_q.get_or_insert_with(|| measured_q.to_vec());
+            let (sum, k) = &mut self.run_force;
+            (0..3).for_each(|i| sum[i] += s.felt_beyond_twin[i]);
+            *k += 1;
+        } else if believed {
+            self.touch_onset_q = None;
+        }
+        n
+    }
+
+    /// Rule 6, acting on a disagreement that is due (see [`rules::act`]): a correction, or the nominal
+    /// model back for good.
+    fn act(&mut self, s: &Step, decision: Act, missed: bool, sample: &Sample, twin: &mut TwinSim) -> anyhow::Result<()> {
+        let r = &s.reading;
+        let early_touch = !missed;
+        let mismatch = Mismatch {
+            t: r.t,
+            sim_step: r.sim_step,
+            // Where the gripper reported the miss, that is the robot's state, whatever the net read.
+            measured: if missed { AbstractState::NotGrasping } else { r.measured },
+            simulated: r.simulated,
+            probabilities: r.probabilities,
+            measured_q: match (&self.touch_onset_q, early_touch) {
+                (Some(q), true) => q.clone(),
+                _ => sample.measured_q.to_vec(),
+            },
+            force_change: match self.run_force {
+                (sum, n) if n > 0 => sum.map(|f| f / n as f64),
+                _ => s.felt_beyond_twin,
+            },
+        };
+        match decision {
+            Act::Wait | Act::LeaveToConfirmation => {}
+            Act::GiveUp => self.give_up(&mismatch, twin, "the corrections' budget is spent with none confirmed")?,
+            Act::Correct => {
+                let mut corrected = false;
+                for c in self.corrections.iter_mut() {
+                    if let Some(change) = c.correct(&mismatch, twin)? {
+                        corrected = true;
+                        let kind = match (touching(mismatch.measured), change.after == change.before) {
+                            (true, _) => Kind::Touch,
+                            (false, true) => Kind::Regrasp,
+                            (false, false) => Kind::Probe,
+                        };
+                        self.log.push(CorrectionRecord {
+                            mismatch: mismatch.clone(),
+                            correction: c.name().into(),
+                            change,
+                            confirmed_at: None,
+                            undone_at: None,
+                            undone_because: None,
+                        });
+                        self.pending = Some(Pending { record: self.log.len() - 1, kind, twin_touched_at: None });
+                        self.settle = self.cfg.settle_steps;
+                        self.release.after_correction(kind == Kind::Touch);
+                        break;
+                    }
+                }
+                if !corrected && early_touch {
+                    self.doubt(r, self.calibration.as_ref().map_or(f64::NAN, |c| c.touch_threshold), rules::NO_PLACEMENT);
+                } else if !corrected && missed {
+                    self.give_up(&mismatch, twin, "a grasp of air, and the evidence allows the handle nowhere farther")?;
+                }
+            }
+        }
+        self.end_run();
+        Ok(())
+    }
+
+    /// The nominal model back, for good: every correction still in force is undone, the policy plans
+    /// again from the nominal twin, and the module corrects nothing more this episode.
+    fn give_up(&mut self, m: &Mismatch, twin: &mut TwinSim, why: &str) -> anyhow::Result<()> {
+        for c in self.corrections.iter_mut() {
+            c.give_up(m, twin)?;
+        }
+        for rec in self.log.iter_mut().filter(|r| r.undone_at.is_none()) {
+            rec.undone_at = Some(m.t);
+            rec.undone_because = Some(format!("handed back the nominal model: {why}"));
+        }
+        self.gave_up = Some(format!("at {:.2} s: {why}", m.t));
         self.pending = None;
-        let rec = &self.log[record];
-        let why = format!(
-            "the corrected twin touched the cabinet at {t0:.2} s and the robot felt nothing (no force change above {:.1} N, no grip) for {:.1} s",
-            self.calibration.as_ref().map_or(f64::NAN, |c| c.touch_threshold),
-            self.cfg.confirm_within
-        );
-        let (change, mismatch) = (rec.change.clone(), rec.mismatch.clone());
-        if let Some(c) = self.corrections.iter_mut().find(|c| c.name() == rec.correction) {
-            c.undo(&change, &mismatch, twin)?;
-        }
-        let rec = &mut self.log[record];
-        rec.undone_at = Some(sample.t);
-        rec.undone_because = Some(why);
         self.settle = self.cfg.settle_steps;
         self.history.clear();
         Ok(())
@@ -647,8 +666,9 @@ impl TwinModule {
 }
 
 impl Observer for TwinModule {
+    /// The rules in their order; each is a function of its own.
     fn observe(&mut self, sample: &Sample, twin: &mut TwinSim) -> anyhow::Result<()> {
-        let (Some(_), Some(wrench)) = (sample.joints, sample.wrench) else { return Ok(()) };
+        let (Some(_), Some(_)) = (sample.joints, sample.wrench) else { return Ok(()) };
         if sample.phase == Phase::Approach {
             return self.observe_free_space(sample);
         }
@@ -657,158 +677,38 @@ impl Observer for TwinModule {
             self.history.clear();
         }
         let sim = sample.simulated;
-        // One reading per twin step: the Twin-Net learned its history at the simulator's rate.
-        if self.last_step == Some(sim.step) || sim.step == 0 {
+        if !rules::new_twin_step(self.last_step, sim.step) {
             return Ok(());
         }
         self.last_step = Some(sim.step);
-        let cal = self.calibration.clone().expect("calibrated above");
-        let (opening, source) = self.gripper_opening(sample)?;
-        let o = self.condense(sample, opening, cal.force_bias);
-        self.push(o);
-        // What the robot feels beyond what the twin's own estimate reads now: the twin's arm has the
-        // same inertia and gravity model, so their estimates share those terms, and a contact of the
-        // twin's own is expected on the robot too.
-        let twin_force = &sim.estimated_wrench;
-        let felt_beyond_twin = [0, 1, 2].map(|i| wrench.force[i] - cal.force_bias[i] - twin_force[i]);
-        let force_change = felt_beyond_twin.iter().map(|f| f * f).sum::<f64>().sqrt();
-        let force_evidence = force_change > cal.touch_threshold;
-        // A contact at all, shared with the twin or not: confirms a correction, and its end releases
-        // the contact that made one.
-        let contact_force =
-            (0..3).map(|i| (wrench.force[i] - cal.force_bias[i] - self.twin_rest_force[i]).powi(2)).sum::<f64>().sqrt();
-        let felt = contact_force > cal.touch_threshold;
-        let (measured, probabilities) = self.net.classify(&self.history)?;
-        let simulated = sim.abstract_state;
-        let reading =
-            Reading { t: sample.t, sim_step: sim.step, measured, simulated, probabilities, force_change, force_evidence };
-        self.readings.push(reading.clone());
-        let gripping = sample.gripper.is_some_and(|g| g.gripping) && sample.gripper_percent < 50.0;
-        self.contact_free = if felt || gripping { 0 } else { self.contact_free + 1 };
-        self.released |= self.contact_free >= RELEASE_STEPS;
-        // The corrected twin's contact is confirmed by anything that says the robot touches too: a
-        // force, the gripper gripping, or the net reading a touch (with a gripper that reports only
-        // its opening, a held bar shows no force until the pull).
-        let net_touch = touching(measured) && probabilities[measured.index()] as f64 >= self.cfg.confidence;
-        self.check_pending(sample, twin, felt || gripping || net_touch)?;
+        let s = self.read(sample)?;
+        self.release.step(s.felt || s.gripping);
+        let held = self.note_grasp(&s, twin);
+        self.confirm(&s, held, twin)?;
         if self.settle > 0 || self.history.len() < HISTORY {
             self.settle = self.settle.saturating_sub(1);
             self.end_run();
             return Ok(());
         }
-        let sure = probabilities[measured.index()] as f64 >= self.cfg.confidence;
-        let early_touch = touching(measured) && !touching(simulated);
-        // A grasp the robot lacks is believed only while the twin pulls: a held handle then drags the
-        // drawer's resistance into the measured force. Baxter's gripper says itself when it closed
-        // on nothing; a robot that gives only a finger joint leaves the net to judge from the opening,
-        // whose still grasp of a thin bar and grasp of air look alike, so the gripper must be settled.
-        let missed_candidate = !touching(measured) && simulated == AbstractState::PullingBack;
-        self.gripper_flags_seen |= sample.gripper.is_some_and(|g| g.gripping || g.missed);
-        let missed = match (source, sample.gripper) {
-            (GripperSource::EndEffectorState, Some(g)) if self.gripper_flags_seen => {
-                simulated == AbstractState::PullingBack && g.missed && !g.gripping
-            }
-            _ => {
-                let half = |r: std::ops::Range<usize>| r.clone().map(|i| self.history[i][6]).sum::<f32>() / r.len() as f32;
-                let gripper_moving = (half(HISTORY / 2..HISTORY) - half(0..HISTORY / 2)).abs() > GRIPPER_SETTLED;
-                sure && missed_candidate && !gripper_moving
-            }
-        };
-        let answered = !self.released || self.pending.as_ref().is_some_and(|p| p.placed_by_touch);
-        let believed = (sure && early_touch && force_evidence && !answered) || missed;
-        if sure && early_touch && !force_evidence {
-            self.doubt(
-                &reading,
-                cal.touch_threshold,
-                "a touch the twin lacks, without a force change above the calibrated noise",
-            );
-        } else if sure && early_touch && answered {
-            self.doubt(
-                &reading,
-                cal.touch_threshold,
-                "a touch the latest correction answered: the corrected twin has not reached the cabinet yet",
-            );
-        } else if sure && missed_candidate && !missed && source == GripperSource::EndEffectorState && self.gripper_flags_seen {
-            self.doubt(&reading, cal.touch_threshold, "a grasp the robot lacks, while the gripper reports no miss");
-        } else if !(believed && early_touch) {
-            // (A believed touch may yet find no placement, below: such a run is one doubt.)
-            self.close_doubt();
-        }
-        match (believed, self.disagree > 0 && !self.lapsed) {
-            (true, _) => self.disagree += 1,
-            (false, true) => self.lapsed = true,
-            (false, false) => self.end_run(),
-        }
-        if believed && early_touch {
-            if self.touch_onset_q.is_none() {
-                self.touch_onset_q = Some(sample.measured_q.to_vec());
-            }
-            let (sum, n) = &mut self.run_force;
-            (0..3).for_each(|i| sum[i] += felt_beyond_twin[i]);
-            *n += 1;
-        } else if believed {
-            self.touch_onset_q = None;
-        }
-        if !believed
-            || self.disagree < self.persistence(measured, simulated)
-            || self.log.len() >= self.cfg.max_corrections
-            || sim.opening >= self.done_opening
-        {
+        let (touch, miss) = self.judge(&s);
+        let run = self.track_run(&s, &touch, &miss, sample.measured_q);
+        let early_touch = touch == Verdict::Believed;
+        let believed = early_touch || miss == Verdict::Believed;
+        let needed = rules::persistence(early_touch, self.cfg.persistence, self.cfg.persistence_missed_touch);
+        let touch_pending = self.pending.as_ref().is_some_and(|p| p.kind == Kind::Touch);
+        let decision = rules::act(
+            run,
+            needed,
+            sim.opening >= self.done_opening,
+            self.gave_up.is_some(),
+            !early_touch && touch_pending,
+            self.log.len(),
+            self.cfg.max_corrections,
+        );
+        if !believed || decision == Act::Wait {
             return Ok(());
         }
-        let mismatch = Mismatch {
-            t: sample.t,
-            sim_step: sim.step,
-            // Where the gripper reported the miss, that is the robot's state, whatever the net read.
-            measured: if missed { AbstractState::NotGrasping } else { measured },
-            simulated,
-            probabilities,
-            measured_q: match (&self.touch_onset_q, early_touch && !missed) {
-                (Some(q), true) => q.clone(),
-                _ => sample.measured_q.to_vec(),
-            },
-            force_change: match self.run_force {
-                (sum, n) if n > 0 => sum.map(|f| f / n as f64),
-                _ => felt_beyond_twin,
-            },
-        };
-        // A missed grasp while the latest correction waits for its confirmation: that correction is
-        // what the contact refuted.
-        if missed && self.pending.is_some() {
-            self.end_run();
-            return Ok(());
-        }
-        let mut corrected = false;
-        for c in self.corrections.iter_mut() {
-            if let Some(change) = c.correct(&mismatch, twin)? {
-                corrected = true;
-                self.log.push(CorrectionRecord {
-                    mismatch: mismatch.clone(),
-                    correction: c.name().into(),
-                    change,
-                    confirmed_at: None,
-                    undone_at: None,
-                    undone_because: None,
-                });
-                let placed_by_touch = touching(mismatch.measured);
-                self.pending = Some(Pending { record: self.log.len() - 1, placed_by_touch, twin_touched_at: None });
-                self.settle = self.cfg.settle_steps;
-                // A correction made on a grasp the robot lacks (closed on air, or slipped) leaves
-                // nothing pressed: the next touch is the one it looks for, whatever force the arm's
-                // own motion shows meanwhile.
-                self.released = !placed_by_touch;
-                break;
-            }
-        }
-        if !corrected && early_touch && !missed {
-            self.doubt(
-                &reading,
-                cal.touch_threshold,
-                "a touch the twin lacks that no placement within reach explains: no contact there pushes the way the robot felt",
-            );
-        }
-        self.end_run();
-        Ok(())
+        self.act(&s, decision, !early_touch, sample, twin)
     }
 
     fn end(&mut self, _arrived: &[super::robot::Feedback]) -> anyhow::Result<()> {

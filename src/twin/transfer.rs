@@ -8,7 +8,7 @@
 
 use super::config::ModuleConfig;
 use super::emulator::{BaxterEmulator, EmulatedRobot, RobotModel};
-use super::module::{Calibration, CorrectionRecord, Doubt, TwinModule};
+use super::module::{Calibration, CorrectionRecord, Doubt, EstimateReport, TwinModule};
 use super::net::TwinNet;
 use super::observer::Observer;
 use super::policy::Policy;
@@ -78,6 +78,10 @@ pub struct CaseResult {
     /// With the module: what it calibrated in free space and the readings it doubted.
     pub calibration: Option<Calibration>,
     pub doubts: Vec<Doubt>,
+    /// With the module: where it believes the cabinet stands, what the evidence still allows, and
+    /// whether the hidden offset is among that.
+    pub estimate: Option<EstimateReport>,
+    pub truth_allowed: Option<bool>,
 }
 
 /// The reality of one case as `--reality` TOML: Baxter's sensor noise, the offset, the smaller handle.
@@ -149,7 +153,10 @@ pub fn run_case(
     let loop_cfg = LoopConfig { wait_for_arm: t.wait_for_arm, ..LoopConfig::default() };
     let report = run_loop(&mut robot, &mut twin, policy.as_mut(), &mut observers, &loop_cfg, &AtomicBool::new(false))?;
     let opening = robot.emulator.opening();
+    let estimate = twin_module.as_ref().and_then(|m| m.estimate(&twin));
     Ok(CaseResult {
+        truth_allowed: estimate.as_ref().map(|e| e.allows(offset[0])),
+        estimate,
         offset,
         twin: net.is_some(),
         episode,

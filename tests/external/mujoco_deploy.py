@@ -61,6 +61,101 @@ OTHER_JOINTS = ["head_pan", "left_s0", "left_s1", "left_e0", "left_e1", "left_w0
 
 
 # ------------------------------------------------------------------------------------------------
+# The stand-in's gripper, sensor and handle (one member of the family in deploy_family.py).
+# ------------------------------------------------------------------------------------------------
+MEMBER_DEFAULTS = {
+    # "friction": MuJoCo's pads hold the bar by friction (no-slip pass `noslip` iterations, pad
+    # friction `pad_friction`); "radius": the pads pass through the bar, and the gripper holds it only
+    # if it closes with the bar's axis within `grasp_radius` (m) of the point between the pads.
+    "grasp": "friction", "grasp_radius": 0.015, "noslip": 10, "pad_friction": 1.0,
+    # Baxter's estimate: a standing bias drawn in +-force_bias (N) per axis and white noise (N).
+    "force_bias": 3.0, "wrench_noise": NOISE["wrench"],
+    # The real handle's radius times this (the model's is 10.8 mm).
+    "handle_scale": 1.0,
+}
+
+
+def build_member(offset, member):
+    """The scene with the cabinet `offset` along the approach axis and the member's gripper and handle."""
+    os.environ["NOSLIP"] = str(member["noslip"])
+    compile_xml = mujoco.MjModel.from_xml_string
+
+    def edited(xml, *a, **k):
+        import xml.etree.ElementTree as ET
+        root = ET.fromstring(xml)
+        for g in root.iter("geom"):
+            if g.get("name") == bc.HANDLE_GEOM:
+                size = [float(v) for v in g.get("size").split()]
+                size[0] *= member["handle_scale"]
+                g.set("size", " ".join(repr(v) for v in size))
+        contact = root.find("contact")
+        for pair in list(contact):
+            pads = pair.get("geom1") in ("l_finger_pad", "r_finger_pad")
+            if pads:
+                f = member["pad_friction"]
+                pair.set("friction", f"{f!r} {f!r} 0.005 0.0001 0.0001")
+            if member["grasp"] == "radius" and pads and pair.get("geom2") == bc.HANDLE_GEOM:
+                contact.remove(pair)
+        if member["grasp"] == "radius":
+            ET.SubElement(root.find("equality"), "connect", name="grasp", body1=bc.ENDPOINT_LINK, body2=bc.HANDLE_LINK,
+                          anchor="0 0 0", active="false")
+        return compile_xml(ET.tostring(root, encoding="unicode"), *a, **k)
+
+    mujoco.MjModel.from_xml_string = edited
+    try:
+        return md.build({"cabinet": (offset, 0.0)})
+    finally:
+        mujoco.MjModel.from_xml_string = compile_xml
+
+
+# Where the demonstration's grasp puts the bar: the endpoint 1.5 cm beyond it (`[task.demo] waypoints`).
+GRASP_DEPTH = 0.015
+
+
+class RadiusGrasp:
+    """A gripper that holds the bar only within a radius: when a closing command finds the bar's axis
+    within `radius` of the point between the pads, the hand and the bar are joined there (MuJoCo's
+    connect constraint) and the fingers stop where they are, as on a bar; otherwise they close on air."""
+
+    def __init__(self, m, radius):
+        self.m, self.radius = m, radius
+        self.eq = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_EQUALITY, "grasp")
+        self.hand = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, bc.ENDPOINT_LINK)
+        self.bar = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, bc.HANDLE_LINK)
+        self.site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "grip_site")
+        self.bar_geom = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, bc.HANDLE_GEOM)
+        self.lf = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, bc.FINGER_JOINT)
+        self.held_at, self.was_closing, self.grasps = None, False, 0
+
+    def update(self, d, closing):
+        if not closing:
+            d.eq_active[self.eq] = 0
+            self.held_at = None
+        elif not self.was_closing:
+            # The moment the command closes: the bar is within the radius of where the twin's own grasp
+            # holds it (the demonstration's grasp waypoint: 1.5 cm short of the gripper's endpoint along
+            # its approach axis), or not.
+            hand_z = d.xmat[self.hand].reshape(3, 3)[:, 2]
+            mid = d.site_xpos[self.site] - GRASP_DEPTH * hand_z
+            rel = mid - d.xpos[self.bar]
+            axis = d.geom_xmat[self.bar_geom].reshape(3, 3)[:, 2]
+            along = float(rel @ axis)
+            off_axis = np.linalg.norm(rel - along * axis)
+            print(f"stand-in gripper: closing {1000 * off_axis:.1f} mm off the bar's axis, {1000 * along:.1f} mm along it",
+                  file=sys.stderr, flush=True)
+            if off_axis <= self.radius and abs(along) <= self.m.geom_size[self.bar_geom][1]:
+                self.m.eq_data[self.eq][0:3] = d.xmat[self.hand].reshape(3, 3).T @ (mid - d.xpos[self.hand])
+                self.m.eq_data[self.eq][3:6] = d.xmat[self.bar].reshape(3, 3).T @ (mid - d.xpos[self.bar])
+                d.eq_active[self.eq] = 1
+                # The fingers stop on the bar: a little closed from where they are, not at the stop.
+                q = d.qpos[self.m.jnt_qposadr[self.lf]]
+                lo, hi = self.m.jnt_range[self.lf]
+                self.held_at = max(q - 0.15 * (hi - lo), lo + 0.3 * (hi - lo))
+                self.grasps += 1
+        self.was_closing = closing
+
+
+# ------------------------------------------------------------------------------------------------
 # The node: MuJoCo's Baxter on ROS.
 # ------------------------------------------------------------------------------------------------
 def node(args):
@@ -72,9 +167,11 @@ def node(args):
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64
 
-    m = md.build({"cabinet": (args.offset, 0.0)})
+    member = dict(MEMBER_DEFAULTS, **json.loads(args.member))
+    m = build_member(args.offset, member)
     d = mujoco.MjData(m)
     lf, rf, drawer, qa, va, site, f_lo, f_hi = md.indices(m)
+    grasp = RadiusGrasp(m, member["grasp_radius"]) if member["grasp"] == "radius" else None
     start = json.load(open(args.start))
     d.qpos[qa] = np.array(start["arm"])
     d.qpos[m.jnt_qposadr[lf]], d.qpos[m.jnt_qposadr[rf]] = f_hi, -f_hi
@@ -83,7 +180,8 @@ def node(args):
     mujoco.mj_forward(m, d)
     base = bc.rpy_to_mat((0.0, 0.0, bc.BAXTER_YAW))
     rng = np.random.default_rng(args.seed)
-    bias = rng.uniform(-3.0, 3.0, 3)
+    bias = rng.uniform(-3.0, 3.0, 3) * member["force_bias"] / 3.0
+    wrench_noise = member["wrench_noise"]
 
     lock = threading.Lock()
     inbox = {"command": None, "at": None, "ratio": 0.3, "timeout": 0.2, "gripper": 100.0, "refused": 0, "commands": 0}
@@ -144,6 +242,10 @@ def node(args):
             desired = held
         rate = max(min(ratio, 1.0), 0.0) * np.array(SPEED_LIMIT) * md.DT
         d.ctrl[7] = f_lo + np.clip(grip_percent, 0.0, 100.0) / 100.0 * (f_hi - f_lo)
+        if grasp is not None:
+            grasp.update(d, grip_percent < 50.0)
+            if grasp.held_at is not None:
+                d.ctrl[7] = grasp.held_at
         for _ in range(SUBSTEPS):
             target += np.clip(desired - target, -rate, rate)
             d.ctrl[:7] = target
@@ -155,8 +257,8 @@ def node(args):
         act = d.actuator_force[:7].copy()
         effort = act + d.qfrc_gravcomp[va]
         w = md.endpoint_wrench(m, d, va, site, d.qfrc_gravcomp[va] - effort)
-        force = w[:3] + bias + NOISE["wrench"] * rng.standard_normal(3)
-        torque = w[3:] + 0.1 * NOISE["wrench"] * rng.standard_normal(3)
+        force = w[:3] + bias + wrench_noise * rng.standard_normal(3)
+        torque = w[3:] + 0.1 * wrench_noise * rng.standard_normal(3)
         js = JointState()
         js.header.stamp = stamp
         js.name = bc.ARM_JOINTS + OTHER_JOINTS
@@ -199,7 +301,8 @@ def node(args):
             time.sleep(delay)
     with lock:
         summary = {"opening": opening, "max_opening": max_opening, "commands": inbox["commands"],
-                   "refused": inbox["refused"], "steps": k, "offset": args.offset, "force_bias": list(bias)}
+                   "refused": inbox["refused"], "steps": k, "offset": args.offset, "force_bias": list(bias),
+                   "member": member, "grasps": grasp.grasps if grasp else None}
     json.dump(summary, open(args.result, "w"))
 
 
@@ -244,7 +347,8 @@ def run_case(args, work, env, start, msgs, offset, with_module, episode):
     result = out + ".node.json"
     seed = args.seed * 1000 + episode
     node_p = subprocess.Popen([sys.executable, os.path.abspath(__file__), "node", "--offset", repr(offset), "--seed",
-                               str(seed), "--result", result, "--msgs", msgs, "--start", start], env=env)
+                               str(seed), "--result", result, "--msgs", msgs, "--start", start,
+                               "--member", json.dumps(getattr(args, "member", {}))], env=env)
     try:
         t0 = time.monotonic()
         while not os.path.exists(result + ".ready"):
@@ -274,7 +378,19 @@ def run_case(args, work, env, start, msgs, offset, with_module, episode):
         "stop": stop, "corrections": len(report.get("corrections", [])), "kept": len(kept),
         "twin_cabinet_offset": report.get("twin_cabinet_offset_m"), "refused": sim["refused"],
         "hz": report.get("timing", {}).get("rate_hz"),
+        "estimate": estimate_summary(report.get("twin_estimate"), offset),
     }
+
+
+def estimate_summary(e, offset):
+    """The module's estimate: the offsets its evidence allows (cm), whether the truth is among them,
+    and whether it handed back the nominal model."""
+    if not e:
+        return None
+    allowed = e.get("allowed_m", [])
+    inside = any(lo - 5e-4 <= offset <= hi + 5e-4 for lo, hi in allowed)
+    return {"offset_cm": round(100 * e["offset_m"], 1), "allowed_cm": [[round(100 * lo, 1), round(100 * hi, 1)] for lo, hi in allowed],
+            "truth_allowed": inside, "gave_up": e.get("gave_up")}
 
 
 def main():
@@ -286,15 +402,18 @@ def main():
     n.add_argument("--result", required=True)
     n.add_argument("--msgs", required=True)
     n.add_argument("--start", required=True)
+    n.add_argument("--member", default="{}", help="the stand-in's gripper, sensor and handle (JSON; MEMBER_DEFAULTS)")
     ap.add_argument("--run", help="a training run whose SAC policy deploy runs (default: the demonstration)")
     ap.add_argument("--twin", help="the Twin-Net (default: the run's)")
     ap.add_argument("--offsets-cm", default="-6,-4,-2,0,2,4,6")
     ap.add_argument("--episodes", type=int, default=1)
     ap.add_argument("--seed", type=int, default=500)
     ap.add_argument("--only-module", action="store_true", help="skip the cases without the module")
+    ap.add_argument("--member", default="{}", help="the stand-in's gripper, sensor and handle (JSON; MEMBER_DEFAULTS)")
     args = ap.parse_args()
     if args.mode == "node":
         return node(args)
+    args.member = json.loads(args.member)
     args.twin = args.twin or (os.path.join(args.run, "twin") if args.run else None)
     if not args.twin:
         sys.exit("give --twin (a Twin-Net) or --run (a main-job run holding one)")

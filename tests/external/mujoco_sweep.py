@@ -245,7 +245,10 @@ def write_bag(path, store, conns, samples, cmds):
     from rosbags.rosbag1 import Writer
     w = Writer(path)
     w.set_compression(Writer.CompressionFormat.LZ4)
-    keep = {"/robot/joint_states", "/robot/limb/right/joint_command", "/robot/limb/right/endpoint_state"}
+    keep = {"/robot/joint_states", "/robot/limb/right/joint_command"}
+    # A robot without a wrench reading (samples whose wrench is None) has no endpoint_state topic.
+    if all(s.get("wrench") is not None for s in samples):
+        keep.add("/robot/limb/right/endpoint_state")
     with w:
         out = {c.topic: w.add_connection(c.topic, c.msgtype, msgdef=c.msgdef.data, md5sum=c.digest)
                for c in conns if c.topic in keep}
@@ -256,10 +259,11 @@ def write_bag(path, store, conns, samples, cmds):
             w.write(out["/robot/joint_states"], t, store.serialize_ros1(js, JointState.__msgtype__))
             v = lambda a: Vec3(x=float(a[0]), y=float(a[1]), z=float(a[2]))
             p = s["pose"]
-            ep = Endpoint(header=hdr, pose=Pose(position=Point(x=p[0], y=p[1], z=p[2]), orientation=Quat(x=0.0, y=0.0, z=0.0, w=1.0)),
-                          twist=Twist(linear=v([0, 0, 0]), angular=v([0, 0, 0])),
-                          wrench=Wrench(force=v(s["wrench"][:3]), torque=v(s["wrench"][3:])))
-            w.write(out["/robot/limb/right/endpoint_state"], t, store.serialize_ros1(ep, Endpoint.__msgtype__))
+            if "/robot/limb/right/endpoint_state" in out:
+                ep = Endpoint(header=hdr, pose=Pose(position=Point(x=p[0], y=p[1], z=p[2]), orientation=Quat(x=0.0, y=0.0, z=0.0, w=1.0)),
+                              twist=Twist(linear=v([0, 0, 0]), angular=v([0, 0, 0])),
+                              wrench=Wrench(force=v(s["wrench"][:3]), torque=v(s["wrench"][3:])))
+                w.write(out["/robot/limb/right/endpoint_state"], t, store.serialize_ros1(ep, Endpoint.__msgtype__))
             jc = JointCommand(mode=1, command=np.array(c, dtype=np.float64), names=list(bc.ARM_JOINTS))
             # The command goes out with the sample it answers (as the project's recordings have it).
             w.write(out["/robot/limb/right/joint_command"], t, store.serialize_ros1(jc, JointCommand.__msgtype__))

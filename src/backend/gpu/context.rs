@@ -1,6 +1,7 @@
 //! The wgpu device the GPU engine runs on, and a small helper to run one compute kernel over storage
 //! buffers (used by the engine's tests and by tools that check a shader stage against its Rust twin).
 
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
 /// Which adapter to use.
@@ -37,10 +38,65 @@ pub struct GpuContext {
     pub traffic: super::traffic::Traffic,
 }
 
+/// Prints `line` on stderr if no probe of this process has said which adapter it chose yet: the
+/// choice is said once, however many engines a command builds.
+fn say_once(line: impl FnOnce() -> String) {
+    static SAID: AtomicBool = AtomicBool::new(false);
+    if !SAID.swap(true, Ordering::SeqCst) {
+        eprintln!("{}", line());
+    }
+}
+
+/// The backends probed: Vulkan, Metal and DX12, or those `WGPU_BACKEND` names. Not GL, which a build
+/// with `gpu-learner` compiles in (burn's wgpu backend takes wgpu's default features): its EGL start
+/// tries a Wayland display, and on a headless machine libwayland prints `error: XDG_RUNTIME_DIR is
+/// invalid or not set in the environment.` for every instance; and neither the solver's kernels nor
+/// burn's need a GL adapter where Vulkan is there.
+fn backends() -> wgpu::Backends {
+    wgpu::Backends::from_env().unwrap_or(wgpu::Backends::PRIMARY)
+}
+
+/// Mesa's device-selection layer (an implicit Vulkan layer, `VK_LAYER_MESA_device_select`) orders
+/// several adapters by the display's GPU: because wgpu enables the Wayland surface extension, it
+/// connects to a Wayland display while the adapters are enumerated, with the same message on a
+/// headless machine (one with a GPU and lavapipe beside it has two adapters). The probe ranks the
+/// adapters itself, so the layer's order is not needed: it is turned off (its own switch,
+/// `NODEVICE_SELECT=1`) where no Wayland display is named, unless the user set the switch. Set once,
+/// at the first probe, early in a command, before the simulator's or the learner's threads work.
+fn quiet_device_select() {
+    static DONE: std::sync::Once = std::sync::Once::new();
+    DONE.call_once(|| {
+        if cfg!(target_os = "linux")
+            && std::env::var_os("NODEVICE_SELECT").is_none()
+            && std::env::var_os("WAYLAND_DISPLAY").is_none()
+        {
+            std::env::set_var("NODEVICE_SELECT", "1");
+        }
+    });
+}
+
+/// Why the adapter `info` describes was chosen (of `hardware` hardware adapters), for the probe's
+/// one line.
+fn reason(choice: AdapterChoice, info: &wgpu::AdapterInfo, hardware: usize) -> String {
+    match choice {
+        AdapterChoice::Software => "a software adapter, as asked (--adapter software)".into(),
+        AdapterChoice::Hardware if hardware == 1 => format!("the only hardware adapter ({:?})", info.device_type),
+        AdapterChoice::Hardware => {
+            format!(
+                "the first {:?} of {hardware} hardware adapters (discrete before integrated before virtual)",
+                info.device_type
+            )
+        }
+    }
+}
+
 impl GpuContext {
     pub fn new(choice: AdapterChoice) -> Result<Arc<GpuContext>, GpuError> {
-        let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
-        let adapters = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()));
+        quiet_device_select();
+        let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+        desc.backends = backends();
+        let instance = wgpu::Instance::new(desc);
+        let adapters = pollster::block_on(instance.enumerate_adapters(backends()));
         let seen = adapters
             .iter()
             .map(|a| {
@@ -49,6 +105,7 @@ impl GpuContext {
             })
             .collect::<Vec<_>>();
         let software = |a: &wgpu::Adapter| a.get_info().device_type == wgpu::DeviceType::Cpu;
+        let hardware = adapters.iter().filter(|a| !software(a)).count();
         // Prefer discrete over integrated over virtual; a software adapter only when asked for.
         let rank = |a: &wgpu::Adapter| match a.get_info().device_type {
             wgpu::DeviceType::DiscreteGpu => 0,
@@ -83,12 +140,33 @@ impl GpuContext {
         };
         let (device, queue) = pollster::block_on(adapter.request_device(&desc))
             .map_err(|e| GpuError::Device { adapter: info.name.clone(), message: e.to_string() })?;
+        say_once(|| format!("GPU: {} ({:?}), {}", info.name, info.backend, reason(choice, &info, hardware)));
         Ok(Arc::new(GpuContext { instance, adapter, device, queue, info, traffic: Default::default() }))
     }
 
-    /// A hardware adapter if there is one; `None` otherwise (the caller falls back to the CPU).
+    /// A hardware adapter if there is one; `None` otherwise (the caller falls back to the CPU), said once
+    /// in one line. Probed once per process when there is none: a machine does not grow a GPU, and
+    /// every probe costs an instance and an enumeration.
     pub fn hardware_if_any() -> Option<Arc<GpuContext>> {
-        GpuContext::new(AdapterChoice::Hardware).ok()
+        static ABSENT: AtomicBool = AtomicBool::new(false);
+        if ABSENT.load(Ordering::SeqCst) {
+            return None;
+        }
+        match GpuContext::new(AdapterChoice::Hardware) {
+            Ok(ctx) => Some(ctx),
+            Err(e) => {
+                ABSENT.store(true, Ordering::SeqCst);
+                let line = match &e {
+                    GpuError::NoAdapter { seen, .. } => format!(
+                        "GPU: none in hardware (wgpu sees: {seen}; a software adapter runs only with \
+                         --adapter software), so the CPU engine runs"
+                    ),
+                    other => format!("GPU: not usable ({other}), so the CPU engine runs"),
+                };
+                say_once(|| line);
+                None
+            }
+        }
     }
 
     /// Bytes this device's allocator holds now (on backends that report it).

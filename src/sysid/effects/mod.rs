@@ -12,4 +12,5 @@ pub mod joint_position_offset;
 pub mod joint_viscous_damping;
 pub mod payload;
 pub mod position_gain_error;
+pub mod servo_damping_scale;
 pub mod servo_velocity_filter;

@@ -1,0 +1,284 @@
+//! The robot's sensor conventions, read from the data rather than from flags. A wrench can be made in
+//! several ways that no physical effect describes: Baxter's estimate from its joint torques (gravity,
+//! inertia and friction the model does not explain show in it), a wrist sensor tared with the tool on
+//! (only what the hand touches, zero in free space), or a wrist sensor that also carries the tool's
+//! weight (a standing offset in the base frame). Each is a structure of the comparison, fitted on the
+//! training segments and chosen on the held-out ones before any effect is searched, like the
+//! nuisances; the choice and every alternative's score go in the report.
+//!
+//! Where a sensor group still disagrees with the final model by far more than the joints do, no
+//! hypothesis explains it: a convention nobody modelled. The report says so and the search runs again
+//! without that group, so that it does not pick the effect ([`unexplained`]).
+
+use super::fit::{FitConfig, Search, Searcher};
+use super::reality::EffectInstance;
+use super::replay::{ForceSource, Replay, Shaping, Status, EFFORT, FORCE, GROUPS, POSITION, VELOCITY};
+use super::segments::Phase;
+use super::verdict;
+use crate::physics::Params;
+
+/// One way the robot's wrench may be made.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WrenchConvention {
+    pub name: &'static str,
+    pub describe: &'static str,
+    pub source: ForceSource,
+    /// Scored against the model's estimate from the measured efforts ([`FitConfig::wrench_from_efforts`]).
+    pub from_efforts: bool,
+    /// A standing offset fitted to every hypothesis ([`FitConfig::wrench_offset_nuisance`]).
+    pub offset: bool,
+}
+
+/// The conventions tried, the default first: it is kept unless another is better by the margin.
+pub const WRENCH: [WrenchConvention; 3] = [
+    WrenchConvention {
+        name: "estimate_from_efforts",
+        describe: "estimated from the joint torques, as Baxter's endpoint state is",
+        source: ForceSource::Estimate,
+        from_efforts: true,
+        offset: false,
+    },
+    WrenchConvention {
+        name: "external_tared",
+        describe: "a wrist sensor tared with the tool on: only what the hand touches",
+        source: ForceSource::Contact,
+        from_efforts: false,
+        offset: false,
+    },
+    WrenchConvention {
+        name: "external_with_tool_load",
+        describe: "a wrist sensor that carries the tool's weight: what the hand touches plus a standing offset",
+        source: ForceSource::Contact,
+        from_efforts: false,
+        offset: true,
+    },
+];
+
+/// A structure chosen from the data, for the report.
+#[derive(Clone, Debug)]
+pub struct Choice {
+    /// Whether the model's own convention was kept (then nothing was fitted).
+    pub kept_default: bool,
+    /// What was chosen: `wrench_convention` or `servo_structure`.
+    pub nuisance: &'static str,
+    pub chosen: String,
+    pub describe: &'static str,
+    /// Each alternative's held-out criterion on the channels it concerns (lower is better).
+    pub criteria: Vec<(String, f64)>,
+    pub why: String,
+}
+
+/// Sets `replay` and `cfg` to the wrench convention the data support best, on the nominal model plus
+/// `start`. Nothing is chosen where the wrench is not scored (absent, or left out).
+pub fn choose_wrench(
+    replay: &mut Replay,
+    nominal: Params<f32>,
+    cfg: &mut FitConfig,
+    start: &[EffectInstance],
+    progress: &dyn Fn(&str),
+) -> anyhow::Result<Option<Choice>> {
+    if !cfg.find_conventions || !replay.uses(FORCE) {
+        return Ok(None);
+    }
+    // The force held out under each convention, on the model plus `start`; `offset` fits a standing
+    // offset to every hypothesis.
+    let score = |w: &WrenchConvention, offset: bool| -> anyhow::Result<(f64, usize)> {
+        progress(&format!("wrench convention: {}", w.name));
+        let mut r = replay.clone();
+        r.force_source = w.source;
+        let c = FitConfig { wrench_from_efforts: w.from_efforts, wrench_offset_nuisance: offset, ..cfg.clone() };
+        let mut s = Searcher::new(&r, nominal, c, &|_| {});
+        let model = s.model(start)?;
+        Ok(s.group_chi2(&model.predicted, FORCE))
+    };
+    // First what the wrench follows, each with its best standing offset: Baxter's estimate with a
+    // sensor bias (an effect the search may name) must not lose to a wrist sensor's contact wrench
+    // for its offset alone. Then, for a wrist sensor, whether it carries a standing load at all:
+    // three parameters, counted as the criterion counts an effect's.
+    let (estimate, _) = score(&WRENCH[0], true)?;
+    let (external, n) = score(&WRENCH[2], true)?;
+    let (tared, _) = score(&WRENCH[1], false)?;
+    let with_load = external + 3.0 * (n.max(1) as f64 / 3.0).ln();
+    let criteria = vec![
+        (WRENCH[0].name.to_string(), estimate),
+        (WRENCH[1].name.to_string(), tared),
+        (WRENCH[2].name.to_string(), with_load),
+    ];
+    let best = if external < estimate - cfg.margin {
+        if with_load < tared - cfg.margin {
+            2
+        } else {
+            1
+        }
+    } else {
+        0
+    };
+    let w = WRENCH[best];
+    replay.force_source = w.source;
+    cfg.wrench_from_efforts = w.from_efforts;
+    cfg.wrench_offset_nuisance = w.offset;
+    let why = if best == 0 {
+        format!(
+            "the contact wrench, with its best offset, does not predict the held-out force better than the estimate with its own by the margin ({:.0})",
+            cfg.margin
+        )
+    } else {
+        format!(
+            "the contact wrench predicts the held-out force better than the estimate by {:.0} (each with its best offset); a standing load {}",
+            estimate - external,
+            if best == 2 { "is supported" } else { "is not" }
+        )
+    };
+    Ok(Some(Choice {
+        kept_default: best == 0,
+        nuisance: "wrench_convention",
+        chosen: w.name.into(),
+        describe: w.describe,
+        criteria,
+        why,
+    }))
+}
+
+/// Rate limits tried (rad/s). None: a grid of 0.15-2 rad/s won on this project's own demonstrations
+/// wherever the hand met the cabinet early or pulled the drawer (a limit stands in for a blocked
+/// motion), and lost them their effect; a rate limit needs a test that contact cannot pass.
+const RATE_LIMITS: [f64; 0] = [];
+
+/// Actuator delays (s) each structure is tried with: the effect's search range, coarsely.
+const DELAYS: [f64; 7] = [0.0, 0.005, 0.01, 0.015, 0.02, 0.03, 0.045];
+
+/// Sets `replay` to the servo structure the joints support best, on the nominal model plus `start`:
+/// derivative on the measurement or on the error with the rate fed forward, with or without a rate
+/// limit on the target. Each structure's parameter counts in the criterion as an effect's does; the
+/// model's own structure is kept unless another is better by the margin. Only samples out of contact
+/// judge: the servo is the same there, and a replay through contact moves with where the chatter
+/// falls (a rate limit had won there on a drawer's damping).
+pub fn choose_shaping(
+    replay: &mut Replay,
+    nominal: Params<f32>,
+    cfg: &FitConfig,
+    start: &[EffectInstance],
+    phases: &[Phase],
+    progress: &dyn Fn(&str),
+) -> anyhow::Result<Option<Choice>> {
+    let free: Vec<bool> = phases.iter().map(|p| *p != Phase::Contact).collect();
+    if !cfg.find_conventions {
+        return Ok(None);
+    }
+    let fastest = replay.command_rate();
+    let mut tried: Vec<(Shaping, f64)> = Vec::new();
+    for feed_forward in [false, true] {
+        for rate_limit in std::iter::once(None).chain(RATE_LIMITS.iter().filter(|r| **r < 0.95 * fastest).map(|r| Some(*r))) {
+            let shaping = Shaping { feed_forward, rate_limit };
+            progress(&format!("servo structure: {}", shaping.name()));
+            let mut r = replay.clone();
+            r.shape(shaping, &nominal);
+            let mut s = Searcher::new(&r, nominal, cfg.clone(), &|_| {});
+            // Each structure with its best actuator delay: a rate limit or a lead that only stands in
+            // for a delay the robot has must not win on the nominal model, and then hide it.
+            let sets: Vec<Vec<EffectInstance>> = DELAYS
+                .iter()
+                .map(|&d| {
+                    let mut e = start.to_vec();
+                    if d > 0.0 {
+                        e.push(EffectInstance { name: "actuator_delay".into(), joint: None, values: vec![d] });
+                    }
+                    e
+                })
+                .collect();
+            let (mut chi2, mut n) = (f64::INFINITY, 0);
+            for model in s.try_models(&sets)?.into_iter().flatten() {
+                let (mut c, mut k) = (0.0, 0);
+                for g in [POSITION, VELOCITY, EFFORT] {
+                    let (cg, kg) = s.group_chi2_where(&model.predicted, g, &free);
+                    c += cg;
+                    k += kg;
+                }
+                if c < chi2 {
+                    (chi2, n) = (c, k);
+                }
+            }
+            if !chi2.is_finite() {
+                continue;
+            }
+            let k = feed_forward as usize + rate_limit.is_some() as usize;
+            let samples = (n.max(1) as f64 / (3 * replay.layout.joints).max(1) as f64).max(2.0);
+            tried.push((shaping, chi2 + k as f64 * samples.ln()));
+        }
+    }
+    let Some(default) = tried.iter().find(|(s, _)| *s == Shaping::default()).map(|t| t.1) else { return Ok(None) };
+    let (best, score) = tried.iter().copied().min_by(|a, b| a.1.total_cmp(&b.1)).expect("the default was tried");
+    // As a nuisance must: the margin and the criterion's chance variation (a replay through contact
+    // moves it by far more than the noise; a rate limit then wins on where the chatter falls).
+    let chance =
+        if best == Shaping::default() { 0.0 } else { Searcher::new(replay, nominal, cfg.clone(), &|_| {}).chance_of(start)? };
+    let chosen = if score < default - cfg.margin - chance { best } else { Shaping::default() };
+    if chosen != Shaping::default() {
+        replay.shape(chosen, &nominal);
+    }
+    let why = if chosen == Shaping::default() {
+        format!(
+            "no other structure predicts the held-out joints better by the margin and the chance variation ({:.0})",
+            cfg.margin + chance
+        )
+    } else {
+        format!("its held-out joint criterion is lower than the model's own structure's by {:.0}", default - score)
+    };
+    let criteria = tried.iter().map(|(s, c)| (s.name(), *c)).collect();
+    Ok(Some(Choice {
+        kept_default: chosen == Shaping::default(),
+        nuisance: "servo_structure",
+        chosen: chosen.name(),
+        describe: "how the servo turns the commands into its target",
+        criteria,
+        why,
+    }))
+}
+
+/// Per channel group, the final model's held-out residual in noise units (the root of the mean
+/// squared ratio over the group's channels), for the groups scored.
+pub fn group_ratios(replay: &Replay, search: &Search, phases: &[Phase]) -> Vec<(usize, f64)> {
+    let named = search.model.effects.len() - search.first_named();
+    let v =
+        verdict::assess(replay, &search.model.predicted, &search.sigma, search.spread_var.as_ref(), &search.held, phases, named);
+    replay
+        .groups
+        .iter()
+        .filter(|u| u.status == Status::Used)
+        .filter_map(|u| {
+            let r: Vec<f64> = v.channels.iter().filter(|c| replay.layout.group[c.channel] == u.group).map(|c| c.ratio).collect();
+            (!r.is_empty()).then(|| (u.group, (r.iter().map(|x| x * x).sum::<f64>() / r.len() as f64).sqrt()))
+        })
+        .collect()
+}
+
+/// The sensor group (efforts or force) that no hypothesis explains: the search named no effect, and
+/// the group's residual exceeds [`FitConfig::unknown_ratio`] times the largest of the joints'
+/// (positions, velocities) and is the worst of the sensor groups. Where an effect was named the
+/// group is not judged: a replay through contact leaves the force far above the joints' residual even
+/// with the right effect in (a sensor bias named, the pull's chatter left). Returns its index in
+/// [`Replay::groups`] and the sentence the report states.
+pub fn unexplained(replay: &Replay, search: &Search, phases: &[Phase], cfg: &FitConfig) -> Option<(usize, String)> {
+    if search.model.effects.len() > search.first_named() {
+        return None;
+    }
+    let ratios = group_ratios(replay, search, phases);
+    let joints = ratios.iter().filter(|(g, _)| *g == POSITION || *g == VELOCITY).map(|(_, r)| *r).fold(0.0, f64::max);
+    let (group, ratio) =
+        ratios.iter().filter(|(g, _)| *g == EFFORT || *g == FORCE).copied().max_by(|a, b| a.1.total_cmp(&b.1))?;
+    // Joints within the noise leave no scale to compare with: a sensor group far above it is then
+    // judged against the noise itself.
+    let reference = joints.max(1.0);
+    if ratio <= cfg.unknown_ratio * reference {
+        return None;
+    }
+    let index = replay.groups.iter().position(|u| u.group == group)?;
+    let what = if group == FORCE { "wrench" } else { GROUPS[group] };
+    Some((
+        index,
+        format!(
+            "{what}: no hypothesis explains it; convention unknown ({ratio:.0}x the noise under the best model, the joints {joints:.1}x); \
+             left out of the ranking"
+        ),
+    ))
+}
