@@ -13,6 +13,9 @@ use std::collections::BTreeMap;
 use std::io::Read;
 use std::path::{Path, PathBuf};
 
+pub use super::ros_message::Time;
+use super::ros_message::RosMessage;
+
 const MAGIC: &[u8] = b"#ROSBAG V2.0\n";
 const OP_MSG_DATA: u8 = 0x02;
 const OP_BAG_HEADER: u8 = 0x03;
@@ -22,38 +25,6 @@ const OP_CHUNK_INFO: u8 = 0x06;
 const OP_CONNECTION: u8 = 0x07;
 /// The bag-header record is padded to this many bytes so that it can be rewritten in place.
 const BAG_HEADER_LEN: usize = 4096;
-
-/// A ROS time: seconds and nanoseconds.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash)]
-pub struct Time {
-    pub sec: u32,
-    pub nsec: u32,
-}
-
-impl Time {
-    pub fn from_secs(t: f64) -> Time {
-        let t = t.max(0.0);
-        let mut sec = t.floor() as u32;
-        let mut nsec = ((t - sec as f64) * 1e9).round() as u32;
-        if nsec >= 1_000_000_000 {
-            sec += 1;
-            nsec -= 1_000_000_000;
-        }
-        Time { sec, nsec }
-    }
-    pub fn as_secs(&self) -> f64 {
-        self.sec as f64 + self.nsec as f64 * 1e-9
-    }
-    fn to_bytes(self) -> [u8; 8] {
-        let mut b = [0u8; 8];
-        b[..4].copy_from_slice(&self.sec.to_le_bytes());
-        b[4..].copy_from_slice(&self.nsec.to_le_bytes());
-        b
-    }
-    fn from_bytes(b: &[u8]) -> Option<Time> {
-        (b.len() == 8).then(|| Time { sec: u32_at(b, 0), nsec: u32_at(b, 4) })
-    }
-}
 
 #[derive(Debug, thiserror::Error)]
 pub enum BagError {
@@ -475,7 +446,7 @@ impl BagWriter {
     }
 
     /// A connection for messages of type `M` on `topic`, with the type's sum and full definition.
-    pub fn add_topic<M: super::rosmsg::RosMessage>(&mut self, topic: &str) -> u32 {
+    pub fn add_topic<M: RosMessage>(&mut self, topic: &str) -> u32 {
         self.add_connection(topic, M::TYPE, &M::md5sum(), &M::definition())
     }
 

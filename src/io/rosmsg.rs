@@ -8,7 +8,8 @@
 //! definition for the connection record, the payload without the wire's length prefix); [`decode`]
 //! reads a payload back and rejects one of another type.
 
-use super::bag::Time;
+pub use super::ros_message::RosMessage;
+use super::ros_message::Time;
 
 rosrust::rosmsg_include!(
     baxter_core_msgs / JointCommand,
@@ -20,17 +21,6 @@ rosrust::rosmsg_include!(
     std_msgs / Bool,
     std_msgs / Header
 );
-
-/// A message type as a bag holds it.
-pub trait RosMessage: Sized {
-    /// `package/Name`, as in a bag's connection record.
-    const TYPE: &'static str;
-    fn md5sum() -> String;
-    /// The full definition a bag's connection record carries: the message, then each type it uses.
-    fn definition() -> String;
-    /// The serialised message as a bag stores it: without the length prefix of the wire.
-    fn encode(&self) -> Vec<u8>;
-}
 
 fn encode_payload<M: rosrust::RosMsg>(m: &M) -> Vec<u8> {
     let mut out = Vec::with_capacity(128);
