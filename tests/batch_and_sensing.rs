@@ -28,7 +28,7 @@ fn batch_matches_single_environment_stepping_bit_for_bit() {
     let scene = Arc::new(w.scene.clone());
     let start = w.grasp(&w.params, 0.3);
     let envs = 37;
-    let mut batch = CpuBatch::new(scene.clone(), &w.params, &start, envs, w.h, w.cfg.physics.substeps);
+    let mut batch = CpuBatch::new(scene.clone(), &w.params, &start, envs, w.h, w.cfg.model.physics.substeps);
     let mut singles = vec![start; envs];
     let mut params = Vec::new();
     for e in 0..envs {
@@ -68,7 +68,7 @@ fn batch_matches_single_environment_stepping_bit_for_bit() {
 fn the_guard_resets_a_failed_environment_and_counts_it() {
     let w = World::new();
     let start = State::at_rest(&w.scene.reset_configuration());
-    let mut batch = CpuBatch::new(Arc::new(w.scene.clone()), &w.params, &start, 4, w.h, w.cfg.physics.substeps);
+    let mut batch = CpuBatch::new(Arc::new(w.scene.clone()), &w.params, &start, 4, w.h, w.cfg.model.physics.substeps);
     let mut s = batch.state.get(2);
     s.q_target[0] = f32::NAN;
     s.q[1] += 0.3;

@@ -28,19 +28,19 @@ fn dir(name: &str) -> PathBuf {
 fn diagnose(name: &str, cfg: &Config, rec: &Recording, fit: FitConfig) -> Value {
     let d = dir(name);
     let bag = d.join("measured.bag");
-    rec.write_bag(&bag, Compression::Lz4, &cfg.scene.drawer_joint).unwrap();
+    rec.write_bag(&bag, Compression::Lz4, &cfg.model.scene.drawer_joint).unwrap();
     let out = d.join("out");
     std::fs::create_dir_all(&out).unwrap();
-    let w = simtwin::sysid::diagnose(&bag, cfg, fit, &out, &|_| {}).unwrap();
+    let w = simtwin::sysid::diagnose(&bag, &cfg.model, fit, &out, &|_| {}).unwrap();
     println!("{name}:\n{}", w.table);
     w.json
 }
 
 /// An excitation sweep (no contact) played on the reference solver with `effects` hidden.
 fn sweep(cfg: &Config, seed: u64, effects: &str) -> Recording {
-    let ex = excitation(cfg, &ExciteConfig { seed: 5, ..ExciteConfig::default() }).unwrap();
+    let ex = excitation(&cfg.model, &ExciteConfig { seed: 5, ..ExciteConfig::default() }).unwrap();
     let reality = Reality::from_toml_str(&format!("seed = {seed}\n{NOISE}{effects}"), "hidden").unwrap();
-    record_commands(cfg, &reality, &ex.commands, &RecordConfig::default(), &|| {}).unwrap()
+    record_commands(&cfg.model, &reality, &ex.commands, &RecordConfig::default(), &|| {}).unwrap()
 }
 
 const PAYLOAD: &str = "\n[[effect]]\nname = \"payload\"\nmass = 1.2\n";
@@ -75,8 +75,8 @@ fn force_unscored(report: &Value) {
 #[test]
 fn empty_csv_cells_are_absent_and_never_zero() {
     let cfg = Config::default_embedded();
-    let ch = simtwin::sysid::channels(&cfg);
-    let arm = &cfg.scene.arm_joints;
+    let ch = simtwin::sysid::channels(&cfg.model);
+    let arm = &cfg.model.scene.arm_joints;
     let mut header = vec!["t".to_string()];
     for p in ["cmd", "q", "qd", "tau"] {
         header.extend(arm.iter().map(|j| format!("{p}.{j}")));

@@ -72,9 +72,9 @@ fn dir(name: &str) -> PathBuf {
 /// The share of the held-out gap above the noise that the hidden effects themselves remove, replayed on
 /// the bag as diagnose replays it: what a perfect fit would reach.
 fn ceiling(cfg: &Config, bag: &Path, reality: &Reality) -> f64 {
-    let (scene, nominal) = cfg.build().unwrap();
-    let rec = Recording::read(bag, &simtwin::sysid::channels(cfg)).unwrap();
-    let replay = Replay::new(Arc::new(scene), cfg.physics.physics_dt(), &rec).unwrap();
+    let (scene, nominal) = cfg.model.build().unwrap();
+    let rec = Recording::read(bag, &simtwin::sysid::channels(&cfg.model)).unwrap();
+    let replay = Replay::new(Arc::new(scene), cfg.model.physics.physics_dt(), &rec).unwrap();
     let mut s = Searcher::new(&replay, nominal, FitConfig::default(), &|_| {});
     let (nominal, truth) = (s.model(&[]).unwrap(), s.model(&reality.effects).unwrap());
     // Scored as the report scores them (with each one's effort calibration where the fit fits one).
@@ -87,16 +87,17 @@ fn ceiling(cfg: &Config, bag: &Path, reality: &Reality) -> f64 {
 fn diagnose(case: &str, seed: u64, effects: &[Hidden]) -> (Value, f64) {
     let cfg = Config::default_embedded();
     let reality = Reality::from_toml_str(&reality_toml(seed, effects), case).unwrap();
-    let rec = record_demo(&cfg, &reality, &RecordConfig::default(), &|| {}).unwrap();
+    let rec = record_demo(&cfg.model, &cfg.task, &reality, &RecordConfig::default(), &|| {}).unwrap();
     let d = dir(case);
     let bag = d.join("measured.bag");
-    rec.write_bag(&bag, Compression::Lz4, &cfg.scene.drawer_joint).unwrap();
+    rec.write_bag(&bag, Compression::Lz4, &cfg.model.scene.drawer_joint).unwrap();
     let out = d.join("out");
     std::fs::create_dir_all(&out).unwrap();
-    let written = simtwin::sysid::diagnose(&bag, &cfg, FitConfig::default(), &out, &|_| {}).unwrap();
-    // The corrected model loads as a config.
-    let model = out.join(written.json["model"].as_str().unwrap());
-    Config::load(Some(&model)).unwrap().build().unwrap();
+    let written = simtwin::sysid::diagnose(&bag, &cfg.model, FitConfig::default(), &out, &|_| {}).unwrap();
+    // The corrected model loads as a config, as `simtwin diagnose` writes it (the checked configuration
+    // with the corrected model).
+    let corrected = Config { model: written.model.clone(), ..cfg.clone() };
+    Config::parse(&corrected.to_toml().unwrap(), written.json["model"].as_str().unwrap()).unwrap().model.build().unwrap();
     assert!(out.join("signals.png").exists());
     (written.json, ceiling(&cfg, &bag, &reality))
 }
@@ -287,10 +288,10 @@ fn one_case() {
 #[test]
 fn the_recorded_pull_ends_short_of_the_stop() {
     let cfg = Config::default_embedded();
-    let (scene, _) = cfg.build().unwrap();
+    let (scene, _) = cfg.model.build().unwrap();
     let travel = scene.tree.dofs[scene.drawer_dof].upper as f64;
     let reality = Reality::from_toml_str("seed = 1\n", "nominal").unwrap();
-    let rec = record_demo(&cfg, &reality, &RecordConfig::default(), &|| {}).unwrap();
+    let rec = record_demo(&cfg.model, &cfg.task, &reality, &RecordConfig::default(), &|| {}).unwrap();
     let opening: Vec<f64> = rec.drawer.values.iter().map(|v| v[0]).collect();
     let most = opening.iter().copied().fold(f64::MIN, f64::max);
     let last = *opening.last().unwrap();

@@ -28,10 +28,10 @@ fn dir(name: &str) -> PathBuf {
 fn diagnose(name: &str, cfg: &Config, rec: &Recording) -> Value {
     let d = dir(name);
     let bag = d.join("measured.bag");
-    rec.write_bag(&bag, Compression::Lz4, &cfg.scene.drawer_joint).unwrap();
+    rec.write_bag(&bag, Compression::Lz4, &cfg.model.scene.drawer_joint).unwrap();
     let out = d.join("out");
     std::fs::create_dir_all(&out).unwrap();
-    let w = simtwin::sysid::diagnose(&bag, cfg, FitConfig::default(), &out, &|_| {}).unwrap();
+    let w = simtwin::sysid::diagnose(&bag, &cfg.model, FitConfig::default(), &out, &|_| {}).unwrap();
     println!("{name}:\n{}", w.table);
     w.json
 }
@@ -49,7 +49,7 @@ fn remaining(report: &Value) -> Vec<String> {
 fn a_mismatch_no_candidate_expresses_is_never_within_noise() {
     let cfg = Config::default_embedded();
     let reality = Reality::from_toml_str(&format!("seed = 21\n{NOISE}"), "nominal").unwrap();
-    let mut rec = record_demo(&cfg, &reality, &RecordConfig::default(), &|| {}).unwrap();
+    let mut rec = record_demo(&cfg.model, &cfg.task, &reality, &RecordConfig::default(), &|| {}).unwrap();
     // An encoder ripple: each arm joint reads 4 mrad (8 times the noise) off, slowly and smoothly,
     // with its own phase. The drives close on the true angle, so only the readings change.
     let t0 = rec.start();
@@ -71,7 +71,7 @@ fn a_mismatch_no_candidate_expresses_is_never_within_noise() {
 }
 
 fn sweep(cfg: &Config, seed: u64) -> Vec<Vec<f64>> {
-    let ex = excitation(cfg, &ExciteConfig { seed, ..ExciteConfig::default() }).unwrap();
+    let ex = excitation(&cfg.model, &ExciteConfig { seed, ..ExciteConfig::default() }).unwrap();
     assert!(ex.clearance >= 0.1, "{}", ex.clearance);
     ex.commands
 }
@@ -80,7 +80,7 @@ fn sweep(cfg: &Config, seed: u64) -> Vec<Vec<f64>> {
 fn an_excitation_sweep_is_segmented_and_diagnosed() {
     let cfg = Config::default_embedded();
     let commands = sweep(&cfg, 5);
-    let (scene, _) = cfg.build().unwrap();
+    let (scene, _) = cfg.model.build().unwrap();
     for c in &commands {
         for (x, &d) in c.iter().zip(&scene.arm_dofs) {
             let dof = &scene.tree.dofs[d];
@@ -92,7 +92,7 @@ fn an_excitation_sweep_is_segmented_and_diagnosed() {
 
     let reality =
         Reality::from_toml_str(&format!("seed = 31\n{NOISE}\n[[effect]]\nname = \"payload\"\nmass = 1.2\n"), "payload").unwrap();
-    let rec = record_commands(&cfg, &reality, &commands, &RecordConfig::default(), &|| {}).unwrap();
+    let rec = record_commands(&cfg.model, &reality, &commands, &RecordConfig::default(), &|| {}).unwrap();
     let report = diagnose("sweep-payload", &cfg, &rec);
     let segments: Vec<&str> = report["segments"].as_array().unwrap().iter().map(|s| s["phase"].as_str().unwrap()).collect();
     assert_eq!(segments.first(), Some(&"rest"), "{segments:?}");
@@ -104,7 +104,7 @@ fn an_excitation_sweep_is_segmented_and_diagnosed() {
     assert!((mass - 1.2).abs() < 0.15 * 1.2, "{mass}");
 
     let clean = Reality::from_toml_str(&format!("seed = 32\n{NOISE}"), "clean").unwrap();
-    let rec = record_commands(&cfg, &clean, &commands, &RecordConfig::default(), &|| {}).unwrap();
+    let rec = record_commands(&cfg.model, &clean, &commands, &RecordConfig::default(), &|| {}).unwrap();
     let report = diagnose("sweep-clean", &cfg, &rec);
     assert_eq!(report["verdict"]["outcome"], "within_noise", "{}", report["verdict"]["statement"]);
 }

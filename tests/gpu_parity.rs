@@ -13,10 +13,10 @@ use std::mem::offset_of;
 use std::sync::Arc;
 
 fn engines(w: &World, ctx: Arc<GpuContext>, start: &State<f32>, envs: usize) -> (Box<dyn Engine>, GpuBatch) {
-    let spec = EngineSpec::new(Arc::new(w.scene.clone()), &w.params, start, envs, &w.cfg.physics);
+    let spec = EngineSpec::new(Arc::new(w.scene.clone()), &w.params, start, envs, &w.cfg.model.physics);
     let cpu = create(BackendKind::Cpu, AdapterKind::Hardware, spec).unwrap();
     let t0 = std::time::Instant::now();
-    let gpu = GpuBatch::new(ctx, &w.scene, &w.params, start, envs, w.h, w.cfg.physics.substeps).unwrap();
+    let gpu = GpuBatch::new(ctx, &w.scene, &w.params, start, envs, w.h, w.cfg.model.physics.substeps).unwrap();
     eprintln!("GPU pipeline built in {:?}", t0.elapsed());
     (cpu, gpu)
 }

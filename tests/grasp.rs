@@ -64,7 +64,7 @@ fn arm_pulling_back_opens_the_drawer_to_0_3_m() {
     let mut q_target = s.q.to_vec();
     let mut worst_slip: f32 = 0.0;
     for i in 0..w.seconds(4.0) {
-        let t = (i + 1) as f32 * w.cfg.physics.control_dt as f32;
+        let t = (i + 1) as f32 * w.cfg.model.physics.control_dt as f32;
         let goal = start + Vec3::new((speed * t).min(0.34), 0.0, 0.0);
         let target = IkTarget { body: e, local: w.scene.endpoint_local, position: goal, rotation: Some(rotation) };
         solve_ik(&w.scene.tree, &roots, &mut q_target, &w.scene.arm_dofs, &target, 0.05, 20);

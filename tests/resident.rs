@@ -36,7 +36,8 @@ fn config(steps: usize) -> Config {
 
 fn setup(cfg: Config, out: std::path::PathBuf, host_loop: bool) -> TrainSetup {
     TrainSetup {
-        cfg,
+        cfg: cfg.training(),
+        config_file: cfg.to_toml().unwrap(),
         regime: "large".into(),
         seed: 3,
         no_demo: false,

@@ -13,7 +13,7 @@ use std::sync::Arc;
 fn random_actions(start: State<f32>, envs: usize, steps: usize, seed: u64) {
     let w = World::new();
     let scene = Arc::new(w.scene.clone());
-    let spec = EngineSpec::new(scene.clone(), &w.params, &start, envs, &w.cfg.physics);
+    let spec = EngineSpec::new(scene.clone(), &w.params, &start, envs, &w.cfg.model.physics);
     let mut engine = create(BackendKind::Cpu, AdapterKind::Hardware, spec).unwrap();
     let mut targets = vec![0.0f32; MAX_DOFS * envs];
     for d in 0..MAX_DOFS {
@@ -21,7 +21,7 @@ fn random_actions(start: State<f32>, envs: usize, steps: usize, seed: u64) {
             targets[d * envs + e] = start.q_target[d];
         }
     }
-    let dt = w.cfg.physics.control_dt as f32;
+    let dt = w.cfg.model.physics.control_dt as f32;
     let mut max_speed: f32 = 0.0;
     let mut max_drawer: f32 = 0.0;
     for step in 0..steps {

@@ -127,9 +127,9 @@ fn rosbag_record_of_a_session_is_read_by_diagnose() {
     // The project's reader (the one diagnose uses), then diagnose itself on the recording.
     let cfg = simtwin::config::Config::default_embedded();
     let ch = simtwin::io::recording::Channels {
-        arm_joints: cfg.scene.arm_joints.clone(),
-        gripper_joint: cfg.scene.gripper_joint.clone(),
-        drawer_joint: cfg.scene.drawer_joint.clone(),
+        arm_joints: cfg.model.scene.arm_joints.clone(),
+        gripper_joint: cfg.model.scene.gripper_joint.clone(),
+        drawer_joint: cfg.model.scene.drawer_joint.clone(),
     };
     let rec = simtwin::io::recording::Recording::read(&bag, &ch).unwrap();
     eprintln!(

@@ -42,7 +42,7 @@ fn pendulum_scene(length: f64, mass: f64, ic: f64) -> (Scene<f64>, Params<f64>, 
         contact_pairs: vec![],
     };
     let scene: Scene<f64> = Scene::build(&spec, &robot, &cabinet).unwrap();
-    let mut cfg = Config::default_embedded().physics;
+    let mut cfg = Config::default_embedded().model.physics;
     cfg.drives.clear();
     cfg.gravity_comp = 0.0;
     let params = Params::nominal(&scene, &cfg).unwrap();
@@ -122,9 +122,9 @@ fn free_arm_energy_is_bounded() {
     // Baxter with drives, compensation and damping off swings freely under gravity. Joint-limit stops are
     // inelastic, so the energy may fall but must never rise beyond the integrator's small oscillation.
     let cfg = Config::default_embedded();
-    let (robot, cabinet) = cfg.articulations().unwrap();
-    let scene: Scene<f64> = Scene::build(&cfg.scene, &robot, &cabinet).unwrap();
-    let mut pc = cfg.physics.clone();
+    let (robot, cabinet) = cfg.model.articulations().unwrap();
+    let scene: Scene<f64> = Scene::build(&cfg.model.scene, &robot, &cabinet).unwrap();
+    let mut pc = cfg.model.physics.clone();
     pc.drives.clear();
     pc.gravity_comp = 0.0;
     let mut params = Params::nominal(&scene, &pc).unwrap();
@@ -163,7 +163,7 @@ fn drawer_under_constant_force_matches_closed_form_and_stops() {
     let force = 5.0;
     let mut s = State::at_rest(&w.scene.reset_configuration());
     s.applied[d] = force as f32;
-    let dt = w.cfg.physics.control_dt;
+    let dt = w.cfg.model.physics.control_dt;
     let mut t = 0.0;
     let mut checked = 0;
     let mut max_opening: f32 = 0.0;
@@ -258,7 +258,7 @@ fn position_mode_tracks_and_the_delay_shifts_the_response() {
         let mut s = State::at_rest(&q0);
         s.q_target[d] = q0[d] + 0.2;
         let mut trace = Vec::new();
-        for _ in 0..w.seconds(1.5) * w.cfg.physics.substeps {
+        for _ in 0..w.seconds(1.5) * w.cfg.model.physics.substeps {
             physics_step(&w.scene, &p, &mut s, w.h, false).unwrap();
             trace.push(s.q[d] - q0[d]);
         }
@@ -280,7 +280,7 @@ fn nan_targets_are_reported_not_propagated_silently() {
     let w = World::new();
     let mut s = State::at_rest(&w.scene.reset_configuration());
     s.q_target[w.scene.arm_dofs[0]] = f32::NAN;
-    let r = control_step(&w.scene, &w.params, &mut s, w.h, w.cfg.physics.substeps);
+    let r = control_step(&w.scene, &w.params, &mut s, w.h, w.cfg.model.physics.substeps);
     assert!(r.is_err(), "a NaN target must make the step fail");
 }
 

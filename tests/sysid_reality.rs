@@ -42,8 +42,8 @@ fn reality_changes_parameters_and_samples() {
     assert_eq!(r.seed, 3);
     assert_eq!(r.effects.len(), 5);
     let cfg = Config::default_embedded();
-    let (scene, nominal) = cfg.build().unwrap();
-    let h = cfg.physics.physics_dt();
+    let (scene, nominal) = cfg.model.build().unwrap();
+    let h = cfg.model.physics.physics_dt();
     let mut p: Params<f32> = nominal;
     r.apply_to_params(&scene, h, &mut p).unwrap();
     let e1 = scene.tree.dof_index("right_e1").unwrap();
@@ -102,7 +102,7 @@ fn bad_reality_files_say_what_to_fix() {
         Reality::from_toml_str("[[effect]]\nname = \"joint_coulomb_friction\"\njoint = \"left_e1\"\nfriction = 1\n", "j.toml")
             .unwrap();
     let cfg = Config::default_embedded();
-    let (scene, mut p) = cfg.build().unwrap();
+    let (scene, mut p) = cfg.model.build().unwrap();
     let e = r.apply_to_params(&scene, 1.0 / 600.0, &mut p).unwrap_err().to_string();
     assert!(e.contains("left_e1") && e.contains("right_e1"), "{e}");
 }
@@ -113,12 +113,12 @@ fn every_effect_writes_into_a_config_that_loads() {
         let mut cfg = Config::default_embedded();
         let joint = (e.scope() == simtwin::sysid::Scope::ArmJoint).then_some("right_e1");
         let values: Vec<f64> = e.params().iter().map(|p| 0.5 * (p.lower + p.upper) + 0.1 * (p.upper - p.lower)).collect();
-        e.correct(joint, &values, &mut cfg).unwrap();
+        e.correct(joint, &values, &mut cfg.model).unwrap();
         let text = toml::to_string(&cfg).unwrap();
         let back = Config::parse(&text, "corrected.toml").unwrap();
         assert_eq!(back, cfg, "{}", e.name());
         assert_ne!(back, Config::default_embedded(), "{} changed nothing", e.name());
-        back.build().unwrap();
+        back.model.build().unwrap();
     }
 }
 

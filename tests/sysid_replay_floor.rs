@@ -38,14 +38,14 @@ struct Floor {
 
 fn floor(seed: u64, effect: &str) -> Floor {
     let cfg = Config::default_embedded();
-    let (scene, nominal) = cfg.build().unwrap();
+    let (scene, nominal) = cfg.model.build().unwrap();
     let mut text = format!("seed = {seed}\n{NOISE}");
     if !effect.is_empty() {
         text += &format!("\n[[effect]]\n{effect}");
     }
     let reality = Reality::from_toml_str(&text, "floor").unwrap();
-    let rec = record_demo(&cfg, &reality, &RecordConfig::default(), &|| {}).unwrap();
-    let replay = Replay::new(Arc::new(scene), cfg.physics.physics_dt(), &rec).unwrap();
+    let rec = record_demo(&cfg.model, &cfg.task, &reality, &RecordConfig::default(), &|| {}).unwrap();
+    let replay = Replay::new(Arc::new(scene), cfg.model.physics.physics_dt(), &rec).unwrap();
     let mut s = Searcher::new(&replay, nominal, FitConfig::default(), &|_| {});
     let nom = s.model(&[]).unwrap();
     let tru = s.model(&reality.effects).unwrap();
@@ -113,10 +113,10 @@ fn the_first_samples_efforts_are_not_compared() {
     let cfg = Config::default_embedded();
     let reality = Reality::from_toml_str("seed = 3\n", "first").unwrap();
     let rc = RecordConfig { duration: 1.0, ..Default::default() };
-    let mut rec = record_demo(&cfg, &reality, &rc, &|| {}).unwrap();
+    let mut rec = record_demo(&cfg.model, &cfg.task, &reality, &rc, &|| {}).unwrap();
     let score = |rec: &simtwin::io::recording::Recording| {
-        let (scene, nominal) = cfg.build().unwrap();
-        let replay = Replay::new(Arc::new(scene), cfg.physics.physics_dt(), rec).unwrap();
+        let (scene, nominal) = cfg.model.build().unwrap();
+        let replay = Replay::new(Arc::new(scene), cfg.model.physics.physics_dt(), rec).unwrap();
         let mut s = Searcher::new(&replay, nominal, FitConfig::default(), &|_| {});
         let m = s.model(&[]).unwrap();
         let all = vec![false; replay.samples()];
@@ -135,10 +135,10 @@ fn the_first_samples_efforts_are_not_compared() {
 #[test]
 fn the_replay_spread_sits_where_the_pads_hold_the_bar() {
     let cfg = Config::default_embedded();
-    let (scene, nominal) = cfg.build().unwrap();
+    let (scene, nominal) = cfg.model.build().unwrap();
     let reality = Reality::from_toml_str(&format!("seed = 100\n{NOISE}"), "spread").unwrap();
-    let rec = record_demo(&cfg, &reality, &RecordConfig::default(), &|| {}).unwrap();
-    let replay = Replay::new(Arc::new(scene), cfg.physics.physics_dt(), &rec).unwrap();
+    let rec = record_demo(&cfg.model, &cfg.task, &reality, &RecordConfig::default(), &|| {}).unwrap();
+    let replay = Replay::new(Arc::new(scene), cfg.model.physics.physics_dt(), &rec).unwrap();
     let mut s = Searcher::new(&replay, nominal, FitConfig::default(), &|_| {});
     let e = s.ensemble(&[]).unwrap().expect("8 replays");
     let close = rec.gripper_command.t.iter().zip(&rec.gripper_command.values).find(|(_, v)| v[0] < 50.0).unwrap().0 - rec.start();
@@ -165,11 +165,11 @@ fn the_replay_spread_sits_where_the_pads_hold_the_bar() {
 #[test]
 fn a_hypothesis_is_replayed_once() {
     let cfg = Config::default_embedded();
-    let (scene, nominal) = cfg.build().unwrap();
+    let (scene, nominal) = cfg.model.build().unwrap();
     let reality = Reality::from_toml_str("seed = 5\n", "memo").unwrap();
     let rc = RecordConfig { duration: 2.0, ..Default::default() };
-    let rec = record_demo(&cfg, &reality, &rc, &|| {}).unwrap();
-    let replay = Replay::new(Arc::new(scene), cfg.physics.physics_dt(), &rec).unwrap();
+    let rec = record_demo(&cfg.model, &cfg.task, &reality, &rc, &|| {}).unwrap();
+    let replay = Replay::new(Arc::new(scene), cfg.model.physics.physics_dt(), &rec).unwrap();
     let mut s = Searcher::new(&replay, nominal, FitConfig::default(), &|_| {});
     let first = s.model(&[]).unwrap();
     let n = s.rollouts;

@@ -48,7 +48,7 @@ fn overrides_change_the_named_fields_and_refuse_unknown_ones() {
 #[test]
 fn randomisation_has_the_configured_means_and_spreads() {
     let c = cfg();
-    let (scene, nominal) = c.build().unwrap();
+    let (scene, nominal) = c.model.build().unwrap();
     let r = &c.task.randomization;
     let n = 4000;
     let draws: Vec<_> = (0..n).map(|e| randomize(&scene, &nominal, r, 11, e, 3)).collect();
@@ -94,7 +94,7 @@ fn observations_have_the_documented_layout() {
         c.task.preset = preset;
         c.task.observation_noise = 0.0;
         c.task.randomization.enabled = false;
-        let mut env = CabinetEnv::new(&c, BackendKind::Cpu, AdapterKind::Hardware, 2, 0).unwrap();
+        let mut env = CabinetEnv::new(&c.model, &c.task, BackendKind::Cpu, AdapterKind::Hardware, 2, 0).unwrap();
         let obs = env.reset_all().unwrap();
         let f = env.last_features[0];
         match preset {
@@ -133,7 +133,7 @@ struct DemoRun {
 /// Runs `steps` control steps of the demonstration on two environments (episodes end and restart on
 /// their own).
 fn demo_run(c: &Config, backend: BackendKind, adapter: AdapterKind, steps: usize) -> DemoRun {
-    let mut env = CabinetEnv::new(c, backend, adapter, 2, 7).unwrap();
+    let mut env = CabinetEnv::new(&c.model, &c.task, backend, adapter, 2, 7).unwrap();
     let mut run = DemoRun {
         states: Vec::new(),
         obs: Vec::new(),
@@ -177,7 +177,7 @@ fn the_demonstration_opens_the_drawer_in_95_percent_of_randomised_episodes() {
     let c = cfg();
     assert!(c.task.randomization.enabled);
     let episodes = 400;
-    let mut env = CabinetEnv::new(&c, BackendKind::Cpu, AdapterKind::Hardware, 200, 3).unwrap();
+    let mut env = CabinetEnv::new(&c.model, &c.task, BackendKind::Cpu, AdapterKind::Hardware, 200, 3).unwrap();
     let stats = simtwin::cli::eval::evaluate_demo(&mut env, episodes).unwrap();
     let e = simtwin::cli::eval::summarize("demo", env.describe(), &stats).means;
     eprintln!(
@@ -196,7 +196,7 @@ fn the_demonstration_opens_the_drawer_in_95_percent_of_randomised_episodes() {
 #[test]
 fn bad_actions_are_named_or_counted() {
     let mut c = cfg();
-    let mut env = CabinetEnv::new(&c, BackendKind::Cpu, AdapterKind::Hardware, 3, 0).unwrap();
+    let mut env = CabinetEnv::new(&c.model, &c.task, BackendKind::Cpu, AdapterKind::Hardware, 3, 0).unwrap();
     let mut a = vec![0.0f32; 3 * 8];
     a[2 * 8 + 5] = f32::NAN;
     let err = env.step(&a).err().expect("a NaN action must be an error").to_string();
@@ -204,7 +204,7 @@ fn bad_actions_are_named_or_counted() {
     let err = env.step(&[0.0; 7]).err().expect("a wrong shape must be an error").to_string();
     assert!(err.contains("3 environments x 8"), "{err}");
     c.task.non_finite_actions = NonFinite::Zero;
-    let mut env = CabinetEnv::new(&c, BackendKind::Cpu, AdapterKind::Hardware, 3, 0).unwrap();
+    let mut env = CabinetEnv::new(&c.model, &c.task, BackendKind::Cpu, AdapterKind::Hardware, 3, 0).unwrap();
     env.step(&a).unwrap();
     assert_eq!(env.replaced_actions, 1);
 }
@@ -259,7 +259,7 @@ fn the_traffic_of_a_device_step_is_counted() {
     }
     let c = cfg();
     let envs = 4;
-    let mut env = CabinetEnv::new(&c, BackendKind::Gpu, AdapterKind::Software, envs, 0).unwrap();
+    let mut env = CabinetEnv::new(&c.model, &c.task, BackendKind::Gpu, AdapterKind::Software, envs, 0).unwrap();
     env.reset_all().unwrap();
     let k = env.action_dim();
     let before = env.traffic().expect("the GPU engine counts its traffic");
@@ -274,7 +274,7 @@ fn the_traffic_of_a_device_step_is_counted() {
     assert_eq!(moved.read_backs, steps);
     assert_eq!(moved.read_back_bytes, steps * (envs * simtwin::task::gpu::O_WORDS * 4) as u64);
     assert_eq!(moved.submissions, 2 * steps);
-    let cpu = CabinetEnv::new(&c, BackendKind::Cpu, AdapterKind::Hardware, envs, 0).unwrap();
+    let cpu = CabinetEnv::new(&c.model, &c.task, BackendKind::Cpu, AdapterKind::Hardware, envs, 0).unwrap();
     assert!(cpu.traffic().is_none());
 }
 
@@ -289,8 +289,8 @@ fn a_resident_step_matches_the_host_step_and_crosses_nothing() {
     use simtwin::task::gpu::{O_DONE, O_FINAL_OBS, O_OBS, O_REWARD, O_WORDS};
     let c = cfg();
     let envs = 6;
-    let mut host = CabinetEnv::new(&c, BackendKind::Gpu, AdapterKind::Software, envs, 4).unwrap();
-    let mut resident = CabinetEnv::new(&c, BackendKind::Gpu, AdapterKind::Software, envs, 4).unwrap();
+    let mut host = CabinetEnv::new(&c.model, &c.task, BackendKind::Gpu, AdapterKind::Software, envs, 4).unwrap();
+    let mut resident = CabinetEnv::new(&c.model, &c.task, BackendKind::Gpu, AdapterKind::Software, envs, 4).unwrap();
     host.reset_all().unwrap();
     resident.reset_all().unwrap();
     let k = host.action_dim();

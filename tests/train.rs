@@ -28,7 +28,8 @@ fn small_config(episode_steps: usize, envs: usize, total: usize) -> Config {
 
 fn setup(cfg: Config, out: std::path::PathBuf, seed: u64) -> TrainSetup {
     TrainSetup {
-        cfg,
+        cfg: cfg.training(),
+        config_file: cfg.to_toml().unwrap(),
         regime: "paper".into(),
         seed,
         no_demo: false,
@@ -138,7 +139,8 @@ fn a_damaged_checkpoint_is_refused_with_its_name() {
 
 /// Mean return of the deterministic policy over `episodes` fresh episodes.
 fn deterministic_return(cfg: &Config, sac: &simtwin::rl::Sac, seed: u64, episodes: usize) -> f64 {
-    let mut env = simtwin::task::CabinetEnv::new(cfg, BackendKind::Cpu, AdapterKind::Hardware, episodes, seed).unwrap();
+    let mut env =
+        simtwin::task::CabinetEnv::new(&cfg.model, &cfg.task, BackendKind::Cpu, AdapterKind::Hardware, episodes, seed).unwrap();
     let stats = simtwin::cli::eval::evaluate_sac(&mut env, sac, episodes).unwrap();
     stats.iter().map(|s| s.episode_return as f64).sum::<f64>() / stats.len() as f64
 }
@@ -212,16 +214,17 @@ fn the_run_policy_is_the_best_evaluated_actor() {
     // The policy a run folder gives (eval --run, the main job, deployment) scores on the same held-out
     // episodes what the best evaluation logged, so it is that actor; the last actor scores what the
     // last evaluation logged.
-    let cfg = simtwin::rl::train::run_config(&dir).unwrap();
+    let cfg = simtwin::config::Config::of_run(&dir).unwrap();
     let mut env = simtwin::task::CabinetEnv::new(
-        &cfg,
+        &cfg.model,
+        &cfg.task,
         BackendKind::Cpu,
         AdapterKind::Hardware,
         4,
         3 + simtwin::rl::train::EVAL_SEED_OFFSET,
     )
     .unwrap();
-    let policy = simtwin::rl::train::load_policy(&dir, &cfg, &env).unwrap();
+    let policy = simtwin::rl::train::load_policy(&dir, &cfg.sac, &env).unwrap();
     let near = |a: f64, b: f64| (a - b).abs() <= 1e-4 * (1.0 + b.abs());
     let (n, success, opening, ret) = simtwin::rl::train::held_out_eval(&mut env, &policy, &policy.actor).unwrap();
     assert_eq!((n, success), (4, best.success_rate));

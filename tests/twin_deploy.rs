@@ -23,9 +23,9 @@ fn deploy_writes_a_session_bag_that_diagnose_reads() {
     }
     let cfg = Config::default_embedded();
     let ch = Channels {
-        arm_joints: cfg.scene.arm_joints.clone(),
-        gripper_joint: cfg.scene.gripper_joint.clone(),
-        drawer_joint: cfg.scene.drawer_joint.clone(),
+        arm_joints: cfg.model.scene.arm_joints.clone(),
+        gripper_joint: cfg.model.scene.gripper_joint.clone(),
+        drawer_joint: cfg.model.scene.drawer_joint.clone(),
     };
     let rec = Recording::read(&dir.join("session.bag"), &ch).unwrap();
     let commands = report["commands"].as_u64().unwrap() as usize;

@@ -17,12 +17,12 @@ const NOISY: &str = "seed = 1\n[noise]\nposition = 0.0005\nvelocity = 0.005\neff
 
 fn emulated(cfg: &Config, faults: Faults) -> EmulatedRobot {
     let reality = Reality::from_toml_str(NOISY, "noise").unwrap();
-    EmulatedRobot::with_faults(BaxterEmulator::new(cfg, &reality, EmulatorConfig::default()).unwrap(), faults)
+    EmulatedRobot::with_faults(BaxterEmulator::new(&cfg.model, &reality, EmulatorConfig::default()).unwrap(), faults)
 }
 
 fn run(robot: &mut EmulatedRobot, duration: Option<f64>, interrupt: bool) -> (LoopReport, SessionLog) {
     let cfg = Config::default_embedded();
-    let mut twin = TwinSim::new(&cfg).unwrap();
+    let mut twin = TwinSim::new(&cfg.model, &cfg.task).unwrap();
     let mut log = SessionLog::default();
     let loop_cfg = LoopConfig { duration, ..LoopConfig::default() };
     let report = run_loop(robot, &mut twin, &mut DemoPolicy, &mut [&mut log], &loop_cfg, &AtomicBool::new(interrupt)).unwrap();
@@ -147,7 +147,7 @@ fn a_policy_that_pulls_on_against_the_stop_is_held_still() {
     let mut outcome = Vec::new();
     for hold_when_done in [true, false] {
         let mut robot = emulated(&cfg, Faults::default());
-        let mut twin = TwinSim::new(&cfg).unwrap();
+        let mut twin = TwinSim::new(&cfg.model, &cfg.task).unwrap();
         let loop_cfg = LoopConfig { hold_when_done, ..LoopConfig::default() };
         let report = run_loop(&mut robot, &mut twin, &mut DemoPolicy, &mut [], &loop_cfg, &AtomicBool::new(false)).unwrap();
         eprintln!(

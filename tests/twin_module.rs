@@ -24,7 +24,17 @@ fn trained_net() -> &'static PathBuf {
         cfg.twin.net.epochs = 20;
         let dir = std::env::temp_dir().join(format!("simtwin-twin-test-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        let o = simtwin::twin::training::train_twin(&cfg, BackendKind::Cpu, AdapterKind::Hardware, 3, None, &dir).unwrap();
+        let o = simtwin::twin::training::train_twin(
+            &cfg.model,
+            &cfg.task,
+            &cfg.twin,
+            BackendKind::Cpu,
+            AdapterKind::Hardware,
+            3,
+            None,
+            &dir,
+        )
+        .unwrap();
         eprintln!("held-out per-class accuracy {:?} over {} samples", o.per_class_accuracy, o.heldout.samples);
         dir.join(simtwin::twin::training::NET_FILE)
     })
@@ -69,7 +79,18 @@ fn case_on(robot: RobotModel, offset: f64, twin: bool, episode: usize, noise_sca
     let policy = |_: &TwinSim| -> anyhow::Result<Box<dyn Policy>> { Ok(Box::new(DemoPolicy)) };
     let path = trained_net().clone();
     let net = move || -> anyhow::Result<TwinNet> { Ok(load(&path)) };
-    run_case(&cfg, &t, &cfg.twin.module, [offset, 0.0], episode, &policy, if twin { Some(&net) } else { None }, None).unwrap()
+    run_case(
+        &cfg.model,
+        &cfg.task,
+        &t,
+        &cfg.twin.module,
+        [offset, 0.0],
+        episode,
+        &policy,
+        if twin { Some(&net) } else { None },
+        None,
+    )
+    .unwrap()
 }
 
 #[test]
@@ -120,10 +141,10 @@ fn a_search_that_finds_nothing_hands_back_the_nominal_model() {
     let reality =
         simtwin::sysid::reality::Reality::from_toml_str(&simtwin::twin::transfer::reality_toml(&t, [-0.30, 0.0], 11), "reality")
             .unwrap();
-    let emulator = simtwin::twin::emulator::BaxterEmulator::new(&cfg, &reality, Default::default()).unwrap();
+    let emulator = simtwin::twin::emulator::BaxterEmulator::new(&cfg.model, &reality, Default::default()).unwrap();
     let mut robot = simtwin::twin::emulator::EmulatedRobot::new(emulator);
     robot.latency = t.latency;
-    let mut twin = TwinSim::new(&cfg).unwrap();
+    let mut twin = TwinSim::new(&cfg.model, &cfg.task).unwrap();
     let x0 = twin.params().cabinet_base[0];
     let mut module = simtwin::twin::module::TwinModule::new(load(trained_net()), &cfg.twin.module, &twin);
     demo_with_module(&mut robot, &mut twin, &mut module);
@@ -142,7 +163,7 @@ fn a_search_that_finds_nothing_hands_back_the_nominal_model() {
 #[test]
 fn a_touch_the_twin_does_not_feel_moves_the_cabinet_to_where_it_was_felt() {
     let cfg = Config::default_embedded();
-    let mut twin = TwinSim::new(&cfg).unwrap();
+    let mut twin = TwinSim::new(&cfg.model, &cfg.task).unwrap();
     let mut demo = DemoPolicy;
     // Into the move toward the grasp: the fingers are near the bar but do not touch it yet.
     twin.advance_to(1.7, &mut demo).unwrap();
@@ -197,7 +218,7 @@ fn a_touch_the_twin_does_not_feel_moves_the_cabinet_to_where_it_was_felt() {
 fn a_touch_is_placed_only_by_a_contact_that_pushes_the_way_it_was_felt() {
     let cfg = Config::default_embedded();
     let start = || {
-        let mut twin = TwinSim::new(&cfg).unwrap();
+        let mut twin = TwinSim::new(&cfg.model, &cfg.task).unwrap();
         twin.advance_to(1.7, &mut DemoPolicy).unwrap();
         let c = CabinetPosition::new(&cfg.twin.module, &twin);
         (twin, c)
@@ -298,8 +319,9 @@ fn a_correction_the_next_contact_does_not_confirm_is_undone() {
     // Along base -x, toward the robot, the way the drawer's front would push: a knock that a contact
     // of the moved cabinet could explain (one that none could is not placed at all).
     let faults = Faults { force_pulse: Some((2.3, 2.6, -40.0)), ..Faults::default() };
-    let mut robot = EmulatedRobot::with_faults(BaxterEmulator::new(&cfg, &reality, EmulatorConfig::default()).unwrap(), faults);
-    let mut twin = TwinSim::new(&cfg).unwrap();
+    let mut robot =
+        EmulatedRobot::with_faults(BaxterEmulator::new(&cfg.model, &reality, EmulatorConfig::default()).unwrap(), faults);
+    let mut twin = TwinSim::new(&cfg.model, &cfg.task).unwrap();
     let mut module = simtwin::twin::module::TwinModule::new(load(trained_net()), &cfg.twin.module, &twin);
     let x0 = twin.params().cabinet_base[0];
     let report = demo_with_module(&mut robot, &mut twin, &mut module);
@@ -325,9 +347,9 @@ fn without_the_grippers_flags_a_miss_is_left_to_the_net() {
             .unwrap();
     let ecfg =
         EmulatorConfig { sensor: SensorModel { gripper_flags: false, ..SensorModel::default() }, ..EmulatorConfig::default() };
-    let mut robot = EmulatedRobot::new(BaxterEmulator::new(&cfg, &reality, ecfg).unwrap());
+    let mut robot = EmulatedRobot::new(BaxterEmulator::new(&cfg.model, &reality, ecfg).unwrap());
     robot.latency = t.latency;
-    let mut twin = TwinSim::new(&cfg).unwrap();
+    let mut twin = TwinSim::new(&cfg.model, &cfg.task).unwrap();
     let mut module = simtwin::twin::module::TwinModule::new(load(trained_net()), &cfg.twin.module, &twin);
     let report = demo_with_module(&mut robot, &mut twin, &mut module);
     let opening = robot.emulator.opening();

@@ -10,7 +10,7 @@ fn emulator(ecfg: EmulatorConfig) -> BaxterEmulator {
     let cfg = Config::default_embedded();
     // No start offset: the arm starts at rest where the commands below start from.
     let ecfg = EmulatorConfig { start_offset: vec![0.0; 7], ..ecfg };
-    BaxterEmulator::new(&cfg, &Reality::default(), ecfg).unwrap()
+    BaxterEmulator::new(&cfg.model, &Reality::default(), ecfg).unwrap()
 }
 
 fn joint(e: &mut BaxterEmulator, name: &str) -> f64 {

@@ -35,7 +35,7 @@ fn sequence_gaps_and_regressions_are_counted() {
 fn emulator() -> BaxterEmulator {
     let cfg = Config::default_embedded();
     let ecfg = EmulatorConfig { start_offset: vec![0.0; 7], ..EmulatorConfig::default() };
-    BaxterEmulator::new(&cfg, &Reality::default(), ecfg).unwrap()
+    BaxterEmulator::new(&cfg.model, &Reality::default(), ecfg).unwrap()
 }
 
 #[test]
@@ -91,8 +91,8 @@ fn emulator_hides_the_reality_of_its_file() {
     let text = "[[effect]]\nname = \"cabinet_offset\"\ndx = 0.03\ndy = 0.0\n[[effect]]\nname = \"force_sensor_bias\"\nfx = 2.0\nfy = 0.0\nfz = 0.0\n";
     let reality = Reality::from_toml_str(text, "reality.toml").unwrap();
     let ecfg = EmulatorConfig { start_offset: vec![0.0; 7], ..EmulatorConfig::default() };
-    let mut hidden = BaxterEmulator::new(&cfg, &reality, ecfg.clone()).unwrap();
-    let mut nominal = BaxterEmulator::new(&cfg, &Reality::default(), ecfg).unwrap();
+    let mut hidden = BaxterEmulator::new(&cfg.model, &reality, ecfg.clone()).unwrap();
+    let mut nominal = BaxterEmulator::new(&cfg.model, &Reality::default(), ecfg).unwrap();
     hidden.step().unwrap();
     nominal.step().unwrap();
     let (fh, fn_) = (hidden.measure(0.01).1.force[0], nominal.measure(0.01).1.force[0]);

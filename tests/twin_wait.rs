@@ -15,12 +15,12 @@ const NOISY: &str = "seed = 3\n[noise]\nposition = 0.0005\nvelocity = 0.005\neff
 
 fn robot(cfg: &Config, model: RobotModel, extra: &str) -> EmulatedRobot {
     let reality = Reality::from_toml_str(&format!("{NOISY}{extra}"), "test reality").unwrap();
-    EmulatedRobot::new(BaxterEmulator::new(cfg, &reality, model.config(3)).unwrap())
+    EmulatedRobot::new(BaxterEmulator::new(&cfg.model, &reality, model.config(3)).unwrap())
 }
 
 fn demo(robot: &mut EmulatedRobot, wait: Option<f64>) -> LoopReport {
     let cfg = Config::default_embedded();
-    let mut twin = TwinSim::new(&cfg).unwrap();
+    let mut twin = TwinSim::new(&cfg.model, &cfg.task).unwrap();
     let loop_cfg = LoopConfig { wait_for_arm: wait, ..LoopConfig::default() };
     run_loop(robot, &mut twin, &mut DemoPolicy, &mut [], &loop_cfg, &AtomicBool::new(false)).unwrap()
 }
@@ -57,11 +57,11 @@ fn a_stuck_arm_does_not_hold_the_twin() {
     let cfg = Config::default_embedded();
     let reality = Reality::from_toml_str(NOISY, "test reality").unwrap();
     let stuck = |wait: Option<f64>| {
-        let emulator = BaxterEmulator::new(&cfg, &reality, RobotModel::Baxter.config(3)).unwrap();
+        let emulator = BaxterEmulator::new(&cfg.model, &reality, RobotModel::Baxter.config(3)).unwrap();
         // Half a second into the policy phase (after the approach and the rest at the start pose).
         let faults = Faults { stuck_after: Some(3.0), ..Faults::default() };
         let mut robot = EmulatedRobot::with_faults(emulator, faults);
-        let mut twin = TwinSim::new(&cfg).unwrap();
+        let mut twin = TwinSim::new(&cfg.model, &cfg.task).unwrap();
         let loop_cfg = LoopConfig { wait_for_arm: wait, hold_when_done: false, ..LoopConfig::default() };
         run_loop(&mut robot, &mut twin, &mut DemoPolicy, &mut [], &loop_cfg, &AtomicBool::new(false)).unwrap()
     };
@@ -79,7 +79,7 @@ fn a_stuck_arm_does_not_hold_the_twin() {
 #[test]
 fn a_script_is_played_through_the_loop_and_followed() {
     let cfg = Config::default_embedded();
-    let mut twin = TwinSim::new(&cfg).unwrap();
+    let mut twin = TwinSim::new(&cfg.model, &cfg.task).unwrap();
     let start = twin.start_pose();
     // Two seconds: at rest, then the first arm joint swings by 0.2 rad and back.
     let commands: Vec<Vec<f64>> = (0..=200)

@@ -148,7 +148,7 @@ pub struct Batch {
 impl Batch {
     fn build(cfg: &Config, backend: BackendKind, adapter: AdapterKind, envs: usize, seed: u64) -> anyhow::Result<CabinetEnv> {
         anyhow::ensure!(envs > 0, "num_envs = 0: a batch needs at least one environment");
-        CabinetEnv::new(cfg, backend, adapter, envs, seed)
+        CabinetEnv::new(&cfg.model, &cfg.task, backend, adapter, envs, seed)
     }
 
     fn checked_actions(&self, actions: &PyReadonlyArray2<'_, f32>) -> PyResult<Vec<f32>> {

@@ -13,8 +13,8 @@ use crate::backend::layout::Soa;
 use crate::backend::random::{Draws, Stream};
 use crate::backend::{create, AdapterKind, BackendKind, EngineSpec};
 use crate::cli::common::grasped_state;
+use crate::cli::config::Config;
 use crate::cli::rollout::{apply_action, ACTION_DIM};
-use crate::config::Config;
 use crate::io::plot::{palette, LinePlot, Scale, Series};
 use crate::physics::tree::MAX_DOFS;
 use crate::physics::{Params, State};
@@ -124,9 +124,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         return run_all(&args);
     }
     let cfg = Config::load(args.config.as_deref())?;
-    let (scene, params) = cfg.build()?;
+    let (scene, params) = cfg.model.build()?;
     let scene = Arc::new(scene);
-    let start = grasped_state(&scene, &params, &cfg.physics)?;
+    let start = grasped_state(&scene, &params, &cfg.model.physics)?;
     if !args.json {
         println!(
             "{:<44} {:>6} {:>14} {:>16} {:>10} {:>11} {:>12}",
@@ -152,7 +152,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     m.adapter.chars().take(44).collect::<String>(),
                     envs,
                     m.env_steps_per_s,
-                    m.env_steps_per_s * cfg.physics.substeps as f64,
+                    m.env_steps_per_s * cfg.model.physics.substeps as f64,
                     m.mean_active_contacts,
                     m.record_bytes_per_env,
                     m.measured_bytes_per_env.map_or("-".to_string(), |b| format!("{b:.0}"))
@@ -191,7 +191,7 @@ pub fn measure_physics(
     params: &Params<f32>,
     start: &State<f32>,
 ) -> anyhow::Result<Option<Measurement>> {
-    let spec = EngineSpec::new(scene.clone(), params, start, envs, &cfg.physics);
+    let spec = EngineSpec::new(scene.clone(), params, start, envs, &cfg.model.physics);
     let rss_before = resident_bytes();
     let mut engine = match create(kind, adapter, spec) {
         Ok(e) => e,
@@ -205,7 +205,7 @@ pub fn measure_physics(
         }
         Err(e) => return Err(e),
     };
-    let dt = cfg.physics.control_dt as f32;
+    let dt = cfg.model.physics.control_dt as f32;
     let mut targets = vec![0.0f32; MAX_DOFS * envs];
     let reset_targets = |t: &mut [f32]| {
         for d in 0..MAX_DOFS {
@@ -285,10 +285,10 @@ fn json(m: &Measurement, args: &Args, cfg: &Config) -> serde_json::Value {
         "repeats": args.repeats,
         "env_steps_per_s": m.env_steps_per_s,
         "env_steps_per_s_all": m.all,
-        "physics_steps_per_s": m.env_steps_per_s * cfg.physics.substeps as f64,
-        "control_dt": cfg.physics.control_dt,
-        "physics_dt": cfg.physics.physics_dt(),
-        "substeps": cfg.physics.substeps,
+        "physics_steps_per_s": m.env_steps_per_s * cfg.model.physics.substeps as f64,
+        "control_dt": cfg.model.physics.control_dt,
+        "physics_dt": cfg.model.physics.physics_dt(),
+        "substeps": cfg.model.physics.substeps,
         "threads": rayon::current_num_threads(),
         "episode_steps": args.episode_steps,
         "record_bytes_per_env": m.record_bytes_per_env,
@@ -339,10 +339,16 @@ pub struct LearnerBench {
 }
 
 impl LearnerBench {
-    pub fn new(cfg: &Config, device: &burn::tensor::Device, action_dim: usize, batch: usize, seed: u64) -> LearnerBench {
+    pub fn new(
+        sac: &crate::rl::SacConfig,
+        device: &burn::tensor::Device,
+        action_dim: usize,
+        batch: usize,
+        seed: u64,
+    ) -> LearnerBench {
         use crate::rl::replay::{Replay, Transition};
         let obs_dim = crate::task::OBS_DIM;
-        let sac = crate::rl::Sac::new(&cfg.sac, obs_dim, action_dim, device, seed);
+        let sac = crate::rl::Sac::new(sac, obs_dim, action_dim, device, seed);
         let rows = 4 * batch.max(1024);
         let mut replay = Replay::new(device, obs_dim, action_dim, rows, None, seed);
         let mut d = Draws::new(seed, 0, 0, Stream::Test);
@@ -461,12 +467,12 @@ fn learner_rows(
     repeats: usize,
     seed: u64,
 ) -> anyhow::Result<Vec<serde_json::Value>> {
-    let env = crate::task::CabinetEnv::new(cfg, kind, adapter, 1, seed)?;
+    let env = crate::task::CabinetEnv::new(&cfg.model, &cfg.task, kind, adapter, 1, seed)?;
     let (device, name) = crate::rl::device::learner_device(&env)?;
     let mut rows = Vec::new();
     for &batch in batches {
         anyhow::ensure!(batch > 0, "--learner: batch sizes must be positive");
-        let mut bench = LearnerBench::new(cfg, &device, env.action_dim(), batch, seed);
+        let mut bench = LearnerBench::new(&cfg.sac, &device, env.action_dim(), batch, seed);
         bench.seconds_per_update(steps)?;
         let mut rates = Vec::new();
         for _ in 0..repeats {
@@ -645,7 +651,8 @@ fn pipeline_row(
     cfg.sac.demo.episodes = 0;
     cfg.sac.eval.every_env_steps = 0;
     let setup = crate::rl::train::TrainSetup {
-        cfg,
+        cfg: cfg.training(),
+        config_file: cfg.to_toml()?,
         regime: "large".into(),
         seed: args.seed,
         no_demo: true,
@@ -733,7 +740,7 @@ fn parity(
     params: &Params<f32>,
     start: &State<f32>,
 ) -> anyhow::Result<serde_json::Value> {
-    let spec = |n| EngineSpec::new(scene.clone(), params, start, n, &cfg.physics);
+    let spec = |n| EngineSpec::new(scene.clone(), params, start, n, &cfg.model.physics);
     let mut cpu = create(BackendKind::Cpu, AdapterKind::Hardware, spec(envs))?;
     let mut gpu = create(BackendKind::Gpu, adapter, spec(envs))?;
     let (mut worst_q, mut worst_drawer, mut worst_force, mut peak_force) = (0.0f32, 0.0f32, 0.0f32, 0.0f32);
@@ -789,9 +796,9 @@ fn run_all(args: &Args) -> anyhow::Result<()> {
     let cfg = Config::load(args.config.as_deref())?;
     let sizes = CheckSizes::new(args.small, args.seed);
     let out = crate::io::run_folder("device", args.out.clone())?;
-    let (scene, params) = cfg.build()?;
+    let (scene, params) = cfg.model.build()?;
     let scene = Arc::new(scene);
-    let start = grasped_state(&scene, &params, &cfg.physics)?;
+    let start = grasped_state(&scene, &params, &cfg.model.physics)?;
     let mut seconds = serde_json::Map::new();
     let mut part = |name: &str, t: Instant| {
         let s = t.elapsed().as_secs_f64();

@@ -1,7 +1,7 @@
 //! `simtwin deploy`: the twin loop against Baxter over ROS (or against the in-process emulated Baxter),
 //! writing the session, the loop's report and its timing to a run folder.
 
-use crate::config::Config;
+use crate::cli::config::Config;
 use crate::twin::emulator::{BaxterEmulator, EmulatedRobot};
 use crate::twin::observer::SessionLog;
 use crate::twin::policy::{DemoPolicy, Policy, SacPolicy};
@@ -90,7 +90,10 @@ pub fn policy(args: &Args, twin: &TwinSim) -> anyhow::Result<Box<dyn Policy>> {
     match (args.policy.as_deref(), &args.run) {
         (Some("demo"), None) => Ok(Box::new(DemoPolicy)),
         (Some(other), _) => anyhow::bail!("--policy {other}: the only scripted policy is `demo` (a trained one: --run RUN)"),
-        (None, Some(run)) => Ok(Box::new(SacPolicy::load(run, &twin.env)?)),
+        (None, Some(run)) => {
+            let trained = Config::of_run(run)?;
+            Ok(Box::new(SacPolicy::load(run, &trained.task, &trained.sac, &twin.env)?))
+        }
         (None, None) => anyhow::bail!("say which policy: --policy demo or --run RUN"),
     }
 }
@@ -140,7 +143,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     anyhow::ensure!((0.0..=1.0).contains(&args.speed_ratio), "--speed-ratio {}: must be in 0..1", args.speed_ratio);
     anyhow::ensure!(args.command_timeout > 0.0, "--command-timeout must be positive");
     anyhow::ensure!(args.duration.is_none_or(|d| d > 0.0), "--duration must be positive");
-    let mut twin = TwinSim::new(&cfg)?;
+    let mut twin = TwinSim::new(&cfg.model, &cfg.task)?;
     let nominal_x = twin.params().cabinet_base[0] as f64;
     let mut policy = policy(&args, &twin)?;
     let out = crate::io::files::run_folder("deploy", args.out.clone())?;
@@ -177,7 +180,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         RobotKind::Emulated => {
             let reality = crate::cli::emulate::hidden_reality(args.reality.as_deref())?;
-            let emulator = BaxterEmulator::new(&cfg, &reality, args.robot_model.config(reality.seed))?;
+            let emulator = BaxterEmulator::new(&cfg.model, &reality, args.robot_model.config(reality.seed))?;
             let mut robot = EmulatedRobot::new(emulator);
             robot.latency = args.latency;
             // Simulated time from zero, for the loop and for the emulated stamps alike.

@@ -1,10 +1,11 @@
 //! `simtwin diagnose`: where the simulation and measured data disagree, which effect the model misses,
 //! fitted, and the gap before and after.
 
-use crate::config::Config;
+use crate::cli::config::Config;
+use crate::physics::ModelConfig;
 use crate::sysid::fit::FitConfig;
 use indicatif::{ProgressBar, ProgressStyle};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 #[derive(clap::Args, Debug)]
 #[command(after_long_help = AFTER_HELP)]
@@ -94,10 +95,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let bar = ProgressBar::new_spinner();
     bar.set_style(ProgressStyle::with_template("{spinner} {msg} {elapsed}").unwrap());
     bar.enable_steady_tick(std::time::Duration::from_millis(200));
-    let mut view = crate::view::View::open(&args.view, std::sync::Arc::new(cfg.build()?.0), 2)?;
+    let mut view = crate::view::View::open(&args.view, std::sync::Arc::new(cfg.model.build()?.0), 2)?;
     let written =
-        crate::sysid::diagnose_viewed(&args.measured, &cfg, fit, &out, &|m| bar.set_message(m.to_string()), view.as_mut())?;
+        crate::sysid::diagnose_viewed(&args.measured, &cfg.model, fit, &out, &|m| bar.set_message(m.to_string()), view.as_mut())?;
     bar.finish_and_clear();
+    write_model(&out, &args.measured, &cfg, &written.model)?;
     print!("{}", written.table);
     if args.json {
         println!("{}", serde_json::to_string_pretty(&written.json)?);
@@ -111,6 +113,21 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         eprintln!("wrote {} (the replays beside the measured arm; open it with `rerun {}`)", rrd.display(), rrd.display());
     }
     Ok(())
+}
+
+/// The corrected model as a configuration file, `model.toml` beside the report: the model diagnose
+/// corrected, composed with the checked configuration's other sections, so that `--config` loads it
+/// (it is loaded here once before it is written).
+fn write_model(out: &Path, measured: &Path, checked: &Config, model: &ModelConfig) -> anyhow::Result<()> {
+    let name = crate::sysid::report::MODEL_FILE;
+    let corrected = Config { model: model.clone(), ..checked.clone() };
+    let text = format!(
+        "# Corrected model written by `simtwin diagnose` from {}; load it with --config.\n{}",
+        measured.display(),
+        corrected.to_toml()?
+    );
+    Config::parse(&text, name)?;
+    crate::io::write_atomic(&out.join(name), text.as_bytes())
 }
 
 /// `--channels`' names as channel groups.

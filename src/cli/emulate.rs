@@ -1,6 +1,6 @@
 //! `simtwin emulate`: a ROS node that stands in for Baxter (see `ros::emulate`), with a hidden reality.
 
-use crate::config::Config;
+use crate::cli::config::Config;
 use crate::sysid::reality::Reality;
 use crate::twin::emulator::{BaxterEmulator, EmulatorConfig};
 use std::path::{Path, PathBuf};
@@ -60,7 +60,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         finger_joint: args.finger_joint.clone(),
         ..args.robot_model.config(reality.seed)
     };
-    let mut emulator = BaxterEmulator::new(&cfg, &reality, ecfg)?;
+    let mut emulator = BaxterEmulator::new(&cfg.model, &reality, ecfg)?;
     let out = crate::io::files::run_folder("emulate", args.out.clone())?;
     if !args.no_realtime {
         if let Err(e) = crate::ros::topics::realtime(crate::ros::topics::REALTIME_PRIORITY) {

@@ -2,7 +2,7 @@
 //! `--policy demo` evaluates the scripted demonstration, `--run RUN` a trained policy (deterministic
 //! actions: the squashed mean).
 
-use crate::config::Config;
+use crate::cli::config::Config;
 use crate::task::evaluation::{evaluate, means, Means};
 use crate::task::{CabinetEnv, EpisodeStats};
 use std::path::PathBuf;
@@ -114,17 +114,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     );
     anyhow::ensure!(args.episodes > 0, "--episodes must be at least 1");
     let cfg = match &args.run {
-        Some(run) => crate::rl::train::run_config(run)?,
+        Some(run) => Config::of_run(run)?,
         None => Config::load(args.config.as_deref())?,
     };
     let envs = args.envs.unwrap_or(args.episodes.min(256));
     anyhow::ensure!(envs > 0, "--envs must be at least 1");
     let t0 = std::time::Instant::now();
-    let mut env = CabinetEnv::new(&cfg, args.device.backend, args.device.adapter, envs, args.seed)?;
+    let mut env = CabinetEnv::new(&cfg.model, &cfg.task, args.device.backend, args.device.adapter, envs, args.seed)?;
     let mut view = crate::view::View::open(&args.view, env.scene.clone(), envs)?;
     let (policy, stats) = match &args.run {
         Some(run) => {
-            let sac = crate::rl::train::load_policy(run, &cfg, &env)?;
+            let sac = crate::rl::train::load_policy(run, &cfg.sac, &env)?;
             (format!("sac ({})", run.display()), evaluate_viewed(&mut env, args.episodes, Some(&sac), view.as_mut())?)
         }
         None => ("demo".to_string(), evaluate_viewed(&mut env, args.episodes, None, view.as_mut())?),

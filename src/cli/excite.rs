@@ -4,7 +4,7 @@
 //! emulate`) over ROS through the twin loop's approach, clamps and safety stops, or on the in-process
 //! emulated robot with a hidden reality.
 
-use crate::config::Config;
+use crate::cli::config::Config;
 use crate::sysid::excite::{excitation, to_csv, Excitation, ExciteConfig};
 use crate::twin::observer::SessionLog;
 use crate::twin::robot::{Robot, RobotSettings};
@@ -82,9 +82,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         clearance: args.clearance,
         ..ExciteConfig::default()
     };
-    let traj = excitation(&cfg, &ex)?;
+    let traj = excitation(&cfg.model, &ex)?;
     let out = crate::io::run_folder("excite", args.out.clone())?;
-    crate::io::write_atomic(&out.join("commands.csv"), to_csv(&traj, &cfg.scene.arm_joints).as_bytes())?;
+    crate::io::write_atomic(&out.join("commands.csv"), to_csv(&traj, &cfg.model.scene.arm_joints).as_bytes())?;
     eprintln!(
         "commands.csv: {} commands at {} Hz ({:.1} s), the hand at least {:.3} m from the drawer's front",
         traj.commands.len(),
@@ -100,9 +100,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 None => crate::sysid::Reality::default(),
             };
             let rc = crate::sysid::record::RecordConfig { rate: traj.rate, ..Default::default() };
-            let rec = crate::sysid::record::record_commands(&cfg, &reality, &traj.commands, &rc, &|| {})?;
+            let rec = crate::sysid::record::record_commands(&cfg.model, &reality, &traj.commands, &rc, &|| {})?;
             let bag = out.join("session.bag");
-            rec.write_bag(&bag, crate::io::bag::Compression::Lz4, &cfg.scene.drawer_joint)?;
+            rec.write_bag(&bag, crate::io::bag::Compression::Lz4, &cfg.model.scene.drawer_joint)?;
             eprintln!("played on the emulated robot ({} effects hidden): {}", reality.effects.len(), bag.display());
         }
         Play::Ros => play_on_ros(&args, &cfg, &traj, &out)?,
@@ -115,7 +115,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 /// records its sessions. A safety stop keeps what was recorded up to it and fails the command.
 fn play_on_ros(args: &Args, cfg: &Config, traj: &Excitation, out: &Path) -> anyhow::Result<()> {
     use crate::twin::safety::SafetyConfig;
-    let mut twin = crate::twin::sim::TwinSim::new(cfg)?;
+    let mut twin = crate::twin::sim::TwinSim::new(&cfg.model, &cfg.task)?;
     let script = Script { commands: traj.commands.clone(), rate: traj.rate };
     let safety = SafetyConfig { max_force: args.max_force, ..SafetyConfig::default() };
     // The loop's speed clamp would bend the trajectory, and diagnose replays what was sent, so that

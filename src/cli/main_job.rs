@@ -5,9 +5,9 @@
 
 use crate::cli::bench::LearnerBench;
 use crate::cli::common::DeviceArgs;
+use crate::cli::config::Config;
 use crate::cli::eval::{evaluate_sac, summarize};
 use crate::cli::train::{run_training, Args as TrainArgs};
-use crate::config::Config;
 use crate::rl::train::TrainSetup;
 use crate::rl::train::{load_policy, training_plot};
 use std::path::PathBuf;
@@ -117,9 +117,9 @@ pub fn estimate(
     let cfg = &setup.cfg;
     let regime = cfg.sac.regime(&setup.regime)?;
     let episode_steps = cfg.task.episode_steps;
-    let mut env = crate::task::CabinetEnv::new(cfg, device.backend, device.adapter, regime.envs, seed)?;
+    let mut env = crate::task::CabinetEnv::new(&cfg.model, &cfg.task, device.backend, device.adapter, regime.envs, seed)?;
     let (learner_device, _) = crate::rl::device::learner_device(&env)?;
-    let mut learner = LearnerBench::new(cfg, &learner_device, env.action_dim(), regime.batch_size, seed);
+    let mut learner = LearnerBench::new(&cfg.sac, &learner_device, env.action_dim(), regime.batch_size, seed);
     learner.seconds_per_update(3)?;
     let update_s = learner.seconds_per_update(20)?;
     let step_s = seconds_per_step(&mut env, learner.sac(), 10)?;
@@ -131,7 +131,7 @@ pub fn estimate(
     let every = cfg.sac.eval.every_env_steps;
     let evals = if every > 0 { total / every + 1 } else { 0 };
     let episode_s = |envs: usize| -> anyhow::Result<f64> {
-        let mut e = crate::task::CabinetEnv::new(cfg, device.backend, device.adapter, envs, seed)?;
+        let mut e = crate::task::CabinetEnv::new(&cfg.model, &cfg.task, device.backend, device.adapter, envs, seed)?;
         Ok(episode_steps as f64 * seconds_per_step(&mut e, learner.sac(), 5)?)
     };
     let held_out_s = if evals > 0 { evals as f64 * episode_s(cfg.sac.eval.episodes)? } else { 0.0 };
@@ -148,7 +148,16 @@ pub fn estimate(
     std::fs::create_dir_all(&dir)?;
     let t_twin = Instant::now();
     let mut act = |obs: &[f32]| learner.sac().act(obs, true, 0);
-    crate::twin::training::train_twin(&mini, device.backend, device.adapter, seed, Some(&mut act), &dir)?;
+    crate::twin::training::train_twin(
+        &mini.model,
+        &mini.task,
+        &mini.twin,
+        device.backend,
+        device.adapter,
+        seed,
+        Some(&mut act),
+        &dir,
+    )?;
     let twin_s = t_twin.elapsed().as_secs_f64() * scale;
     let _ = std::fs::remove_dir_all(&dir);
     Ok(Estimate { sac_s, twin_s, calibration_s: t0.elapsed().as_secs_f64() })
@@ -172,7 +181,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if args.quick {
         train.env_steps = Some(4_000);
     }
-    let (setup, _) = crate::cli::train::setup(&train, "main")?;
+    let (setup, cfg, _) = crate::cli::train::setup(&train, "main")?;
     let regime = setup.cfg.sac.regime(&setup.regime)?;
     println!(
         "SimTwin main job: SAC from demonstrations, `{}` regime, {} environments, {} environment steps, then {} evaluation episodes.",
@@ -182,7 +191,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         println!("--quick: a smoke-sized run; the policy will not have learned the task.");
     }
     println!("run folder: {}", setup.out.display());
-    let mut twin_cfg = setup.cfg.clone();
+    let mut twin_cfg = cfg;
     if args.quick {
         (twin_cfg.twin.dataset.envs, twin_cfg.twin.dataset.episodes, twin_cfg.twin.net.epochs) = (32, 2, 5);
     }
@@ -208,7 +217,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 
     let eval_seed = args.seed + FRESH_SEED_OFFSET;
     let mut env = crate::task::CabinetEnv::new(
-        &setup.cfg,
+        &setup.cfg.model,
+        &setup.cfg.task,
         args.device.backend,
         args.device.adapter,
         args.eval_episodes.clamp(1, 256),
@@ -216,7 +226,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     )?;
     // The run's policy as `simtwin eval --run` and deployment load it: the best actor of the held-out
     // evaluations during training.
-    let policy = load_policy(&setup.out, &setup.cfg, &env)?;
+    let policy = load_policy(&setup.out, &setup.cfg.sac, &env)?;
     let stats = evaluate_sac(&mut env, &policy, args.eval_episodes)?;
     let e = summarize("sac", env.describe(), &stats).means;
 
@@ -230,7 +240,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     );
     let mut act = |obs: &[f32]| policy.act(obs, true, 0);
     let twin = crate::twin::training::train_twin(
-        &twin_cfg,
+        &twin_cfg.model,
+        &twin_cfg.task,
+        &twin_cfg.twin,
         args.device.backend,
         args.device.adapter,
         args.seed,

@@ -2,6 +2,7 @@
 
 pub mod bench;
 pub mod common;
+pub mod config;
 pub mod deploy;
 pub mod diagnose;
 pub mod dynamics;

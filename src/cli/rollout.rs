@@ -4,7 +4,7 @@
 use crate::backend::random::{Draws, Stream};
 use crate::backend::{create, EngineSpec};
 use crate::cli::common::grasped_state;
-use crate::config::Config;
+use crate::cli::config::Config;
 use crate::physics::tree::MAX_DOFS;
 use crate::physics::State;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -90,14 +90,14 @@ fn record_bag(args: &Args, bag: &Path) -> anyhow::Result<()> {
     let rc = crate::sysid::record::RecordConfig { duration: args.duration, ..Default::default() };
     let bar = ProgressBar::new((rc.duration * rc.rate) as u64 + 1);
     bar.set_style(ProgressStyle::with_template("{bar:40} {pos}/{len} samples {elapsed}").unwrap());
-    let rec = crate::sysid::record::record_demo(&cfg, &reality, &rc, &|| bar.inc(1))?;
+    let rec = crate::sysid::record::record_demo(&cfg.model, &cfg.task, &reality, &rc, &|| bar.inc(1))?;
     bar.finish_and_clear();
     let compression = match args.compression {
         BagCompression::None => Compression::None,
         BagCompression::Bz2 => Compression::Bz2,
         BagCompression::Lz4 => Compression::Lz4,
     };
-    rec.write_bag(bag, compression, &cfg.scene.drawer_joint)?;
+    rec.write_bag(bag, compression, &cfg.model.scene.drawer_joint)?;
     let opening = rec.drawer.values.last().map(|v| v[0]).unwrap_or(0.0);
     eprintln!(
         "wrote {} (CPU reference solver, {:.1} s at {} Hz, {} effects hidden, final opening {opening:.3} m)",
@@ -168,7 +168,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let out_path = args.out.clone().ok_or_else(|| anyhow::anyhow!("--out FILE.csv is required without --bag"))?;
     anyhow::ensure!(args.envs > 0 && args.steps > 0, "--envs and --steps must be at least 1");
     let cfg = Config::load(args.config.as_deref())?;
-    let (scene, params) = cfg.build()?;
+    let (scene, params) = cfg.model.build()?;
     let scene = Arc::new(scene);
     let envs = args.envs;
     let robot: Vec<usize> = scene.robot_dofs.clone();
@@ -187,9 +187,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Open(Box<dyn crate::backend::Engine>, Actions, Vec<f32>),
     }
     let mut source = match args.policy.as_deref() {
-        Some("demo") => {
-            Source::Demo(Box::new(crate::task::CabinetEnv::new(&cfg, args.device.backend, args.device.adapter, envs, args.seed)?))
-        }
+        Some("demo") => Source::Demo(Box::new(crate::task::CabinetEnv::new(
+            &cfg.model,
+            &cfg.task,
+            args.device.backend,
+            args.device.adapter,
+            envs,
+            args.seed,
+        )?)),
         Some(other) => anyhow::bail!("--policy {other}: only `demo` exists until training lands"),
         None => {
             let actions = match args.actions.as_str() {
@@ -199,9 +204,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             };
             let start = match args.start {
                 Start::Reset => State::at_rest(&scene.reset_configuration()),
-                Start::Grasp => grasped_state(&scene, &params, &cfg.physics)?,
+                Start::Grasp => grasped_state(&scene, &params, &cfg.model.physics)?,
             };
-            let spec = EngineSpec::new(scene.clone(), &params, &start, envs, &cfg.physics);
+            let spec = EngineSpec::new(scene.clone(), &params, &start, envs, &cfg.model.physics);
             let engine = create(args.device.backend, args.device.adapter, spec)?;
             let mut targets = vec![0.0f32; MAX_DOFS * envs];
             for d in 0..MAX_DOFS {
@@ -222,7 +227,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let file = std::fs::File::create(&tmp).map_err(|e| anyhow::anyhow!("--out {}: {e}", tmp.display()))?;
     let mut out = std::io::BufWriter::new(file);
     writeln!(out, "{}", header.join(","))?;
-    let dt = cfg.physics.control_dt as f32;
+    let dt = cfg.model.physics.control_dt as f32;
     let (q_word, qd_word, w_word) =
         (offset_of!(State<f32>, q) / 4, offset_of!(State<f32>, qd) / 4, offset_of!(State<f32>, contact_wrench) / 4);
     let mut trace = Trace { envs: envs.min(4), opening: vec![Vec::new(); envs.min(4)], force: vec![Vec::new(); envs.min(4)] };

@@ -4,8 +4,8 @@
 //! everything else equal, over one or more seeds, the curves in one PNG: with and without the
 //! demonstration (the paper's Fig. 7), or the device-resident and the host-mediated training loop.
 
-use crate::config::Config;
-use crate::rl::train::{reward_plot, run_config, train, TrainOutcome, TrainSetup, CHECKPOINT};
+use crate::cli::config::Config;
+use crate::rl::train::{reward_plot, train, TrainOutcome, TrainSetup, CHECKPOINT};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, OnceLock};
@@ -64,19 +64,21 @@ pub fn stop_flag() -> Arc<AtomicBool> {
     .clone()
 }
 
-/// The setup `args` describe (a resumed run: the run's own configuration).
-pub fn setup(args: &Args, kind: &str) -> anyhow::Result<(TrainSetup, bool)> {
+/// The setup `args` describe, with the configuration it takes its sections from (a resumed run: the
+/// run's own configuration), and whether it resumes.
+pub fn setup(args: &Args, kind: &str) -> anyhow::Result<(TrainSetup, Config, bool)> {
     if let Some(run) = &args.resume {
         anyhow::ensure!(
             run.join(CHECKPOINT).is_file(),
             "--resume {}: no {CHECKPOINT} there; give the folder of a training run",
             run.display()
         );
-        let cfg = run_config(run)?;
+        let cfg = Config::of_run(run)?;
         let resumed: ResumeInfo = serde_json::from_slice(&std::fs::read(run.join("train.json"))?)
             .map_err(|e| anyhow::anyhow!("{}: {e}", run.join("train.json").display()))?;
         let s = TrainSetup {
-            cfg,
+            cfg: cfg.training(),
+            config_file: cfg.to_toml()?,
             regime: resumed.regime,
             seed: resumed.seed,
             no_demo: resumed.no_demo,
@@ -86,7 +88,7 @@ pub fn setup(args: &Args, kind: &str) -> anyhow::Result<(TrainSetup, bool)> {
             progress_bar: true,
             host_loop: args.host_loop,
         };
-        return Ok((s, true));
+        return Ok((s, cfg, true));
     }
     let mut cfg = Config::load_with(args.config.as_deref(), &args.set)?;
     let regime = args.regime.clone().unwrap_or_else(|| cfg.sac.regime.clone());
@@ -103,7 +105,8 @@ pub fn setup(args: &Args, kind: &str) -> anyhow::Result<(TrainSetup, bool)> {
     cfg.sac.regime = regime.clone();
     let out = crate::io::run_folder(kind, args.out.clone())?;
     let s = TrainSetup {
-        cfg,
+        cfg: cfg.training(),
+        config_file: cfg.to_toml()?,
         regime,
         seed: args.seed,
         no_demo: args.no_demo,
@@ -113,7 +116,7 @@ pub fn setup(args: &Args, kind: &str) -> anyhow::Result<(TrainSetup, bool)> {
         progress_bar: true,
         host_loop: args.host_loop,
     };
-    Ok((s, false))
+    Ok((s, cfg, false))
 }
 
 /// What `--resume` needs beside the config.
@@ -174,7 +177,7 @@ pub fn print_outcome(o: &TrainOutcome, out: &std::path::Path) {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let (s, resume) = setup(&args, "train")?;
+    let (s, _, resume) = setup(&args, "train")?;
     let o = run_training(&s, resume)?;
     print_outcome(&o, &s.out);
     Ok(())
@@ -243,8 +246,8 @@ pub fn run_ablation(a: AblationArgs) -> anyhow::Result<()> {
             args.seed = seed;
             let folder = if seeds.len() == 1 { half.to_string() } else { format!("{half}-seed{seed}") };
             args.out = Some(out.join(&folder));
-            let (s, _) = setup(&args, "train")?;
-            let progress = match trained_before(&s) {
+            let (s, cfg, _) = setup(&args, "train")?;
+            let progress = match trained_before(&s, &cfg) {
                 Some(p) => {
                     println!("ablation: {folder} was trained to its end before with these settings; its run is reused");
                     p
@@ -342,14 +345,14 @@ fn mean_by_env_steps(rows: &[crate::rl::checkpoint::EpisodeRow]) -> Vec<(f64, f6
     points.into_iter().map(|(x, sum, n)| (x as f64, sum / n as f64)).collect()
 }
 
-/// The run in `s.out`, if it was trained to its end with the same configuration, seed, regime and
-/// demonstration setting (an ablation run again into its folder continues where it stopped).
-fn trained_before(s: &TrainSetup) -> Option<crate::rl::checkpoint::Progress> {
+/// The run in `s.out`, if it was trained to its end with the same configuration (`cfg`), seed, regime
+/// and demonstration setting (an ablation run again into its folder continues where it stopped).
+fn trained_before(s: &TrainSetup, cfg: &Config) -> Option<crate::rl::checkpoint::Progress> {
     let summary: serde_json::Value = serde_json::from_slice(&std::fs::read(s.out.join("train_summary.json")).ok()?).ok()?;
     let info: ResumeInfo = serde_json::from_slice(&std::fs::read(s.out.join("train.json")).ok()?).ok()?;
     let same = summary["finished"] == serde_json::Value::Bool(true)
         && (info.seed, info.no_demo, &info.regime) == (s.seed, s.no_demo, &s.regime)
-        && run_config(&s.out).ok()? == s.cfg;
+        && Config::of_run(&s.out).ok()? == *cfg;
     if !same {
         return None;
     }

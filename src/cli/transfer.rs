@@ -2,7 +2,7 @@
 //! in-process emulated Baxter; a CSV of every case, a PNG of success rate versus offset, and the
 //! tolerable range of each.
 
-use crate::config::Config;
+use crate::cli::config::Config;
 use crate::io::plot::{palette, LinePlot, Series};
 use crate::twin::net::TwinNet;
 use crate::twin::policy::{DemoPolicy, Policy, SacPolicy};
@@ -89,7 +89,7 @@ struct Summary {
 pub fn run(a: Args) -> anyhow::Result<()> {
     let t0 = std::time::Instant::now();
     let cfg = match (&a.run, &a.config) {
-        (Some(r), None) => crate::rl::train::run_config(r)?,
+        (Some(r), None) => Config::of_run(r)?,
         (_, c) => Config::load(c.as_deref())?,
     };
     let mut t = TransferConfig::sweep(a.lateral, a.episodes, a.seed, cfg.task.success_opening);
@@ -114,7 +114,10 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let run = a.run.clone();
     let make_policy = move |twin: &TwinSim| -> anyhow::Result<Box<dyn Policy>> {
         Ok(match &run {
-            Some(r) => Box::new(SacPolicy::load(r, &twin.env)?),
+            Some(r) => {
+                let trained = Config::of_run(r)?;
+                Box::new(SacPolicy::load(r, &trained.task, &trained.sac, &twin.env)?)
+            }
             None => Box::new(DemoPolicy),
         })
     };
@@ -122,8 +125,9 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let cases = t.offsets.len() * t.episodes * 2;
     let bar = ProgressBar::new(cases as u64);
     bar.set_style(ProgressStyle::with_template("transfer {bar:40} {pos}/{len} episodes").unwrap());
-    let view = crate::view::View::open(&a.view, std::sync::Arc::new(cfg.build()?.0), cases)?;
-    let results = sweep(&cfg, &t, &cfg.twin.module, &make_policy, Some(&make_net), view.as_ref(), &|| bar.inc(1))?;
+    let view = crate::view::View::open(&a.view, std::sync::Arc::new(cfg.model.build()?.0), cases)?;
+    let results =
+        sweep(&cfg.model, &cfg.task, &t, &cfg.twin.module, &make_policy, Some(&make_net), view.as_ref(), &|| bar.inc(1))?;
     bar.finish_and_clear();
     if let Some(view) = &view {
         view.close(&a.view, &format!("the first {} cases side by side", view.shown()))?;

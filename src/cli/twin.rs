@@ -3,7 +3,7 @@
 //! the net, the training curve and the held-out confusion matrix (CSV, PNG) to the run folder; `eval`
 //! scores a trained net on fresh held-out episodes.
 
-use crate::config::Config;
+use crate::cli::config::Config;
 use crate::twin::training::{find_net, train_twin, write_confusion};
 use std::path::PathBuf;
 
@@ -78,7 +78,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 
 fn config(run: Option<&PathBuf>, config: Option<&PathBuf>) -> anyhow::Result<Config> {
     match (run, config) {
-        (Some(r), None) => crate::rl::train::run_config(r),
+        (Some(r), None) => Config::of_run(r),
         (_, c) => Config::load(c.map(|p| p.as_path())),
     }
 }
@@ -98,12 +98,12 @@ pub fn run_train(a: TrainArgs) -> anyhow::Result<()> {
     crate::io::write_atomic(&out.join("config.toml"), toml::to_string(&cfg)?.as_bytes())?;
     let outcome = match &a.run {
         Some(run) => {
-            let probe = crate::task::CabinetEnv::new(&cfg, a.device.backend, a.device.adapter, 1, a.seed)?;
-            let sac = crate::rl::train::load_policy(run, &cfg, &probe)?;
+            let probe = crate::task::CabinetEnv::new(&cfg.model, &cfg.task, a.device.backend, a.device.adapter, 1, a.seed)?;
+            let sac = crate::rl::train::load_policy(run, &cfg.sac, &probe)?;
             let mut act = |obs: &[f32]| sac.act(obs, true, 0);
-            train_twin(&cfg, a.device.backend, a.device.adapter, a.seed, Some(&mut act), &out)?
+            train_twin(&cfg.model, &cfg.task, &cfg.twin, a.device.backend, a.device.adapter, a.seed, Some(&mut act), &out)?
         }
-        None => train_twin(&cfg, a.device.backend, a.device.adapter, a.seed, None, &out)?,
+        None => train_twin(&cfg.model, &cfg.task, &cfg.twin, a.device.backend, a.device.adapter, a.seed, None, &out)?,
     };
     if a.json {
         println!("{}", serde_json::to_string(&outcome)?);
@@ -148,7 +148,8 @@ pub fn run_eval(a: EvalArgs) -> anyhow::Result<()> {
     }
     let file = find_net(&a.twin)?;
     let (net, _) = crate::twin::net::load(&file, &crate::rl::device::cpu_device())?;
-    let mut env = crate::task::CabinetEnv::new(&cfg, a.device.backend, a.device.adapter, cfg.twin.dataset.envs, a.seed)?;
+    let mut env =
+        crate::task::CabinetEnv::new(&cfg.model, &cfg.task, a.device.backend, a.device.adapter, cfg.twin.dataset.envs, a.seed)?;
     let eps = crate::twin::dataset::generate(&mut env, &cfg.twin.dataset, a.episodes, a.seed, None, &|_| {})?;
     let c = crate::twin::net::confusion(&net, &eps)?;
     let out = crate::io::run_folder("twin-eval", a.out)?;

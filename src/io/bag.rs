@@ -13,8 +13,8 @@ use std::collections::BTreeMap;
 use std::io::Read;
 use std::path::{Path, PathBuf};
 
-pub use super::ros_message::Time;
 use super::ros_message::RosMessage;
+pub use super::ros_message::Time;
 
 const MAGIC: &[u8] = b"#ROSBAG V2.0\n";
 const OP_MSG_DATA: u8 = 0x02;

@@ -1,7 +1,18 @@
 //! The `[sac]` table: network sizes, rates, entropy tuning, the demonstration part of the replay, and the
-//! two training regimes (the paper's small one and a large-batch one for thousands of environments).
+//! two training regimes (the paper's small one and a large-batch one for thousands of environments); and
+//! the sections a training run takes of the configuration ([`TrainConfig`]).
 
+use crate::physics::ModelConfig;
+use crate::task::TaskConfig;
 use serde::{Deserialize, Serialize};
+
+/// The sections training takes: the model and the task its environments run, and the learner's own.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrainConfig {
+    pub model: ModelConfig,
+    pub task: TaskConfig,
+    pub sac: SacConfig,
+}
 
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]

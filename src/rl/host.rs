@@ -85,8 +85,7 @@ impl Step for HostStep {
     /// Every step: the episodes that ended, with the losses read where one did.
     fn report(&mut self, run: &mut Run, last: Option<&Losses>, _stopping: bool) -> anyhow::Result<Option<Report>> {
         let at = (run.progress.env_steps, run.progress.updates);
-        let ends: Vec<_> =
-            self.ended.drain(..).map(|s| (at, (s.episode_return as f64, s.opening as f64, s.success))).collect();
+        let ends: Vec<_> = self.ended.drain(..).map(|s| (at, (s.episode_return as f64, s.opening as f64, s.success))).collect();
         let losses = match (ends.is_empty(), last) {
             (false, Some(l)) => Some(l.to_host()?),
             _ => None,

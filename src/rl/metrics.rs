@@ -102,4 +102,3 @@ pub fn reward_plot(title: &str, runs: &[(&str, &[EpisodeRow])]) -> crate::io::pl
     }
     plot
 }
-

@@ -17,5 +17,5 @@ mod run;
 pub mod sac;
 pub mod train;
 
-pub use config::SacConfig;
+pub use config::{SacConfig, TrainConfig};
 pub use sac::Sac;

@@ -146,9 +146,8 @@ impl Step for DeviceStep {
         let progress = &mut run.progress;
         self.marks.push((progress.env_steps, progress.updates));
         self.counts.control_steps += 1;
-        let statistics_step = progress.vector_steps % self.statistics_steps == 0
-            || progress.env_steps >= self.total_env_steps
-            || stopping;
+        let statistics_step =
+            progress.vector_steps % self.statistics_steps == 0 || progress.env_steps >= self.total_env_steps || stopping;
         if !statistics_step {
             let crossed = self.ctx.traffic.count().since(&self.traffic_at_step);
             self.counts.read_backs_between += crossed.read_backs;

@@ -8,12 +8,12 @@
 //! neither.
 
 use super::checkpoint::{self, EpisodeRow, EvalRow, Progress};
+use super::config::TrainConfig;
 use super::metrics::write_metrics;
 use super::networks::Actor;
 use super::replay::{Batch, Replay};
 use super::sac::{Losses, Sac};
 use crate::backend::{AdapterKind, BackendKind};
-use crate::config::Config;
 use crate::task::CabinetEnv;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
@@ -25,7 +25,11 @@ pub const CHECKPOINT: &str = "checkpoint.bin";
 /// What to train and where.
 #[derive(Clone, Debug)]
 pub struct TrainSetup {
-    pub cfg: Config,
+    pub cfg: TrainConfig,
+    /// The run's whole configuration file, as the command line composed it from `cfg`'s sections and
+    /// the others': written into the run folder at a fresh start, where later commands (`--resume`,
+    /// `eval --run`, deployment) read the run's own configuration.
+    pub config_file: String,
     /// `paper` or `large`.
     pub regime: String,
     pub seed: u64,
@@ -121,7 +125,12 @@ pub(super) trait Step {
 
 /// Runs `run` with `strategy`'s step until `total_env_steps`, a solved evaluation or a stop request;
 /// the run folder then holds the checkpoint, metrics.csv and reward.png.
-pub(super) fn drive(setup: &TrainSetup, mut run: Run, mut strategy: impl Step, stop: &AtomicBool) -> anyhow::Result<TrainOutcome> {
+pub(super) fn drive(
+    setup: &TrainSetup,
+    mut run: Run,
+    mut strategy: impl Step,
+    stop: &AtomicBool,
+) -> anyhow::Result<TrainOutcome> {
     let regime = run.regime.clone();
     let n = run.env.envs();
     let mut pace = Pace::new(setup, &regime, &run.progress, strategy.label());
@@ -429,4 +438,3 @@ fn eval_line(r: &EvalRow) -> String {
 fn next_episodes(env: &CabinetEnv, boundary: bool) -> Vec<u32> {
     env.episode.iter().zip(&env.step_in_episode).map(|(ep, step)| if boundary || *step == 0 { *ep } else { ep + 1 }).collect()
 }
-

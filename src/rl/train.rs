@@ -9,7 +9,7 @@ use super::host::HostStep;
 use super::replay::{NStep, Replay, Transition};
 use super::run::{drive, Run};
 use super::sac::Sac;
-use crate::config::Config;
+use super::SacConfig;
 use crate::task::{CabinetEnv, OBS_DIM};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::Path;
@@ -28,22 +28,28 @@ pub const EVAL_SEED_OFFSET: u64 = 2_000_000;
 /// `setup.out`; with every environment's observation to act on first and the n-step fold the
 /// demonstration went through.
 fn begin(setup: &TrainSetup, resume: bool) -> anyhow::Result<(Run, Vec<[f32; OBS_DIM]>, NStep)> {
-    let cfg = &setup.cfg;
-    let regime = cfg.sac.regime(&setup.regime)?.clone();
-    let mut env = CabinetEnv::new(cfg, setup.backend, setup.adapter, regime.envs, setup.seed)?;
+    let regime = setup.cfg.sac.regime(&setup.regime)?.clone();
+    let mut env = CabinetEnv::new(&setup.cfg.model, &setup.cfg.task, setup.backend, setup.adapter, regime.envs, setup.seed)?;
     let (device, learner) = super::device::learner_device(&env)?;
     let (n, k) = (env.envs(), env.action_dim());
-    let mut sac = Sac::new(&cfg.sac, OBS_DIM, k, &device, setup.seed);
+    let mut sac = Sac::new(&setup.cfg.sac, OBS_DIM, k, &device, setup.seed);
     if setup.no_demo {
         sac.cfg.demo.bc_weight = 0.0;
     }
-    let demo_fraction = if setup.no_demo { None } else { cfg.sac.demo.batch_fraction };
+    let demo_fraction = if setup.no_demo { None } else { setup.cfg.sac.demo.batch_fraction };
     let mut replay = Replay::new(&device, OBS_DIM, k, regime.replay_capacity, demo_fraction, setup.seed);
-    let mut nstep = NStep::new(n, regime.n_step, cfg.sac.gamma);
+    let mut nstep = NStep::new(n, regime.n_step, setup.cfg.sac.gamma);
     let ckpt_path = setup.out.join(CHECKPOINT);
-    let eval_env = match cfg.sac.eval.every_env_steps {
+    let eval_env = match setup.cfg.sac.eval.every_env_steps {
         0 => None,
-        _ => Some(CabinetEnv::new(cfg, setup.backend, setup.adapter, cfg.sac.eval.episodes, setup.seed + EVAL_SEED_OFFSET)?),
+        _ => Some(CabinetEnv::new(
+            &setup.cfg.model,
+            &setup.cfg.task,
+            setup.backend,
+            setup.adapter,
+            setup.cfg.sac.eval.episodes,
+            setup.seed + EVAL_SEED_OFFSET,
+        )?),
     };
 
     let progress;
@@ -59,7 +65,7 @@ fn begin(setup: &TrainSetup, resume: bool) -> anyhow::Result<(Run, Vec<[f32; OBS
         obs = env.restart(&progress.next_episodes)?;
     } else {
         std::fs::create_dir_all(&setup.out)?;
-        crate::io::write_atomic(&setup.out.join(CONFIG), toml::to_string(cfg)?.as_bytes())?;
+        crate::io::write_atomic(&setup.out.join(CONFIG), setup.config_file.as_bytes())?;
         progress = Progress {
             env_steps: 0,
             vector_steps: 0,
@@ -75,13 +81,13 @@ fn begin(setup: &TrainSetup, resume: bool) -> anyhow::Result<(Run, Vec<[f32; OBS
             gpu_traffic: None,
         };
         obs = env.reset_all()?;
-        if !setup.no_demo && cfg.sac.demo.episodes > 0 {
+        if !setup.no_demo && setup.cfg.sac.demo.episodes > 0 {
             let (demo, next_obs) = collect_demonstrations(
                 &mut env,
                 &mut nstep,
                 obs,
-                cfg.sac.demo.episodes,
-                cfg.sac.reward_scale as f32,
+                setup.cfg.sac.demo.episodes,
+                setup.cfg.sac.reward_scale as f32,
                 setup.progress_bar,
             )?;
             replay.set_demonstrations(&demo);
@@ -150,16 +156,11 @@ pub fn collect_demonstrations(
     Ok((out, obs))
 }
 
-/// A training run's own configuration (the resolved one it wrote at the start).
-pub fn run_config(run: &Path) -> anyhow::Result<Config> {
-    Config::load(Some(&run.join(CONFIG)))
-        .map_err(|e| anyhow::anyhow!("{e}\n(is {} a training run folder? it holds {CONFIG} and {CHECKPOINT})", run.display()))
-}
-
-/// The run's trained policy, on the learner device beside `env` (built from [`run_config`]).
-pub fn load_policy(run: &Path, cfg: &Config, env: &CabinetEnv) -> anyhow::Result<Sac> {
+/// The run's trained policy, on the learner device beside `env`; `sac`: the run's own learner settings
+/// (its config.toml's `[sac]`).
+pub fn load_policy(run: &Path, sac: &SacConfig, env: &CabinetEnv) -> anyhow::Result<Sac> {
     let (device, _) = super::device::learner_device(env)?;
-    let mut sac = Sac::new(&cfg.sac, OBS_DIM, env.action_dim(), &device, 0);
-    checkpoint::load_actor(&run.join(CHECKPOINT), &mut sac)?;
-    Ok(sac)
+    let mut policy = Sac::new(sac, OBS_DIM, env.action_dim(), &device, 0);
+    checkpoint::load_actor(&run.join(CHECKPOINT), &mut policy)?;
+    Ok(policy)
 }

@@ -1,8 +1,7 @@
 //! The candidate effects: each a named change to the model (or to the sensors) with bounded parameters.
 //! A new effect is one file in `effects/` implementing [`Effect`], listed in [`library`].
 
-use crate::config::Config;
-use crate::physics::{Params, Scene};
+use crate::physics::{JointCorrection, ModelConfig, Params, Scene};
 
 /// One parameter of an effect: name, unit, the bounds a fit searches and a typical scale (for the
 /// first grid and for reports).
@@ -51,9 +50,10 @@ pub trait Effect: Send + Sync {
     fn apply(&self, _ctx: &Ctx, _dof: Option<usize>, _values: &[f64], _p: &mut Params<f32>) {}
     /// Changes a sample as the robot's sensors would report it (sensor effects only).
     fn apply_sensor(&self, _values: &[f64], _s: &mut Sample) {}
-    /// Writes the effect into a configuration, so that every command loading it simulates the corrected
-    /// model. `joint` is the joint's name for [`Scope::ArmJoint`].
-    fn correct(&self, joint: Option<&str>, values: &[f64], cfg: &mut Config) -> anyhow::Result<()>;
+    /// Writes the effect into the model (and nothing of the task's or the learner's settings), so that
+    /// every command loading it simulates the corrected model. `joint` is the joint's name for
+    /// [`Scope::ArmJoint`].
+    fn correct(&self, joint: Option<&str>, values: &[f64], model: &mut ModelConfig) -> anyhow::Result<()>;
     /// The parameter values at which the effect changes nothing.
     fn null(&self) -> Vec<f64> {
         vec![0.0; self.params().len()]
@@ -95,11 +95,11 @@ pub fn find(name: &str) -> Option<Box<dyn Effect>> {
 }
 
 /// The `[[corrections.joints]]` entry of `joint`, created if missing.
-pub fn joint_correction<'a>(cfg: &'a mut Config, joint: &str) -> &'a mut crate::config::JointCorrection {
-    let j = &mut cfg.corrections.joints;
+pub fn joint_correction<'a>(model: &'a mut ModelConfig, joint: &str) -> &'a mut JointCorrection {
+    let j = &mut model.corrections.joints;
     if let Some(i) = j.iter().position(|c| c.joint == joint) {
         return &mut j[i];
     }
-    j.push(crate::config::JointCorrection { joint: joint.into(), ..Default::default() });
+    j.push(JointCorrection { joint: joint.into(), ..Default::default() });
     j.last_mut().unwrap()
 }

@@ -7,8 +7,7 @@
 //! reversal, loads and gravity over the configurations visited, offsets at the rests.
 
 use crate::backend::random::{Draws, Stream};
-use crate::config::Config;
-use crate::physics::State;
+use crate::physics::{ModelConfig, State};
 use crate::task::observation::{features, TaskFrames};
 
 /// `simtwin excite` settings.
@@ -59,8 +58,8 @@ pub struct Excitation {
 }
 
 /// The sweep around the model's reset pose. Fails where the pose itself is too close to the cabinet.
-pub fn excitation(cfg: &Config, ex: &ExciteConfig) -> anyhow::Result<Excitation> {
-    let (scene, p) = cfg.build()?;
+pub fn excitation(model: &ModelConfig, ex: &ExciteConfig) -> anyhow::Result<Excitation> {
+    let (scene, p) = model.build()?;
     let arm = &scene.arm_dofs;
     anyhow::ensure!(ex.amplitude.len() == arm.len(), "excite: {} amplitudes for {} arm joints", ex.amplitude.len(), arm.len());
     anyhow::ensure!(

@@ -21,13 +21,13 @@ pub mod view;
 pub use effect::{library, Effect, ParamSpec, Sample, Scope};
 pub use reality::{EffectInstance, Reality, SensorNoise};
 
-use crate::config::Config;
 use crate::io::recording::{Channels, Recording};
+use crate::physics::ModelConfig;
 use std::path::Path;
 use std::sync::Arc;
 
 /// The channels a recording is read by: the model's arm, gripper and drawer joints, by name.
-pub fn channels(cfg: &Config) -> Channels {
+pub fn channels(cfg: &ModelConfig) -> Channels {
     Channels {
         arm_joints: cfg.scene.arm_joints.clone(),
         gripper_joint: cfg.scene.gripper_joint.clone(),
@@ -39,7 +39,7 @@ pub fn channels(cfg: &Config) -> Channels {
 /// report into `out`. `progress` hears what is being done.
 pub fn diagnose(
     measured: &Path,
-    cfg: &Config,
+    cfg: &ModelConfig,
     fit: fit::FitConfig,
     out: &Path,
     progress: &dyn Fn(&str),
@@ -50,7 +50,7 @@ pub fn diagnose(
 /// [`diagnose`], and the replays beside the measured arm drawn in `view` ([`view::draw`]).
 pub fn diagnose_viewed(
     measured: &Path,
-    cfg: &Config,
+    cfg: &ModelConfig,
     fit: fit::FitConfig,
     out: &Path,
     progress: &dyn Fn(&str),

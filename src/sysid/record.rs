@@ -19,12 +19,11 @@
 
 use super::effect::Sample;
 use super::reality::Reality;
-use crate::config::Config;
 use crate::io::recording::{Recording, Series};
 use crate::physics::kinematics::{forward_kinematics, Kinematics};
 use crate::physics::step::base_transform;
-use crate::physics::{control_step, State};
-use crate::task::config::Preset;
+use crate::physics::{control_step, ModelConfig, State};
+use crate::task::config::{Preset, TaskConfig};
 use crate::task::demo::demo_action;
 use crate::task::observation::{features, TaskFrames};
 use crate::task::DRAWER_DONE_MARGIN;
@@ -76,22 +75,28 @@ fn empty_recording(scene: &crate::physics::Scene<f32>, file: &str) -> Recording 
     }
 }
 
-pub fn record_demo(cfg: &Config, reality: &Reality, rc: &RecordConfig, tick: &dyn Fn()) -> anyhow::Result<Recording> {
+pub fn record_demo(
+    model: &ModelConfig,
+    task: &TaskConfig,
+    reality: &Reality,
+    rc: &RecordConfig,
+    tick: &dyn Fn(),
+) -> anyhow::Result<Recording> {
     anyhow::ensure!(
-        cfg.task.preset == Preset::Released,
+        task.preset == Preset::Released,
         "the recorded demonstration uses the `released` preset's actions; set task.preset = \"released\""
     );
     anyhow::ensure!(rc.rate > 0.0 && rc.duration > 0.0, "the recording needs a positive duration and rate");
-    let (scene, nominal) = cfg.build()?;
-    let h = cfg.physics.physics_dt();
+    let (scene, nominal) = model.build()?;
+    let h = model.physics.physics_dt();
     let mut p = nominal;
     reality.apply_to_params(&scene, h, &mut p)?;
     let frames = TaskFrames::new(&scene)?;
     let mut s = State::at_rest(&scene.reset_configuration());
     let roots = [base_transform(&p.robot_base), base_transform(&p.cabinet_base)];
     let handle_start = features(&scene, &frames, &p, &s).handle_point;
-    let dt = cfg.physics.control_dt as f32;
-    let scale = dt * cfg.task.action_speed as f32;
+    let dt = model.physics.control_dt as f32;
+    let scale = dt * task.action_speed as f32;
     let mut plan = s.q_target;
 
     let mut rec = empty_recording(&scene, "(recorded demonstration)");
@@ -102,7 +107,7 @@ pub fn record_demo(cfg: &Config, reality: &Reality, rc: &RecordConfig, tick: &dy
     let mut last_grip = f64::NAN;
     let mut kin = Kinematics::default();
     let mut a = [0.0f32; 8];
-    let mut task = cfg.task.clone();
+    let mut task = task.clone();
     if rc.short_of_stop {
         // The pull moves the gripper from the grasp waypoint; the drawer follows it by as much.
         let travel = scene.tree.dofs[scene.drawer_dof].upper as f64;
@@ -112,9 +117,9 @@ pub fn record_demo(cfg: &Config, reality: &Reality, rc: &RecordConfig, tick: &dy
     let mut released = false;
     for j in 0..=steps {
         let t = j as f64 * h;
-        if j % cfg.physics.substeps == 0 {
+        if j % model.physics.substeps == 0 {
             let f = features(&scene, &frames, &p, &s);
-            let k = j / cfg.physics.substeps;
+            let k = j / model.physics.substeps;
             if !rc.short_of_stop || k < pull_end + HOLD_AFTER_PULL {
                 demo_action(&scene, &task, &roots, &plan, &f, handle_start, k, dt, &mut a);
             } else {
@@ -200,7 +205,7 @@ pub const SETTLE: f64 = 2.0;
 /// model's order) on the robot `reality` describes, the gripper held open, and records it as
 /// [`record_demo`] does. An excitation sweep ([`super::excite`]) recorded without ROS.
 pub fn record_commands(
-    cfg: &Config,
+    model: &ModelConfig,
     reality: &Reality,
     commands: &[Vec<f64>],
     rc: &RecordConfig,
@@ -208,8 +213,8 @@ pub fn record_commands(
 ) -> anyhow::Result<Recording> {
     anyhow::ensure!(rc.rate > 0.0, "the recording needs a positive rate");
     anyhow::ensure!(!commands.is_empty(), "no commands to play");
-    let (scene, nominal) = cfg.build()?;
-    let h = cfg.physics.physics_dt();
+    let (scene, nominal) = model.build()?;
+    let h = model.physics.physics_dt();
     let mut p = nominal;
     reality.apply_to_params(&scene, h, &mut p)?;
     let n = scene.arm_dofs.len();

@@ -1,8 +1,8 @@
 //! The diagnosis as files: `report.json` (for scripts), `signals.png` (measured, simulated and corrected
-//! signals of the channels that disagreed most), the corrected model as a config (`model.toml`), and a
-//! short table for the terminal. Residuals are also located: by channel, by phase read from the signals
-//! (rest, motion, contact; [`super::segments`]) and by signature (what a residual looks like), and the
-//! final model's residual gets an honest verdict ([`super::verdict`]).
+//! signals of the channels that disagreed most), the corrected model (which the command line writes as
+//! `model.toml`), and a short table for the terminal. Residuals are also located: by channel, by phase
+//! read from the signals (rest, motion, contact; [`super::segments`]) and by signature (what a residual
+//! looks like), and the final model's residual gets an honest verdict ([`super::verdict`]).
 
 use super::conventions::Choice;
 use super::fit::{Candidate, Search};
@@ -10,9 +10,9 @@ use super::reality::named_values;
 use super::replay::{Replay, Signals, Status, GROUPS};
 use super::segments::{self, Phase};
 use super::verdict::{self, Outcome, Verdict};
-use crate::config::Config;
 use crate::io::plot::{LinePlot, Series};
 use crate::io::recording::Recording;
+use crate::physics::ModelConfig;
 use serde_json::{json, Map, Value};
 use std::path::Path;
 
@@ -197,16 +197,23 @@ fn params_text(c: &Candidate, sigma_digits: usize) -> String {
 pub struct Written {
     pub json: Value,
     pub table: String,
+    /// The corrected model: the nuisances and the effects written into the model that was checked. The
+    /// command line writes it as `model.toml` (the report's `model`), composed with the checked
+    /// configuration's other sections, so that `--config` loads it.
+    pub model: ModelConfig,
 }
 
-/// Writes report.json, signals.png and model.toml into `dir`.
+/// The file the corrected model is written to, beside the report.
+pub const MODEL_FILE: &str = "model.toml";
+
+/// Writes report.json and signals.png into `dir`, and returns the corrected model with the table.
 pub fn write(
     dir: &Path,
     rec: &Recording,
     replay: &Replay,
     search: &Search,
     choices: &[Choice],
-    cfg: &Config,
+    cfg: &ModelConfig,
     seconds: f64,
 ) -> anyhow::Result<Written> {
     let names = &replay.layout.names;
@@ -252,14 +259,6 @@ pub fn write(
     for e in &search.model.effects[search.baseline.effects.len()..] {
         e.effect().correct(e.joint.as_deref(), &e.values, &mut corrected)?;
     }
-    let model_name = "model.toml";
-    let text = format!(
-        "# Corrected model written by `simtwin diagnose` from {}; load it with --config.\n{}",
-        rec.file.display(),
-        toml::to_string(&corrected)?
-    );
-    Config::parse(&text, model_name)?;
-    crate::io::write_atomic(&dir.join(model_name), text.as_bytes())?;
 
     // Where the baseline disagrees: by channel group and phase, and the signatures of the worst channels.
     let ph = segments::label(rec, replay);
@@ -364,7 +363,7 @@ pub fn write(
         "noise": by_name(&search.sigma),
         "sensor_calibration": search.calibration.iter().map(|k| (names[k.channel].clone(), json!({"offset": rounded(k.offset), "scale": rounded(k.scale)}))).collect::<Map<_, _>>(),
         "replay_spread": by_name(&search.spread),
-        "model": model_name,
+        "model": MODEL_FILE,
         "criterion": { "baseline": rounded(search.baseline.criterion), "final": rounded(search.model.criterion), "held_out_samples": search.held.iter().filter(|h| **h).count() },
         "disagreement_by_phase": by_phase,
         "segments": segs.iter().map(|g| json!({"phase": g.phase.name(), "from_s": rounded(g.t_from), "to_s": rounded(g.t_to)})).collect::<Vec<_>>(),
@@ -439,7 +438,7 @@ pub fn write(
         100.0 * reduction,
         100.0 * reduction_rms
     );
-    Ok(Written { json: report, table })
+    Ok(Written { json: report, table, model: corrected })
 }
 
 /// One paragraph: which of the three outcomes holds, and where what remains sits.

@@ -14,10 +14,10 @@ use super::randomization::{action_noise, observation_noise, randomize};
 use super::reward::reward;
 use crate::backend::layout::Soa;
 use crate::backend::{cpu::CpuBatch, resolve, AdapterKind, BackendKind, Engine};
-use crate::config::Config;
 use crate::physics::math::{Transform, Vec3};
 use crate::physics::step::base_transform;
 use crate::physics::tree::MAX_DOFS;
+use crate::physics::ModelConfig;
 use crate::physics::{Params, Scene, State};
 use rayon::prelude::*;
 use std::sync::Arc;
@@ -110,26 +110,34 @@ impl CabinetEnv {
         self.dt
     }
 
-    pub fn new(cfg: &Config, backend: BackendKind, adapter: AdapterKind, envs: usize, seed: u64) -> anyhow::Result<CabinetEnv> {
-        let (scene, nominal) = cfg.build()?;
+    /// `envs` environments of `task` on `model`.
+    pub fn new(
+        model: &ModelConfig,
+        task: &TaskConfig,
+        backend: BackendKind,
+        adapter: AdapterKind,
+        envs: usize,
+        seed: u64,
+    ) -> anyhow::Result<CabinetEnv> {
+        let (scene, nominal) = model.build()?;
         let scene = Arc::new(scene);
         let frames = TaskFrames::new(&scene)?;
         let reset_state = State::at_rest(&scene.reset_configuration());
-        let (physics_dt, substeps) = (cfg.physics.physics_dt() as f32, cfg.physics.substeps);
+        let (physics_dt, substeps) = (model.physics.physics_dt() as f32, model.physics.substeps);
         let (engine, device): (Box<dyn Engine>, _) = match resolve(backend, adapter)? {
             None => (Box::new(CpuBatch::new(scene.clone(), &nominal, &reset_state, envs, physics_dt, substeps)), None),
             Some(ctx) => {
                 let (batch, device) = super::gpu::DeviceTask::build(
                     ctx,
                     &scene,
-                    &cfg.task,
+                    task,
                     &frames,
                     &nominal,
                     &reset_state,
                     envs,
                     physics_dt,
                     substeps,
-                    cfg.physics.control_dt as f32,
+                    model.physics.control_dt as f32,
                     seed,
                 )?;
                 (Box::new(batch), Some(device))
@@ -139,14 +147,14 @@ impl CabinetEnv {
         let scene_dofs = (scene.arm_dofs.clone(), frames.paper_dofs.clone());
         let mut env = CabinetEnv {
             scene,
-            task: cfg.task.clone(),
+            task: task.clone(),
             frames,
             engine,
             nominal,
             params: Soa::new(envs, &nominal),
             reset_state,
             seed,
-            dt: cfg.physics.control_dt as f32,
+            dt: model.physics.control_dt as f32,
             envs,
             episode: vec![0; envs],
             step_in_episode: vec![0; envs],
@@ -160,7 +168,7 @@ impl CabinetEnv {
             device,
             mirrors_stale: false,
             bookkeeping_stale: false,
-            action_dofs: match cfg.task.preset {
+            action_dofs: match task.preset {
                 Preset::Released => scene_dofs.0,
                 Preset::Paper => scene_dofs.1,
             },

@@ -5,9 +5,9 @@
 //! both drive this one core, so the fast tests and the ROS tests exercise the same robot.
 
 use super::robot::{Feedback, GripperFeedback, JointFeedback, Robot, RobotSettings, WrenchFeedback};
-use crate::config::Config;
 use crate::physics::kinematics::{forward_kinematics, Kinematics};
 use crate::physics::step::base_transform;
+use crate::physics::ModelConfig;
 use crate::physics::{control_step, Params, Scene, State};
 use crate::sysid::effect::Sample;
 use crate::sysid::reality::Reality;
@@ -194,10 +194,10 @@ pub struct BaxterEmulator {
 }
 
 impl BaxterEmulator {
-    /// The robot of `cfg`'s scene with `reality`'s hidden effects (the format of `--reality`).
-    pub fn new(cfg: &Config, reality: &Reality, ecfg: EmulatorConfig) -> anyhow::Result<Self> {
-        let (scene, mut params) = cfg.build()?;
-        reality.apply_to_params(&scene, cfg.physics.physics_dt(), &mut params)?;
+    /// The robot of `model`'s scene with `reality`'s hidden effects (the format of `--reality`).
+    pub fn new(model: &ModelConfig, reality: &Reality, ecfg: EmulatorConfig) -> anyhow::Result<Self> {
+        let (scene, mut params) = model.build()?;
+        reality.apply_to_params(&scene, model.physics.physics_dt(), &mut params)?;
         let servo = &ecfg.servo;
         anyhow::ensure!(
             servo.delay >= 0.0 && servo.lag >= 0.0 && servo.gain_scale > 0.0 && servo.gripper_speed.is_none_or(|v| v > 0.0),
@@ -214,7 +214,7 @@ impl BaxterEmulator {
             let dof = &scene.tree.dofs[d];
             q[d] = (q[d] + ecfg.start_offset[i] as f32).clamp(dof.lower, dof.upper);
         }
-        let substeps = ((ecfg.period / cfg.physics.physics_dt()).round() as usize).max(1);
+        let substeps = ((ecfg.period / model.physics.physics_dt()).round() as usize).max(1);
         let physics_dt = (ecfg.period / substeps as f64) as f32;
         let arm_names = scene.arm_dofs.iter().map(|&d| scene.tree.dofs[d].name.clone()).collect();
         let servo_target = scene.arm_dofs.iter().map(|&d| q[d]).collect();

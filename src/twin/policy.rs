@@ -2,7 +2,8 @@
 //! needs simulator truth (it is made in simulation, knowing where the handle is), so the simulator is
 //! passed along; a learned policy reads only the observation.
 
-use crate::task::CabinetEnv;
+use crate::rl::SacConfig;
+use crate::task::{CabinetEnv, TaskConfig};
 
 pub trait Policy {
     fn name(&self) -> String;
@@ -30,18 +31,18 @@ pub struct SacPolicy {
 }
 
 impl SacPolicy {
-    /// The trained actor of run folder `run`, on the learner device beside `twin`.
-    pub fn load(run: &std::path::Path, twin: &CabinetEnv) -> anyhow::Result<SacPolicy> {
-        let cfg = crate::rl::train::run_config(run)?;
+    /// The trained actor of run folder `run`, on the learner device beside `twin`; `task` and `sac`: the
+    /// run's own sections (its config.toml's `[task]` and `[sac]`).
+    pub fn load(run: &std::path::Path, task: &TaskConfig, sac: &SacConfig, twin: &CabinetEnv) -> anyhow::Result<SacPolicy> {
         anyhow::ensure!(
-            cfg.task.preset == twin.task.preset,
+            task.preset == twin.task.preset,
             "--run {}: the policy was trained with the `{:?}` preset, the twin runs `{:?}`; give the run's config (--config {}/config.toml)",
             run.display(),
-            cfg.task.preset,
+            task.preset,
             twin.task.preset,
             run.display()
         );
-        Ok(SacPolicy { sac: crate::rl::train::load_policy(run, &cfg, twin)?, run: run.to_path_buf() })
+        Ok(SacPolicy { sac: crate::rl::train::load_policy(run, sac, twin)?, run: run.to_path_buf() })
     }
 }
 

@@ -6,11 +6,12 @@
 
 use super::policy::Policy;
 use crate::backend::{AdapterKind, BackendKind};
-use crate::config::Config;
+use crate::physics::ModelConfig;
 use crate::physics::{Params, State};
 use crate::task::abstract_state::AbstractState;
 use crate::task::observation::OBS_DIM;
 use crate::task::CabinetEnv;
+use crate::task::TaskConfig;
 
 /// The simulated side of one sample.
 #[derive(Clone, Debug, serde::Serialize)]
@@ -46,23 +47,23 @@ pub struct TwinSim {
 }
 
 impl TwinSim {
-    /// The twin of `cfg`'s scene with its nominal parameters.
-    pub fn new(cfg: &Config) -> anyhow::Result<TwinSim> {
-        let mut cfg = cfg.clone();
-        cfg.task.randomization.enabled = false;
-        let mut env = CabinetEnv::new(&cfg, BackendKind::Cpu, AdapterKind::Hardware, 1, 0)?;
+    /// The twin of `model`'s scene with its nominal parameters, running `task` (not randomised).
+    pub fn new(model: &ModelConfig, task: &TaskConfig) -> anyhow::Result<TwinSim> {
+        let mut task = task.clone();
+        task.randomization.enabled = false;
+        let mut env = CabinetEnv::new(model, &task, BackendKind::Cpu, AdapterKind::Hardware, 1, 0)?;
         let obs = env.reset_all()?[0];
         let state = env.engine.read_state()?.get(0);
         let arm_names = env.scene.arm_dofs.iter().map(|&d| env.scene.tree.dofs[d].name.clone()).collect();
         let start = env.scene.arm_dofs.iter().map(|&d| state.q[d] as f64).collect();
         Ok(TwinSim {
             arm_names,
-            dt: cfg.physics.control_dt,
+            dt: model.physics.control_dt,
             steps: 0,
             episode_start: 0,
             start,
             // Stop one step short of the episode's end so the environment does not reset itself.
-            max_steps: cfg.task.episode_steps.saturating_sub(1),
+            max_steps: task.episode_steps.saturating_sub(1),
             obs,
             prev: state,
             state,

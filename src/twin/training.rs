@@ -2,11 +2,13 @@
 //! held-out set of other episodes, from another seed), the Twin-Net trained on the simulator's device,
 //! its confusion matrix on the held-out episodes, and every file in the run folder.
 
+use super::config::TwinConfig;
 use super::dataset::{class_counts, generate, BatchPolicy, Episode};
 use super::net::{self, Confusion, EpochRow, TwinNetInfo};
 use crate::backend::{AdapterKind, BackendKind};
-use crate::config::Config;
+use crate::physics::ModelConfig;
 use crate::task::CabinetEnv;
+use crate::task::TaskConfig;
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
 use std::path::Path;
@@ -64,8 +66,11 @@ pub fn ablate(net: &net::TwinNet, heldout: &[Episode]) -> anyhow::Result<Vec<Abl
         .collect()
 }
 
+#[allow(clippy::too_many_arguments)]
 fn dataset(
-    cfg: &Config,
+    model: &ModelConfig,
+    task: &TaskConfig,
+    twin: &TwinConfig,
     backend: BackendKind,
     adapter: AdapterKind,
     episodes: usize,
@@ -73,9 +78,9 @@ fn dataset(
     policy: Option<&mut BatchPolicy>,
     what: &str,
 ) -> anyhow::Result<(Vec<Episode>, CabinetEnv)> {
-    let c = &cfg.twin.dataset;
-    let mut env = CabinetEnv::new(cfg, backend, adapter, c.envs, seed)?;
-    let bar = ProgressBar::new((episodes * cfg.task.episode_steps) as u64);
+    let c = &twin.dataset;
+    let mut env = CabinetEnv::new(model, task, backend, adapter, c.envs, seed)?;
+    let bar = ProgressBar::new((episodes * task.episode_steps) as u64);
     bar.set_style(ProgressStyle::with_template(&format!("{what} {{bar:40}} {{pos}}/{{len}} steps ({} envs)", c.envs)).unwrap());
     let eps = generate(&mut env, c, episodes, seed, policy, &|n| bar.set_position(n))?;
     bar.finish_and_clear();
@@ -84,9 +89,13 @@ fn dataset(
 
 /// Generates, trains, evaluates and writes `twin_net.bin`, `twin_train.csv`, `twin_confusion.csv`,
 /// `twin_confusion.png` and `twin_eval.json` into `out`. `policy` (a trained SAC actor) joins the
-/// demonstration in the dataset when given.
+/// demonstration in the dataset when given. The episodes are `task`'s on `model`; the dataset and the
+/// net are `twin`'s.
+#[allow(clippy::too_many_arguments)]
 pub fn train_twin(
-    cfg: &Config,
+    model: &ModelConfig,
+    task: &TaskConfig,
+    twin: &TwinConfig,
     backend: BackendKind,
     adapter: AdapterKind,
     seed: u64,
@@ -94,15 +103,24 @@ pub fn train_twin(
     out: &Path,
 ) -> anyhow::Result<TwinOutcome> {
     let t0 = std::time::Instant::now();
-    let c = &cfg.twin.dataset;
-    let (train_set, env) = dataset(cfg, backend, adapter, c.episodes, seed, policy.as_deref_mut(), "twin dataset")?;
+    let c = &twin.dataset;
+    let (train_set, env) = dataset(model, task, twin, backend, adapter, c.episodes, seed, policy.as_deref_mut(), "twin dataset")?;
     let heldout_episodes = c.episodes.div_ceil(4);
-    let (heldout, _) =
-        dataset(cfg, backend, adapter, heldout_episodes, seed.wrapping_add(1_000_003), policy, "held-out episodes")?;
+    let (heldout, _) = dataset(
+        model,
+        task,
+        twin,
+        backend,
+        adapter,
+        heldout_episodes,
+        seed.wrapping_add(1_000_003),
+        policy,
+        "held-out episodes",
+    )?;
     let (device, device_name) = crate::rl::device::learner_device(&env)?;
-    let bar = ProgressBar::new(cfg.twin.net.epochs as u64);
+    let bar = ProgressBar::new(twin.net.epochs as u64);
     bar.set_style(ProgressStyle::with_template("twin-net {bar:40} {pos}/{len} epochs, {msg}").unwrap());
-    let (trained, rows) = net::train(&cfg.twin.net, &train_set, &device, seed, &|r: &EpochRow| {
+    let (trained, rows) = net::train(&twin.net, &train_set, &device, seed, &|r: &EpochRow| {
         bar.set_message(format!("loss {:.4}, train accuracy {:.3}", r.loss, r.train_accuracy));
         bar.inc(1);
     })?;
@@ -111,7 +129,7 @@ pub fn train_twin(
     let input_ablation = ablate(&trained, &heldout)?;
     let train_samples = train_set.iter().map(|e| e.labels.len()).sum();
     let info = TwinNetInfo {
-        config: cfg.twin.net.clone(),
+        config: twin.net.clone(),
         history: super::condensed::HISTORY,
         condensed_dim: super::condensed::CONDENSED_DIM,
         seed,

@@ -14,8 +14,9 @@ use super::observer::Observer;
 use super::policy::Policy;
 use super::sim::TwinSim;
 use super::{run_loop, LoopConfig};
-use crate::config::Config;
+use crate::physics::ModelConfig;
 use crate::sysid::reality::Reality;
+use crate::task::TaskConfig;
 use crate::view::View;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -107,9 +108,11 @@ pub type PolicyFactory = dyn Fn(&TwinSim) -> anyhow::Result<Box<dyn Policy>> + S
 /// Makes a fresh Twin-Net for one case.
 pub type NetFactory = dyn Fn() -> anyhow::Result<TwinNet> + Sync;
 
-/// One episode at one offset.
+/// One episode at one offset: `task` run by the twin on `model`, the robot `model` with the offset.
+#[allow(clippy::too_many_arguments)]
 pub fn run_case(
-    cfg: &Config,
+    model: &ModelConfig,
+    task: &TaskConfig,
     t: &TransferConfig,
     module: &ModuleConfig,
     offset: [f64; 2],
@@ -120,9 +123,9 @@ pub fn run_case(
 ) -> anyhow::Result<CaseResult> {
     let seed = t.seed.wrapping_mul(1000).wrapping_add(episode as u64);
     let reality = Reality::from_toml_str(&reality_toml(t, offset, seed), "transfer reality")?;
-    let mut robot = EmulatedRobot::new(BaxterEmulator::new(cfg, &reality, t.robot.config(seed))?);
+    let mut robot = EmulatedRobot::new(BaxterEmulator::new(model, &reality, t.robot.config(seed))?);
     robot.latency = t.latency;
-    let mut twin = TwinSim::new(cfg)?;
+    let mut twin = TwinSim::new(model, task)?;
     let nominal_x = twin.params().cabinet_base[0] as f64;
     let mut policy = policy(&twin)?;
     let mut twin_module = match net {
@@ -172,8 +175,10 @@ pub fn run_case(
 
 /// Every offset x episode, with the module (if `net` is given) and without, in parallel; the first
 /// `view.shown()` cases drawn in the view.
+#[allow(clippy::too_many_arguments)]
 pub fn sweep(
-    cfg: &Config,
+    model: &ModelConfig,
+    task: &TaskConfig,
     t: &TransferConfig,
     module: &ModuleConfig,
     policy: &PolicyFactory,
@@ -196,7 +201,7 @@ pub fn sweep(
         .map(|(k, (offset, episode, with))| {
             // The first cases, side by side in the view (each on its own thread).
             let view = view.filter(|v| k < v.shown()).map(|v| (v.share(), k));
-            let r = run_case(cfg, t, module, offset, episode, policy, if with { net } else { None }, view);
+            let r = run_case(model, task, t, module, offset, episode, policy, if with { net } else { None }, view);
             progress();
             r
         })

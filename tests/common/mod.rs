@@ -17,8 +17,8 @@ pub struct World {
 impl World {
     pub fn new() -> World {
         let cfg = Config::default_embedded();
-        let (scene, params) = cfg.build().unwrap();
-        let h = cfg.physics.physics_dt() as f32;
+        let (scene, params) = cfg.model.build().unwrap();
+        let h = cfg.model.physics.physics_dt() as f32;
         World { cfg, scene, params, h }
     }
 
@@ -28,12 +28,12 @@ impl World {
 
     pub fn steps(&self, p: &Params<f32>, s: &mut State<f32>, n: usize) {
         for _ in 0..n {
-            control_step(&self.scene, p, s, self.h, self.cfg.physics.substeps).unwrap();
+            control_step(&self.scene, p, s, self.h, self.cfg.model.physics.substeps).unwrap();
         }
     }
 
     pub fn seconds(&self, t: f64) -> usize {
-        (t / self.cfg.physics.control_dt).round() as usize
+        (t / self.cfg.model.physics.control_dt).round() as usize
     }
 
     pub fn kinematics(&self, p: &Params<f32>, q: &[f32]) -> Kinematics<f32> {

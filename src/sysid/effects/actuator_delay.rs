@@ -1,8 +1,8 @@
 //! Actuation latency: the drives act on the command of `delay` seconds ago (transport, the robot's
 //! command loop). Shows as a lag of every joint behind its command, growing with the joint's speed.
 
-use crate::config::Config;
 use crate::physics::state::MAX_DELAY;
+use crate::physics::ModelConfig;
 use crate::physics::Params;
 use crate::sysid::effect::{Ctx, Effect, ParamSpec, Scope};
 
@@ -28,8 +28,8 @@ impl Effect for ActuatorDelay {
         let steps = (p.delay as f64 + v[0] / ctx.physics_dt).round().clamp(0.0, (MAX_DELAY - 1) as f64);
         p.delay = steps as f32;
     }
-    fn correct(&self, _joint: Option<&str>, v: &[f64], cfg: &mut Config) -> anyhow::Result<()> {
-        cfg.corrections.actuator_delay += v[0];
+    fn correct(&self, _joint: Option<&str>, v: &[f64], model: &mut ModelConfig) -> anyhow::Result<()> {
+        model.corrections.actuator_delay += v[0];
         Ok(())
     }
 }

@@ -2,7 +2,7 @@
 //! true handle then grasp air or push the front in the simulation; shows in the wrench, the drawer and
 //! the contact phase.
 
-use crate::config::Config;
+use crate::physics::ModelConfig;
 use crate::physics::Params;
 use crate::sysid::effect::{Ctx, Effect, ParamSpec, Scope};
 
@@ -30,9 +30,9 @@ impl Effect for CabinetOffset {
         p.cabinet_base[0] += v[0] as f32;
         p.cabinet_base[1] += v[1] as f32;
     }
-    fn correct(&self, _joint: Option<&str>, v: &[f64], cfg: &mut Config) -> anyhow::Result<()> {
-        cfg.scene.cabinet_base[0] += v[0];
-        cfg.scene.cabinet_base[1] += v[1];
+    fn correct(&self, _joint: Option<&str>, v: &[f64], model: &mut ModelConfig) -> anyhow::Result<()> {
+        model.scene.cabinet_base[0] += v[0];
+        model.scene.cabinet_base[1] += v[1];
         Ok(())
     }
 }

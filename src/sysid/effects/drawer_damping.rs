@@ -1,7 +1,7 @@
 //! More viscous drag on the drawer's slide than the URDF's: a pull force proportional to the opening
 //! speed, in the wrench and the drawer's motion during the pull only.
 
-use crate::config::Config;
+use crate::physics::ModelConfig;
 use crate::physics::Params;
 use crate::sysid::effect::{joint_correction, Ctx, Effect, ParamSpec, Scope};
 
@@ -25,9 +25,9 @@ impl Effect for DrawerDamping {
     fn apply(&self, ctx: &Ctx, _dof: Option<usize>, v: &[f64], p: &mut Params<f32>) {
         p.damping[ctx.scene.drawer_dof] += v[0] as f32;
     }
-    fn correct(&self, _joint: Option<&str>, v: &[f64], cfg: &mut Config) -> anyhow::Result<()> {
-        let drawer = cfg.scene.drawer_joint.clone();
-        joint_correction(cfg, &drawer).damping += v[0];
+    fn correct(&self, _joint: Option<&str>, v: &[f64], model: &mut ModelConfig) -> anyhow::Result<()> {
+        let drawer = model.scene.drawer_joint.clone();
+        joint_correction(model, &drawer).damping += v[0];
         Ok(())
     }
 }

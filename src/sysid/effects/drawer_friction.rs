@@ -1,7 +1,7 @@
 //! More dry friction in the drawer's slide than the URDF's: a constant extra pull force while the drawer
 //! moves, and a later, sharper start.
 
-use crate::config::Config;
+use crate::physics::ModelConfig;
 use crate::physics::Params;
 use crate::sysid::effect::{joint_correction, Ctx, Effect, ParamSpec, Scope};
 
@@ -25,9 +25,9 @@ impl Effect for DrawerFriction {
     fn apply(&self, ctx: &Ctx, _dof: Option<usize>, v: &[f64], p: &mut Params<f32>) {
         p.friction[ctx.scene.drawer_dof] += v[0] as f32;
     }
-    fn correct(&self, _joint: Option<&str>, v: &[f64], cfg: &mut Config) -> anyhow::Result<()> {
-        let drawer = cfg.scene.drawer_joint.clone();
-        joint_correction(cfg, &drawer).friction += v[0];
+    fn correct(&self, _joint: Option<&str>, v: &[f64], model: &mut ModelConfig) -> anyhow::Result<()> {
+        let drawer = model.scene.drawer_joint.clone();
+        joint_correction(model, &drawer).friction += v[0];
         Ok(())
     }
 }

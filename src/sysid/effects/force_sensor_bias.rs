@@ -1,7 +1,7 @@
 //! A constant bias of the measured end-effector force (a miscalibrated torque offset behind Baxter's
 //! wrench estimate): a constant wrench residual in every phase, the joints unaffected.
 
-use crate::config::Config;
+use crate::physics::ModelConfig;
 use crate::sysid::effect::{Effect, ParamSpec, Sample, Scope};
 
 pub struct ForceSensorBias;
@@ -30,8 +30,8 @@ impl Effect for ForceSensorBias {
             *w += b;
         }
     }
-    fn correct(&self, _joint: Option<&str>, v: &[f64], cfg: &mut Config) -> anyhow::Result<()> {
-        for (w, b) in cfg.corrections.wrench_bias.iter_mut().zip(&v[..3]) {
+    fn correct(&self, _joint: Option<&str>, v: &[f64], model: &mut ModelConfig) -> anyhow::Result<()> {
+        for (w, b) in model.corrections.wrench_bias.iter_mut().zip(&v[..3]) {
             *w += b;
         }
         Ok(())

@@ -1,7 +1,7 @@
 //! The robot's gravity compensation off by a factor: a configuration-dependent torque error on every
 //! joint that carries weight (shoulder, elbow), the arm sagging or lifting against its command.
 
-use crate::config::Config;
+use crate::physics::ModelConfig;
 use crate::physics::Params;
 use crate::sysid::effect::{Ctx, Effect, ParamSpec, Scope};
 
@@ -25,8 +25,8 @@ impl Effect for GravityCompensationError {
     fn apply(&self, _ctx: &Ctx, _dof: Option<usize>, v: &[f64], p: &mut Params<f32>) {
         p.gravity_comp *= (1.0 + v[0]) as f32;
     }
-    fn correct(&self, _joint: Option<&str>, v: &[f64], cfg: &mut Config) -> anyhow::Result<()> {
-        cfg.physics.gravity_comp *= 1.0 + v[0];
+    fn correct(&self, _joint: Option<&str>, v: &[f64], model: &mut ModelConfig) -> anyhow::Result<()> {
+        model.physics.gravity_comp *= 1.0 + v[0];
         Ok(())
     }
 }

@@ -2,7 +2,7 @@
 //! and how the grasp holds. Part of a hidden reality (as the emulator's rig); `diagnose` does not search
 //! it, since the recorded signals barely depend on it once the grasp holds.
 
-use crate::config::Config;
+use crate::physics::ModelConfig;
 use crate::physics::Params;
 use crate::sysid::effect::{Ctx, Effect, ParamSpec, Scope};
 
@@ -30,7 +30,7 @@ impl Effect for HandleSize {
         p.handle_radius = v[0] as f32;
         p.handle_half_length = v[1] as f32;
     }
-    fn correct(&self, _joint: Option<&str>, _v: &[f64], _cfg: &mut Config) -> anyhow::Result<()> {
+    fn correct(&self, _joint: Option<&str>, _v: &[f64], _model: &mut ModelConfig) -> anyhow::Result<()> {
         anyhow::bail!("handle_size: the handle's size comes from the cabinet URDF; edit assets/cabinet/cabinet.urdf")
     }
     fn searched(&self) -> bool {

@@ -1,7 +1,7 @@
 //! Coulomb friction in one joint beyond the URDF's: a constant torque against the motion, so the joint
 //! stops short of its command (a dead band) and the effort steps when the direction changes.
 
-use crate::config::Config;
+use crate::physics::ModelConfig;
 use crate::physics::Params;
 use crate::sysid::effect::{joint_correction, Ctx, Effect, ParamSpec, Scope};
 
@@ -26,8 +26,8 @@ impl Effect for JointCoulombFriction {
         let d = dof.expect("a joint effect has a joint");
         p.friction[d] += v[0] as f32;
     }
-    fn correct(&self, joint: Option<&str>, v: &[f64], cfg: &mut Config) -> anyhow::Result<()> {
-        joint_correction(cfg, joint.expect("a joint effect has a joint")).friction += v[0];
+    fn correct(&self, joint: Option<&str>, v: &[f64], model: &mut ModelConfig) -> anyhow::Result<()> {
+        joint_correction(model, joint.expect("a joint effect has a joint")).friction += v[0];
         Ok(())
     }
 }

@@ -3,7 +3,7 @@
 //! The recorded angle is the true one here; where the robot reports its own (offset) encoder angle, the
 //! offset shows only through the end-effector pose and the contact.
 
-use crate::config::Config;
+use crate::physics::ModelConfig;
 use crate::physics::Params;
 use crate::sysid::effect::{joint_correction, Ctx, Effect, ParamSpec, Scope};
 
@@ -28,8 +28,8 @@ impl Effect for JointPositionOffset {
         let d = dof.expect("a joint effect has a joint");
         p.q_offset[d] += v[0] as f32;
     }
-    fn correct(&self, joint: Option<&str>, v: &[f64], cfg: &mut Config) -> anyhow::Result<()> {
-        joint_correction(cfg, joint.expect("a joint effect has a joint")).position_offset += v[0];
+    fn correct(&self, joint: Option<&str>, v: &[f64], model: &mut ModelConfig) -> anyhow::Result<()> {
+        joint_correction(model, joint.expect("a joint effect has a joint")).position_offset += v[0];
         Ok(())
     }
 }

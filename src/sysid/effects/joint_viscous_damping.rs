@@ -1,7 +1,7 @@
 //! Viscous friction in one joint beyond the URDF's: a torque proportional to the joint's speed, so the
 //! joint lags its command while it moves and the effort carries a velocity-proportional term.
 
-use crate::config::Config;
+use crate::physics::ModelConfig;
 use crate::physics::Params;
 use crate::sysid::effect::{joint_correction, Ctx, Effect, ParamSpec, Scope};
 
@@ -26,8 +26,8 @@ impl Effect for JointViscousDamping {
         let d = dof.expect("a joint effect has a joint");
         p.damping[d] += v[0] as f32;
     }
-    fn correct(&self, joint: Option<&str>, v: &[f64], cfg: &mut Config) -> anyhow::Result<()> {
-        joint_correction(cfg, joint.expect("a joint effect has a joint")).damping += v[0];
+    fn correct(&self, joint: Option<&str>, v: &[f64], model: &mut ModelConfig) -> anyhow::Result<()> {
+        joint_correction(model, joint.expect("a joint effect has a joint")).damping += v[0];
         Ok(())
     }
 }

@@ -2,7 +2,7 @@
 //! configuration-dependent sag of the shoulder and elbow, and a constant downward force in the estimated
 //! wrench.
 
-use crate::config::Config;
+use crate::physics::ModelConfig;
 use crate::physics::Params;
 use crate::sysid::effect::{Ctx, Effect, ParamSpec, Scope};
 
@@ -26,8 +26,8 @@ impl Effect for Payload {
     fn apply(&self, _ctx: &Ctx, _dof: Option<usize>, v: &[f64], p: &mut Params<f32>) {
         p.payload_mass += v[0] as f32;
     }
-    fn correct(&self, _joint: Option<&str>, v: &[f64], cfg: &mut Config) -> anyhow::Result<()> {
-        cfg.corrections.payload_mass += v[0];
+    fn correct(&self, _joint: Option<&str>, v: &[f64], model: &mut ModelConfig) -> anyhow::Result<()> {
+        model.corrections.payload_mass += v[0];
         Ok(())
     }
 }

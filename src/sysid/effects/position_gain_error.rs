@@ -2,7 +2,7 @@
 //! it moves and sags further under load. It resembles viscous damping on smooth motions (both slow the
 //! joint down); the effort under a static load separates them.
 
-use crate::config::Config;
+use crate::physics::ModelConfig;
 use crate::physics::Params;
 use crate::sysid::effect::{Ctx, Effect, ParamSpec, Scope};
 
@@ -30,9 +30,9 @@ impl Effect for PositionGainError {
         let d = dof.expect("a joint effect has a joint");
         p.kp[d] *= v[0] as f32;
     }
-    fn correct(&self, joint: Option<&str>, v: &[f64], cfg: &mut Config) -> anyhow::Result<()> {
+    fn correct(&self, joint: Option<&str>, v: &[f64], model: &mut ModelConfig) -> anyhow::Result<()> {
         let joint = joint.expect("a joint effect has a joint");
-        let g = cfg
+        let g = model
             .physics
             .drives
             .iter_mut()

@@ -10,7 +10,7 @@
 //! and of a filtered velocity. A robot that lags more than the model is what the effects name (a
 //! delay, a joint's damping), and a scale above 1 would take their lag away before they are searched.
 
-use crate::config::Config;
+use crate::physics::ModelConfig;
 use crate::physics::Params;
 use crate::sysid::effect::{Ctx, Effect, ParamSpec, Scope};
 
@@ -42,9 +42,9 @@ impl Effect for ServoDampingScale {
             p.kd[d] *= v[0] as f32;
         }
     }
-    fn correct(&self, _joint: Option<&str>, v: &[f64], cfg: &mut Config) -> anyhow::Result<()> {
-        let arm = cfg.scene.arm_joints.clone();
-        for g in cfg.physics.drives.iter_mut().filter(|g| arm.contains(&g.joint)) {
+    fn correct(&self, _joint: Option<&str>, v: &[f64], model: &mut ModelConfig) -> anyhow::Result<()> {
+        let arm = model.scene.arm_joints.clone();
+        for g in model.physics.drives.iter_mut().filter(|g| arm.contains(&g.joint)) {
             g.kd *= v[0];
         }
         Ok(())

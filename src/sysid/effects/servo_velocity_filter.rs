@@ -5,7 +5,7 @@
 //! inertia. A property of the robot's servo rather than a physical effect: `diagnose` fits it as a
 //! nuisance before the effects (it is searched only there) and writes it into the model.
 
-use crate::config::Config;
+use crate::physics::ModelConfig;
 use crate::physics::Params;
 use crate::sysid::effect::{Ctx, Effect, ParamSpec, Scope};
 
@@ -32,8 +32,8 @@ impl Effect for ServoVelocityFilter {
     fn apply(&self, _ctx: &Ctx, _dof: Option<usize>, v: &[f64], p: &mut Params<f32>) {
         p.velocity_filter += v[0] as f32;
     }
-    fn correct(&self, _joint: Option<&str>, v: &[f64], cfg: &mut Config) -> anyhow::Result<()> {
-        cfg.physics.drive_velocity_filter += v[0];
+    fn correct(&self, _joint: Option<&str>, v: &[f64], model: &mut ModelConfig) -> anyhow::Result<()> {
+        model.physics.drive_velocity_filter += v[0];
         Ok(())
     }
 }
