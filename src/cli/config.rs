@@ -144,3 +144,41 @@ impl Config {
         self.sac.validate()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The model's sections stay top-level tables of the file, as before the model had a type of its
+    /// own: a `[model]` table would break every file written since.
+    #[test]
+    fn the_file_keeps_its_tables_and_reads_back_what_it_wrote() {
+        let cfg = Config::default_embedded();
+        let text = cfg.to_toml().unwrap();
+        let doc: toml::Table = toml::from_str(&text).unwrap();
+        let mut tables: Vec<&str> = doc.keys().map(|k| k.as_str()).collect();
+        tables.sort();
+        assert_eq!(tables, ["physics", "sac", "scene", "task", "twin"], "{text}");
+        assert_eq!(Config::parse(&text, "written").unwrap(), cfg);
+
+        let mut corrected = cfg.clone();
+        corrected.model.corrections.payload_mass = 0.5;
+        let text = corrected.to_toml().unwrap();
+        assert!(toml::from_str::<toml::Table>(&text).unwrap()["corrections"].is_table(), "{text}");
+        assert_eq!(Config::parse(&text, "written").unwrap(), corrected);
+    }
+
+    #[test]
+    fn a_wrong_key_or_value_is_named_with_the_file() {
+        let unknown = DEFAULT_TOML.replacen("[physics]\n", "[physics]\nsubstep = 2\n", 1);
+        let e = Config::parse(&unknown, "mine.toml").unwrap_err().to_string();
+        assert!(e.starts_with("mine.toml: ") && e.contains("substep"), "{e}");
+        let unknown = format!("{DEFAULT_TOML}\n[model]\nscene = 1\n");
+        let e = Config::parse(&unknown, "mine.toml").unwrap_err().to_string();
+        assert!(e.starts_with("mine.toml: ") && e.contains("model"), "{e}");
+        let mut cfg = Config::default_embedded();
+        cfg.model.physics.substeps = 0;
+        let e = Config::parse(&cfg.to_toml().unwrap(), "mine.toml").unwrap_err().to_string();
+        assert_eq!(e, "mine.toml: physics.substeps must be at least 1");
+    }
+}

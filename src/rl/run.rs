@@ -88,7 +88,6 @@ pub(super) struct Run {
 }
 
 /// What the host hears of the episodes when a step strategy reports.
-#[derive(Default)]
 pub(super) struct Report {
     /// Each episode end since the last report: the counters (env-steps, updates) of the control step it
     /// ended at, and its return, opening and success.
