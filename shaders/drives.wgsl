@@ -8,6 +8,24 @@ fn filter_share(h: f32) -> f32 {
     return h / (max(param(P_VELOCITY_FILTER), 0.0) + h);
 }
 
+fn integral_term(d: u32) -> f32 {
+    let effort = DOF_EFFORT[d];
+    return clamp(param(P_INTEGRAL_RATE) * param(P_KP + d) * state(S_INTEGRAL + d), -effort, effort);
+}
+
+fn integrate_error(h: f32) {
+    let rate = param(P_INTEGRAL_RATE);
+    if (rate <= 0.0) {
+        return;
+    }
+    for (var k = 0u; k < N_ROBOT_DOFS; k++) {
+        let d = ROBOT_DOFS[k];
+        let bound = DOF_EFFORT[d] / max(rate * param(P_KP + d), 1e-9);
+        let next = state(S_INTEGRAL + d) + h * (delayed[d] - (q[d] + param(P_Q_OFFSET + d)));
+        set_state(S_INTEGRAL + d, clamp(next, -bound, bound));
+    }
+}
+
 fn add_drives(h: f32) {
     for (var d = 0u; d < N_DOFS; d++) {
         drive_linear[d] = false;
@@ -21,7 +39,7 @@ fn add_drives(h: f32) {
         // The derivative term acts on the filtered velocity at the end of the step (implicit part).
         let filtered = (1.0 - share) * state(S_QD_FILTERED + d) + share * qd[d];
         // The effort limit bounds the position loop; the gravity compensation comes on top.
-        let drive = kp * (delayed[d] - (q[d] + param(P_Q_OFFSET + d))) - kd * filtered;
+        let drive = kp * (delayed[d] - (q[d] + param(P_Q_OFFSET + d))) - kd * filtered + integral_term(d);
         let effort = DOF_EFFORT[d];
         if (abs(drive) <= effort) {
             drive_linear[d] = true;

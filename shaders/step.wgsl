@@ -105,6 +105,7 @@ fn physics_step(h: f32, sense: bool) -> u32 {
     applied_torque(h);
     filter_velocity(h);
     integrate_positions(n, h);
+    integrate_error(h);
     for (var d = 0u; d < n; d++) {
         qd[d] = qd_new[d];
         if (!is_finite(q[d]) || !is_finite(qd[d])) {

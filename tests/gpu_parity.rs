@@ -28,8 +28,8 @@ fn gpu_and_cpu_trajectories_agree_with_contacts() {
     let envs = 32;
     let start = w.grasp(&w.params, 0.3);
     let (mut cpu, mut gpu) = engines(&w, ctx, &start, envs);
-    // Different cabinets, drawers, delays and servo velocity filters per environment: the parameters
-    // are really per environment.
+    // Different cabinets, drawers, delays, servo velocity filters and integral terms per environment:
+    // the parameters are really per environment.
     let mut params = Soa::new(envs, &w.params);
     for e in 0..envs {
         let mut p = w.params;
@@ -37,6 +37,7 @@ fn gpu_and_cpu_trajectories_agree_with_contacts() {
         p.cabinet_base[0] += 0.0005 * (e % 4) as f32;
         p.delay = (e % 3) as f32;
         p.velocity_filter = 0.004 * (e % 5) as f32;
+        p.integral_rate = 1.5 * (e % 2) as f32;
         params.set(e, &p);
     }
     cpu.set_params(&params).unwrap();

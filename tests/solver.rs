@@ -362,3 +362,67 @@ fn the_filtered_derivative_term_matches_the_linear_closed_loop() {
     // Both settle at the target.
     assert!((plain.last().unwrap() - step).abs() < 1e-3 && (filtered.last().unwrap() - step).abs() < 1e-3);
 }
+
+/// The drives' integral term (`integral_rate`, `ki = rate kp`) against the linear closed loop
+/// `I th'' = kp (r - th) - kd th' + ki z - tau_d`, `z' = r - th`, integrated by RK4 at 10 us, under a
+/// constant disturbing torque: the pendulum with its gravity compensated exactly is a pure inertia. A
+/// PD servo holds the disturbance with a standing error of `tau_d / kp`; the integral takes it away.
+#[test]
+fn the_integral_term_matches_the_linear_closed_loop_and_removes_the_standing_error() {
+    let (l, m, ic) = (0.5, 1.0, 0.01);
+    let (mut scene, mut params, h) = pendulum_scene(l, m, ic);
+    scene.tree.dofs[0].effort = 1e6;
+    let (kp, kd, step, disturbance) = (50.0, 4.0, 0.2, 2.0);
+    params.kp[0] = kp;
+    params.kd[0] = kd;
+    params.gravity_comp = 1.0;
+    let inertia = ic + m * l * l;
+    let seconds = 6.0;
+    let solver = |rate: f64| {
+        let mut p = params;
+        p.integral_rate = rate;
+        let mut s = State::at_rest(&vec![0.0; scene.n_dofs()]);
+        s.q_target[0] = step;
+        s.history = [s.q_target; simtwin::physics::state::MAX_DELAY];
+        s.applied[0] = -disturbance;
+        (0..(seconds / h).round() as usize)
+            .map(|_| {
+                physics_step(&scene, &p, &mut s, h, false).unwrap();
+                s.q[0]
+            })
+            .collect::<Vec<f64>>()
+    };
+    let closed_loop = |rate: f64| {
+        let ki = rate * kp;
+        let f = |x: [f64; 3]| [x[1], (kp * (step - x[0]) - kd * x[1] + ki * x[2] - disturbance) / inertia, step - x[0]];
+        let dt = 1e-5;
+        let per_step = (h / dt).round() as usize;
+        let mut x = [0.0; 3];
+        let mut out = Vec::new();
+        for _ in 0..(seconds / h).round() as usize {
+            for _ in 0..per_step {
+                let k1 = f(x);
+                let k2 = f(std::array::from_fn(|i| x[i] + 0.5 * dt * k1[i]));
+                let k3 = f(std::array::from_fn(|i| x[i] + 0.5 * dt * k2[i]));
+                let k4 = f(std::array::from_fn(|i| x[i] + dt * k3[i]));
+                x = std::array::from_fn(|i| x[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]));
+            }
+            out.push(x[0]);
+        }
+        out
+    };
+    let worst = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+    let rate = 2.0;
+    let (pd, pid) = (solver(0.0), solver(rate));
+    let (pd_ref, pid_ref) = (closed_loop(0.0), closed_loop(rate));
+    let (e_pd, e_pid) = (worst(&pd, &pd_ref), worst(&pid, &pid_ref));
+    eprintln!("worst error against the closed loop {e_pd:.2e} / {e_pid:.2e} rad (PD / PID)");
+    // Backward Euler at 1 ms (the integral explicit) on a 14 rad/s loop: within 2% of the step.
+    let tol = 0.02 * step;
+    assert!(e_pd < tol && e_pid < tol, "errors {e_pd} and {e_pid} rad against {tol}");
+    let standing = disturbance / kp;
+    let (pd_end, pid_end) = (step - pd.last().unwrap(), step - pid.last().unwrap());
+    assert!((pd_end - standing).abs() < 0.02 * standing, "the PD servo stands {pd_end} rad off, {standing} expected");
+    // After 6 s, three integral time constants and more: within 5% of the PD's standing error.
+    assert!(pid_end.abs() < 0.05 * standing, "the PID servo still stands {pid_end} rad off");
+}

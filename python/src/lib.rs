@@ -75,6 +75,7 @@ fn param_fields() -> Vec<(&'static str, usize, usize)> {
         ("payload_com", w(offset_of!(P, payload_com)), 3),
         ("delay", w(offset_of!(P, delay)), 1),
         ("velocity_filter", w(offset_of!(P, velocity_filter)), 1),
+        ("integral_rate", w(offset_of!(P, integral_rate)), 1),
         ("robot_base", w(offset_of!(P, robot_base)), 4),
         ("cabinet_base", w(offset_of!(P, cabinet_base)), 4),
         ("handle_radius", w(offset_of!(P, handle_radius)), 1),

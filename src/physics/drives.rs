@@ -27,9 +27,29 @@ pub fn filter_share<T: Real>(p: &Params<T>, h: T) -> T {
     h / (p.velocity_filter.max(T::ZERO) + h)
 }
 
+/// The integral term of DOF `d`'s drive: `rate kp` times the error's integral, bounded by the effort
+/// limit (the integral stops counting there, [`integrate_error`]). Explicit: it changes at the
+/// servo's slow rate, not the step's.
+pub fn integral_term<T: Real>(scene: &Scene<T>, p: &Params<T>, integral: &[T], d: usize) -> T {
+    let effort = scene.tree.dofs[d].effort;
+    (p.integral_rate * p.kp[d] * integral[d]).clamp(-effort, effort)
+}
+
+/// The servo's error integral after the step, from the positions at its end; held where the term is
+/// at the effort limit (anti-windup), and zero without an integral term.
+pub fn integrate_error<T: Real>(scene: &Scene<T>, p: &Params<T>, h: T, target: &[T], q: &[T], integral: &mut [T]) {
+    if p.integral_rate <= T::ZERO {
+        return;
+    }
+    for &d in &scene.robot_dofs {
+        let bound = scene.tree.dofs[d].effort / (p.integral_rate * p.kp[d]).max(T::of(1e-9));
+        integral[d] = (integral[d] + h * (target[d] - (q[d] + p.q_offset[d]))).clamp(-bound, bound);
+    }
+}
+
 /// Adds drives, gravity compensation and passive damping to `a` and `rhs`. `target` is the (delayed)
-/// position target, `qd_filtered` the derivative term's filtered velocity before the step and
-/// `gravity_comp` the robot's compensation torque per DOF.
+/// position target, `qd_filtered` the derivative term's filtered velocity before the step, `integral`
+/// the servo's error integral and `gravity_comp` the robot's compensation torque per DOF.
 #[allow(clippy::too_many_arguments)]
 pub fn add_drives<T: Real>(
     scene: &Scene<T>,
@@ -37,6 +57,7 @@ pub fn add_drives<T: Real>(
     q: &[T],
     qd: &[T],
     qd_filtered: &[T],
+    integral: &[T],
     target: &[T],
     gravity_comp: &[T],
     h: T,
@@ -52,7 +73,7 @@ pub fn add_drives<T: Real>(
         let filtered = (T::ONE - share) * qd_filtered[d] + share * qd[d];
         // The effort limit bounds the position loop; the gravity compensation comes on top (Baxter
         // carries its own weight with a spring on s1 and a feed-forward that the limit does not cut).
-        let drive = kp * (target[d] - (q[d] + p.q_offset[d])) - kd * filtered;
+        let drive = kp * (target[d] - (q[d] + p.q_offset[d])) - kd * filtered + integral_term(scene, p, integral, d);
         let effort = scene.tree.dofs[d].effort;
         if drive.abs() <= effort {
             terms.linear[d] = true;

@@ -18,6 +18,9 @@ pub struct State<T> {
     /// The joint velocity as the drives' derivative term sees it: `qd` low-passed with
     /// `Params::velocity_filter` (equal to `qd` without a filter).
     pub qd_filtered: [T; MAX_DOFS],
+    /// The servo's integral of its position error (rad s), for [`Params::integral_rate`]; zero
+    /// without an integral term.
+    pub integral: [T; MAX_DOFS],
     /// Input: position-mode targets for the driven DOFs (rad or m).
     pub q_target: [T; MAX_DOFS],
     /// Input: an external force at the end-effector point, world frame (N); for tests and perturbations.
@@ -65,6 +68,9 @@ pub struct Params<T> {
     /// Time constant (s) of the first-order low-pass on the velocity that the drives' derivative term
     /// acts on (servo firmware differentiates and filters the encoder); 0: the true velocity.
     pub velocity_filter: T,
+    /// Integral gain of the drives as a share of each one's position gain (1/s): `ki = rate kp`, the
+    /// integral term bounded by the effort limit. 0: a PD servo (the model's own).
+    pub integral_rate: T,
     /// Robot and cabinet bases: x, y, z (m) and yaw (rad) in the world.
     pub robot_base: [T; 4],
     pub cabinet_base: [T; 4],
@@ -115,6 +121,10 @@ pub struct SolverConfig {
     /// ([`Params::velocity_filter`]); 0, the default: the true velocity.
     #[serde(default)]
     pub drive_velocity_filter: f64,
+    /// Integral gain of the drives over their position gain (1/s) ([`Params::integral_rate`]); 0, the
+    /// default: no integral term.
+    #[serde(default)]
+    pub drive_integral_rate: f64,
 }
 
 impl SolverConfig {
@@ -142,6 +152,7 @@ impl<T: Real> State<T> {
             q: [T::ZERO; MAX_DOFS],
             qd: [T::ZERO; MAX_DOFS],
             qd_filtered: [T::ZERO; MAX_DOFS],
+            integral: [T::ZERO; MAX_DOFS],
             q_target: [T::ZERO; MAX_DOFS],
             ext_force: [T::ZERO; 3],
             applied: [T::ZERO; MAX_DOFS],
@@ -178,6 +189,7 @@ impl<T: Real> Params<T> {
             payload_com: [scene.endpoint_local.x, scene.endpoint_local.y, scene.endpoint_local.z],
             delay: T::ZERO,
             velocity_filter: T::of(cfg.drive_velocity_filter),
+            integral_rate: T::of(cfg.drive_integral_rate),
             robot_base: base4(scene.spec.robot_base, scene.spec.robot_yaw),
             cabinet_base: base4(scene.spec.cabinet_base, scene.spec.cabinet_yaw),
             handle_radius: T::ZERO,

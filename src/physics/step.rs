@@ -2,7 +2,7 @@
 //! dynamics, drives, contacts, the implicit velocity solve with joint constraints, integration, sensing.
 
 use super::contacts::{add_contacts, finish_contacts, Contacts};
-use super::drives::{add_drives, applied_torque, filter_velocity, joint_rows, JointRow};
+use super::drives::{add_drives, applied_torque, filter_velocity, integrate_error, joint_rows, JointRow};
 use super::dynamics::{bias_forces, gravity_torques, mass_matrix, world_inertias, WorldInertia};
 use super::integration::{integrate_positions, project_joint_rows, solve_velocity};
 use super::kinematics::{forward_kinematics, point_jacobian, Kinematics};
@@ -100,7 +100,7 @@ pub fn physics_step<T: Real>(scene: &Scene<T>, p: &Params<T>, s: &mut State<T>, 
     }
 
     // Drives and contacts, linearised into A and rhs.
-    let drives = add_drives(scene, p, &s.q, &s.qd, &s.qd_filtered, &delayed, &comp, h, &mut a, &mut rhs);
+    let drives = add_drives(scene, p, &s.q, &s.qd, &s.qd_filtered, &s.integral, &delayed, &comp, h, &mut a, &mut rhs);
     let mut contacts = Contacts { active: [None; MAX_CONTACTS], count: 0 };
     add_contacts(scene, p, &kin, s, h, &mut a, &mut rhs, &mut contacts);
 
@@ -122,6 +122,7 @@ pub fn physics_step<T: Real>(scene: &Scene<T>, p: &Params<T>, s: &mut State<T>, 
     filter_velocity(p, h, &qd, &mut s.qd_filtered);
     s.qd = qd;
     integrate_positions(&mut s.q, &qd, n, h);
+    integrate_error(scene, p, h, &delayed, &s.q, &mut s.integral);
     if !(0..n).all(|d| s.q[d].is_finite() && s.qd[d].is_finite()) {
         return Err(StepError::NotFinite);
     }

@@ -139,20 +139,27 @@ pub fn choose_wrench(
     }))
 }
 
-/// Rate limits tried (rad/s). None: a grid of 0.15-2 rad/s won on this project's own demonstrations
-/// wherever the hand met the cabinet early or pulled the drawer (a limit stands in for a blocked
-/// motion), and lost them their effect; a rate limit needs a test that contact cannot pass.
-const RATE_LIMITS: [f64; 0] = [];
+/// Rate limits tried (rad/s): a geometric grid (each 1.35 times the last), those below the fastest
+/// command of the recording. Tried only where nothing was touched: on this project's own
+/// demonstrations a limit won wherever the hand met the cabinet early or pulled the drawer (a limit
+/// stands in for a blocked motion) and lost them their effect, and no phase label sees a bump of the
+/// hand before the grasp.
+const RATE_LIMITS: [f64; 9] = [0.15, 0.2, 0.27, 0.37, 0.5, 0.67, 0.9, 1.22, 1.65];
+/// Integral rates tried (1/s): `ki = rate kp`, an integral time constant of 1/rate.
+const INTEGRAL_RATES: [f64; 5] = [0.5, 0.9, 1.65, 3.0, 5.5];
+/// The ratio of neighbours in [`RATE_LIMITS`] and about that of [`INTEGRAL_RATES`].
+const GRID_RATIO: f64 = 1.35;
 
 /// Actuator delays (s) each structure is tried with: the effect's search range, coarsely.
 const DELAYS: [f64; 7] = [0.0, 0.005, 0.01, 0.015, 0.02, 0.03, 0.045];
 
 /// Sets `replay` to the servo structure the joints support best, on the nominal model plus `start`:
-/// derivative on the measurement or on the error with the rate fed forward, with or without a rate
-/// limit on the target. Each structure's parameter counts in the criterion as an effect's does; the
-/// model's own structure is kept unless another is better by the margin. Only samples out of contact
-/// judge: the servo is the same there, and a replay through contact moves with where the chatter
-/// falls (a rate limit had won there on a drawer's damping).
+/// derivative on the measurement or on the error with the rate fed forward, commands held or
+/// interpolated over each tick, then (where nothing was touched) with or without a rate limit on
+/// the target. Each structure's parameter counts in the criterion as an effect's does; the model's
+/// own structure is kept unless another is better by the margin and the chance variation. Only
+/// samples out of contact judge: the servo is the same there, and a replay through contact moves
+/// with where the chatter falls.
 pub fn choose_shaping(
     replay: &mut Replay,
     nominal: Params<f32>,
@@ -165,45 +172,108 @@ pub fn choose_shaping(
     if !cfg.find_conventions {
         return Ok(None);
     }
+    let untouched = phases.iter().all(|p| *p != Phase::Contact);
     let fastest = replay.command_rate();
-    let mut tried: Vec<(Shaping, f64)> = Vec::new();
-    for feed_forward in [false, true] {
-        for rate_limit in std::iter::once(None).chain(RATE_LIMITS.iter().filter(|r| **r < 0.95 * fastest).map(|r| Some(*r))) {
-            let shaping = Shaping { feed_forward, rate_limit };
-            progress(&format!("servo structure: {}", shaping.name()));
-            let mut r = replay.clone();
-            r.shape(shaping, &nominal);
-            let mut s = Searcher::new(&r, nominal, cfg.clone(), &|_| {});
-            // Each structure with its best actuator delay: a rate limit or a lead that only stands in
-            // for a delay the robot has must not win on the nominal model, and then hide it.
-            let sets: Vec<Vec<EffectInstance>> = DELAYS
-                .iter()
-                .map(|&d| {
-                    let mut e = start.to_vec();
-                    if d > 0.0 {
-                        e.push(EffectInstance { name: "actuator_delay".into(), joint: None, values: vec![d] });
-                    }
-                    e
-                })
-                .collect();
-            let (mut chi2, mut n) = (f64::INFINITY, 0);
-            for model in s.try_models(&sets)?.into_iter().flatten() {
-                let (mut c, mut k) = (0.0, 0);
-                for g in [POSITION, VELOCITY, EFFORT] {
-                    let (cg, kg) = s.group_chi2_where(&model.predicted, g, &free);
-                    c += cg;
-                    k += kg;
+    // The held-out joint criterion of one structure with its best actuator delay (a rate limit or a
+    // lead that only stands in for a delay the robot has must not win on the nominal model, and
+    // then hide it), its parameters counted.
+    let score = |shaping: Shaping| -> anyhow::Result<Option<f64>> {
+        progress(&format!("servo structure: {}", shaping.name()));
+        let mut r = replay.clone();
+        r.shape(shaping, &nominal);
+        let mut s = Searcher::new(&r, nominal, cfg.clone(), &|_| {});
+        let sets: Vec<Vec<EffectInstance>> = DELAYS
+            .iter()
+            .map(|&d| {
+                let mut e = start.to_vec();
+                if d > 0.0 {
+                    e.push(EffectInstance { name: "actuator_delay".into(), joint: None, values: vec![d] });
                 }
-                if c < chi2 {
-                    (chi2, n) = (c, k);
+                e
+            })
+            .collect();
+        let (mut chi2, mut n) = (f64::INFINITY, 0);
+        for model in s.try_models(&sets)?.into_iter().flatten() {
+            let (mut c, mut k) = (0.0, 0);
+            for g in [POSITION, VELOCITY, EFFORT] {
+                let (cg, kg) = s.group_chi2_where(&model.predicted, g, &free);
+                c += cg;
+                k += kg;
+            }
+            if c < chi2 {
+                (chi2, n) = (c, k);
+            }
+        }
+        if !chi2.is_finite() {
+            return Ok(None);
+        }
+        let k = shaping.feed_forward as usize
+            + shaping.interpolate as usize
+            + shaping.rate_limit.is_some() as usize
+            + shaping.integral.is_some() as usize;
+        let samples = (n.max(1) as f64 / (3 * replay.layout.joints).max(1) as f64).max(2.0);
+        Ok(Some(chi2 + k as f64 * samples.ln()))
+    };
+    // First the law and the hold (four structures). Then, where nothing was touched, each of the
+    // servo's extra terms in turn (an integral, a rate limit on the target) on the best structure so
+    // far: its grid, the law and hold chosen again under its best value (a limit's lag or an
+    // integral's stiffness favours a lead or a ramp the robot does not have), and its value refined
+    // between the grid's neighbours. Every combination would cost more than the rest of the search.
+    let laws: Vec<Shaping> = [(false, false), (false, true), (true, false), (true, true)]
+        .iter()
+        .map(|&(feed_forward, interpolate)| Shaping { feed_forward, interpolate, ..Shaping::default() })
+        .collect();
+    let mut tried: Vec<(Shaping, f64)> = Vec::new();
+    let try_all = |tried: &mut Vec<(Shaping, f64)>, list: &[Shaping]| -> anyhow::Result<()> {
+        for &shaping in list {
+            if !tried.iter().any(|t| t.0 == shaping) {
+                if let Some(c) = score(shaping)? {
+                    tried.push((shaping, c));
                 }
             }
-            if !chi2.is_finite() {
+        }
+        Ok(())
+    };
+    try_all(&mut tried, &laws)?;
+    let best = |tried: &[(Shaping, f64)]| tried.iter().copied().min_by(|a, b| a.1.total_cmp(&b.1)).map(|t| t.0);
+    if untouched {
+        let limits: Vec<f64> = RATE_LIMITS.iter().copied().filter(|r| *r < 0.95 * fastest).collect();
+        let extras: [(&[f64], fn(Shaping, Option<f64>) -> Shaping, fn(&Shaping) -> Option<f64>); 2] = [
+            (&INTEGRAL_RATES, |s, v| Shaping { integral: v, ..s }, |s| s.integral),
+            (&limits, |s, v| Shaping { rate_limit: v, ..s }, |s| s.rate_limit),
+        ];
+        for (grid, with, value) in extras {
+            let Some(base) = best(&tried) else { break };
+            if grid.is_empty() {
                 continue;
             }
-            let k = feed_forward as usize + rate_limit.is_some() as usize;
-            let samples = (n.max(1) as f64 / (3 * replay.layout.joints).max(1) as f64).max(2.0);
-            tried.push((shaping, chi2 + k as f64 * samples.ln()));
+            let list: Vec<Shaping> = grid.iter().map(|&v| with(base, Some(v))).collect();
+            try_all(&mut tried, &list)?;
+            let Some((top, _)) = tried.iter().filter(|t| value(&t.0).is_some()).copied().min_by(|a, b| a.1.total_cmp(&b.1))
+            else {
+                continue;
+            };
+            let relaw: Vec<Shaping> =
+                laws.iter().map(|l| Shaping { feed_forward: l.feed_forward, interpolate: l.interpolate, ..top }).collect();
+            try_all(&mut tried, &relaw)?;
+            // Halving the grid's ratio around the best value, to 1/16 of it: a rate limit's lag grows
+            // with every step the command outruns it, so its criterion is sharp in the limit.
+            for step in [0.5, 0.25, 0.125, 0.0625] {
+                let Some((top, _)) =
+                    tried.iter().filter(|t| value(&t.0).is_some()).copied().min_by(|a, b| a.1.total_cmp(&b.1))
+                else {
+                    break;
+                };
+                let x = value(&top).unwrap_or_default();
+                let list: Vec<Shaping> =
+                    [GRID_RATIO.powf(-step), GRID_RATIO.powf(step)].iter().map(|f| with(top, Some(x * f))).collect();
+                try_all(&mut tried, &list)?;
+            }
+            if let Some((top, _)) = tried.iter().filter(|t| value(&t.0).is_some()).copied().min_by(|a, b| a.1.total_cmp(&b.1)) {
+                let relaw: Vec<Shaping> =
+                    laws.iter().map(|l| Shaping { feed_forward: l.feed_forward, interpolate: l.interpolate, ..top }).collect();
+                try_all(&mut tried, &relaw)?;
+            }
         }
     }
     let Some(default) = tried.iter().find(|(s, _)| *s == Shaping::default()).map(|t| t.1) else { return Ok(None) };

@@ -182,8 +182,14 @@ pub struct Shaping {
     /// rather than `-kd qd`. Written as a lead of the target by `kd / kp v_cmd`, which is the same
     /// torque inside the effort limit; `v_cmd` is each tick's command step over the tick.
     pub feed_forward: bool,
+    /// The drive ramps from the previous command to the new one over each tick instead of holding
+    /// it: a servo that interpolates its 100 Hz commands at its own rate.
+    pub interpolate: bool,
     /// The target moves toward the command at most this fast (rad/s), as Baxter's speed ratio does.
     pub rate_limit: Option<f64>,
+    /// The servo integrates its position error: a PID rather than a PD, with `ki = rate kp` (1/s)
+    /// ([`crate::physics::Params::integral_rate`]), set in every hypothesis the replay runs.
+    pub integral: Option<f64>,
 }
 
 impl Shaping {
@@ -191,8 +197,14 @@ impl Shaping {
         let mut parts =
             vec![if self.feed_forward { "derivative on the error, rate fed forward" } else { "derivative on the measurement" }
                 .to_string()];
+        if self.interpolate {
+            parts.push("commands interpolated over each tick".to_string());
+        }
         if let Some(r) = self.rate_limit {
             parts.push(format!("target rate-limited to {r:.2} rad/s"));
+        }
+        if let Some(r) = self.integral {
+            parts.push(format!("an integral term of {r:.2}/s times the position gain"));
         }
         parts.join(", ")
     }
@@ -414,6 +426,14 @@ impl Replay {
                 _ => vec![0.0; c.len()],
             };
             let mut x: Vec<f64> = c.clone();
+            // The ramp reaches the new command at the tick's end: its first physics step already
+            // moves by one step's share (the target set here acts over the step that follows).
+            if shaping.interpolate && i > 0 && cmd.t[i] > cmd.t[i - 1] {
+                let frac = ((tj - cmd.t[i] + self.h) / (cmd.t[i] - cmd.t[i - 1])).clamp(0.0, 1.0);
+                for (x, b) in x.iter_mut().zip(&cmd.values[i - 1]) {
+                    *x = b + frac * (*x - b);
+                }
+            }
             if let (Some(r), Some(before)) = (shaping.rate_limit, prev.as_ref()) {
                 let step = r * self.h;
                 for (x, b) in x.iter_mut().zip(before) {
@@ -502,7 +522,10 @@ impl Replay {
         }
         let mut soa = Soa::new(envs, &params[0]);
         for (e, p) in params.iter().enumerate() {
-            soa.set(e, p);
+            match self.shaping.integral {
+                Some(rate) => soa.set(e, &Params { integral_rate: rate as f32, ..*p }),
+                None => soa.set(e, p),
+            }
         }
         batch.params = soa;
         let nch = self.layout.len();

@@ -521,6 +521,7 @@ impl CabinetEnv {
                 s.q[d] = q[i];
                 s.qd[d] = 0.0;
                 s.qd_filtered[d] = 0.0;
+                s.integral[d] = 0.0;
                 s.q_target[d] = q[i];
                 s.history.iter_mut().for_each(|h| h[d] = q[i]);
                 self.targets[d * self.envs + e] = q[i];
