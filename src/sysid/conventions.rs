@@ -215,7 +215,7 @@ pub fn choose_shaping(
         Ok(Some(chi2 + k as f64 * samples.ln()))
     };
     // First the law and the hold (four structures). Then, where nothing was touched, each of the
-    // servo's extra terms in turn (an integral, a rate limit on the target) on the best structure so
+    // servo's extra terms in turn (a rate limit on the target, an integral) on the best structure so
     // far: its grid, the law and hold chosen again under its best value (a limit's lag or an
     // integral's stiffness favours a lead or a ramp the robot does not have), and its value refined
     // between the grid's neighbours. Every combination would cost more than the rest of the search.
@@ -238,9 +238,12 @@ pub fn choose_shaping(
     let best = |tried: &[(Shaping, f64)]| tried.iter().copied().min_by(|a, b| a.1.total_cmp(&b.1)).map(|t| t.0);
     if untouched {
         let limits: Vec<f64> = RATE_LIMITS.iter().copied().filter(|r| *r < 0.95 * fastest).collect();
+        // The rate limit first: its lag is the sharpest mark a structure leaves (the criterion moves
+        // by half between neighbours 4% apart), and an integral fitted without it had taken a lead
+        // and a delay's share of it.
         let extras: [(&[f64], fn(Shaping, Option<f64>) -> Shaping, fn(&Shaping) -> Option<f64>); 2] = [
-            (&INTEGRAL_RATES, |s, v| Shaping { integral: v, ..s }, |s| s.integral),
             (&limits, |s, v| Shaping { rate_limit: v, ..s }, |s| s.rate_limit),
+            (&INTEGRAL_RATES, |s, v| Shaping { integral: v, ..s }, |s| s.integral),
         ];
         for (grid, with, value) in extras {
             let Some(base) = best(&tried) else { break };
@@ -351,4 +354,66 @@ pub fn unexplained(replay: &Replay, search: &Search, phases: &[Phase], cfg: &Fit
              left out of the ranking"
         ),
     ))
+}
+
+/// A servo term chosen on the nominal model (an integral, a rate limit) must still hold once the
+/// effects are in: an integral had taken a payload's share of the motion, which the payload explains
+/// better once it is searched. Where the chosen structure has such a term, the search runs again on
+/// the same law and hold without it, and the structure whose final model predicts the held-out
+/// measurements better, its effects' parameters and its own terms counted, is kept (the extra term
+/// by the margin). `choice` is rewritten where the plain structure wins.
+pub fn confirm_extras(
+    replay: &mut Replay,
+    nominal: Params<f32>,
+    cfg: &FitConfig,
+    start: &[EffectInstance],
+    search: Search,
+    choice: &mut Option<Choice>,
+    progress: &dyn Fn(&str),
+) -> anyhow::Result<Search> {
+    let chosen = replay.shaping;
+    if chosen.integral.is_none() && chosen.rate_limit.is_none() {
+        return Ok(search);
+    }
+    let plain = Shaping { integral: None, rate_limit: None, ..chosen };
+    progress(&format!("servo structure: the search again without its extra terms ({})", plain.name()));
+    let mut other = replay.clone();
+    other.shape(plain, &nominal);
+    let again = Searcher::new(&other, nominal, cfg.clone(), progress).run(start)?;
+    // Both final models scored alike: simulated afresh on their own replays, every scored group.
+    let cost = |r: &Replay, s: &Search, shaping: Shaping| -> anyhow::Result<f64> {
+        let mut searcher = Searcher::new(r, nominal, cfg.clone(), &|_| {});
+        let Some(model) = searcher.try_models(std::slice::from_ref(&s.model.effects))?.into_iter().flatten().next() else {
+            return Ok(f64::INFINITY);
+        };
+        let (mut chi2, mut n) = (0.0, 0);
+        for g in [POSITION, VELOCITY, EFFORT, FORCE] {
+            let (c, k) = searcher.group_chi2(&model.predicted, g);
+            chi2 += c;
+            n += k;
+        }
+        let k = s.model.effects.iter().map(|e| e.values.len()).sum::<usize>()
+            + shaping.integral.is_some() as usize
+            + shaping.rate_limit.is_some() as usize;
+        let samples = (n.max(1) as f64 / r.layout.len().max(1) as f64).max(2.0);
+        Ok(chi2 + k as f64 * samples.ln())
+    };
+    let (with, without) = (cost(replay, &search, chosen)?, cost(&other, &again, plain)?);
+    progress(&format!("servo structure: {with:.0} with its extra terms, {without:.0} without"));
+    if with < without - cfg.margin {
+        return Ok(search);
+    }
+    *replay = other;
+    if let Some(c) = choice.as_mut() {
+        c.kept_default = plain == Shaping::default();
+        c.chosen = plain.name();
+        c.criteria.push((format!("{}, once the effects were searched", chosen.name()), with));
+        c.criteria.push((format!("{}, once the effects were searched", plain.name()), without));
+        c.why = format!(
+            "{} was chosen on the nominal model, but once the effects were searched the model without its extra terms \
+             predicted the held-out measurements as well or better ({without:.0} against {with:.0})",
+            chosen.name()
+        );
+    }
+    Ok(again)
 }

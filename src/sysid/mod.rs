@@ -85,8 +85,10 @@ pub fn diagnose_viewed(
     let mut choices: Vec<conventions::Choice> =
         conventions::choose_wrench(&mut replay, nominal, &mut fit, &start, progress)?.into_iter().collect();
     let phases = segments::label(&rec, &replay);
-    choices.extend(conventions::choose_shaping(&mut replay, nominal, &fit, &start, &phases, progress)?);
-    let mut search = fit::Searcher::new(&replay, nominal, fit.clone(), progress).run(&start)?;
+    let mut shaping = conventions::choose_shaping(&mut replay, nominal, &fit, &start, &phases, progress)?;
+    let search = fit::Searcher::new(&replay, nominal, fit.clone(), progress).run(&start)?;
+    let mut search = conventions::confirm_extras(&mut replay, nominal, &fit, &start, search, &mut shaping, progress)?;
+    choices.extend(shaping);
     // A sensor group that no hypothesis explains stops driving the ranking: the search runs again
     // without it, and the report says why.
     if let Some((index, why)) = conventions::unexplained(&replay, &search, &phases, &fit) {

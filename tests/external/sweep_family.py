@@ -11,9 +11,10 @@ cases of `mujoco_sweep.py` with their seeds. Members differ in how the robot is 
 | mj-filtered-baxter | dev | MuJoCo | PD, derivative on the velocity low-passed at 20 Hz, cogging | per-joint scale and offset | Baxter's estimate from the efforts |
 | mj-pd-zoh-tared | dev | MuJoCo | PD, derivative on the measurement, commands held between ticks | as applied | external-only (tared): zero in free space |
 | mj-pd-zoh-tared-after | dev | MuJoCo | as mj-pd-zoh-tared, each sample taken after its command acted for its tick | as applied | external-only (tared) |
-| mj-ff-interp-wrist | held | MuJoCo | PD, derivative on the error with the command's rate fed forward, commands interpolated over each tick | as applied | wrist sensor carrying the gripper's load, untared |
-| mj-pid-ratelimit-none | held | MuJoCo | PID (integral clamped), target rate-limited to 0.45 rad/s | as applied | none: not measured (CSV with empty wrench cells; the bag has no endpoint_state) |
+| mj-ff-interp-wrist | dev (held until the interpolation was modelled) | MuJoCo | PD, derivative on the error with the command's rate fed forward, commands interpolated over each tick | as applied | wrist sensor carrying the gripper's load, untared |
+| mj-pid-ratelimit-none | dev (held until the integral and the rate limit were modelled) | MuJoCo | PID (integral clamped), target rate-limited to 0.45 rad/s | as applied | none: not measured (CSV with empty wrench cells; the bag has no endpoint_state) |
 | pybullet-pd-baxter | held | PyBullet 3.2.7 | PyBullet's own PD_CONTROL, Bullet's multibody and link damping | as applied | Baxter's estimate from the efforts |
+| mj-pid-interp-filtered-wrist | held | MuJoCo | PID (integral 0.8 kp, clamped at a tenth of the limit), derivative on the velocity low-passed at 12 Hz, commands interpolated | per-joint scale and offset | wrist sensor carrying the gripper's load, untared |
 
 Members are split by structure, not by seed: settings of `simtwin diagnose` may be chosen on the `dev`
 members; the `held` members' servo laws, wrench conventions and engine are none of the dev ones, and
@@ -71,18 +72,29 @@ MEMBERS = {
                       "cogging": False, "effort_cal": False, "wrench": "tared", "sample": "after"},
     },
     "mj-ff-interp-wrist": {
-        "split": "held", "engine": "mujoco",
+        "split": "dev", "engine": "mujoco",
         "structure": {"deriv": "error_ff", "vel_filter_hz": None, "ki": None, "interp": "linear", "rate_limit": None,
                       "cogging": False, "effort_cal": False, "wrench": "wrist_tool"},
     },
     "mj-pid-ratelimit-none": {
-        "split": "held", "engine": "mujoco",
+        "split": "dev", "engine": "mujoco",
         "structure": {"deriv": "measurement", "vel_filter_hz": None,
                       # The integral's time constant 0.5 s; it may hold at most a fifth of the torque limit.
                       "ki": [2.0 * k for k in bc.ARM_KP], "ki_limit": [0.2 * f for f in bc.ARM_FMAX],
                       "interp": "zoh", "rate_limit": 0.45, "cogging": False, "effort_cal": False, "wrench": "none"},
     },
     "pybullet-pd-baxter": {"split": "held", "engine": "pybullet"},
+    # Added after the structure stage learnt interpolation, integral terms and rate limits from the
+    # two members above: their terms in a combination and at values none of them has, with a velocity
+    # filter and the effort calibration of mj-filtered-baxter.
+    "mj-pid-interp-filtered-wrist": {
+        "split": "held", "engine": "mujoco",
+        "structure": {"deriv": "measurement", "vel_filter_hz": 12.0,
+                      # The integral's time constant 1.25 s; it may hold a tenth of the torque limit.
+                      "ki": [0.8 * k for k in bc.ARM_KP], "ki_limit": [0.1 * f for f in bc.ARM_FMAX],
+                      "interp": "linear", "rate_limit": None, "cogging": False, "effort_cal": True,
+                      "wrench": "wrist_tool"},
+    },
 }
 # The cases: mujoco_sweep.py's held set (two clean sweeps, 8 effects at two magnitudes), its seeds.
 CASES = ms.SETS["held"]
