@@ -245,6 +245,13 @@ pub fn choose_shaping(
             (&limits, |s, v| Shaping { rate_limit: v, ..s }, |s| s.rate_limit),
             (&INTEGRAL_RATES, |s, v| Shaping { integral: v, ..s }, |s| s.integral),
         ];
+        // The best structure tried that has the term, and the four laws and holds under it.
+        let best_with = |tried: &[(Shaping, f64)], value: fn(&Shaping) -> Option<f64>| {
+            tried.iter().filter(|t| value(&t.0).is_some()).copied().min_by(|a, b| a.1.total_cmp(&b.1)).map(|t| t.0)
+        };
+        let relaw = |top: Shaping| -> Vec<Shaping> {
+            laws.iter().map(|l| Shaping { feed_forward: l.feed_forward, interpolate: l.interpolate, ..top }).collect()
+        };
         for (grid, with, value) in extras {
             let Some(base) = best(&tried) else { break };
             if grid.is_empty() {
@@ -252,30 +259,19 @@ pub fn choose_shaping(
             }
             let list: Vec<Shaping> = grid.iter().map(|&v| with(base, Some(v))).collect();
             try_all(&mut tried, &list)?;
-            let Some((top, _)) = tried.iter().filter(|t| value(&t.0).is_some()).copied().min_by(|a, b| a.1.total_cmp(&b.1))
-            else {
-                continue;
-            };
-            let relaw: Vec<Shaping> =
-                laws.iter().map(|l| Shaping { feed_forward: l.feed_forward, interpolate: l.interpolate, ..top }).collect();
-            try_all(&mut tried, &relaw)?;
+            let Some(top) = best_with(&tried, value) else { continue };
+            try_all(&mut tried, &relaw(top))?;
             // Halving the grid's ratio around the best value, to 1/16 of it: a rate limit's lag grows
             // with every step the command outruns it, so its criterion is sharp in the limit.
             for step in [0.5, 0.25, 0.125, 0.0625] {
-                let Some((top, _)) =
-                    tried.iter().filter(|t| value(&t.0).is_some()).copied().min_by(|a, b| a.1.total_cmp(&b.1))
-                else {
-                    break;
-                };
+                let Some(top) = best_with(&tried, value) else { break };
                 let x = value(&top).unwrap_or_default();
                 let list: Vec<Shaping> =
                     [GRID_RATIO.powf(-step), GRID_RATIO.powf(step)].iter().map(|f| with(top, Some(x * f))).collect();
                 try_all(&mut tried, &list)?;
             }
-            if let Some((top, _)) = tried.iter().filter(|t| value(&t.0).is_some()).copied().min_by(|a, b| a.1.total_cmp(&b.1)) {
-                let relaw: Vec<Shaping> =
-                    laws.iter().map(|l| Shaping { feed_forward: l.feed_forward, interpolate: l.interpolate, ..top }).collect();
-                try_all(&mut tried, &relaw)?;
+            if let Some(top) = best_with(&tried, value) {
+                try_all(&mut tried, &relaw(top))?;
             }
         }
     }
