@@ -284,6 +284,26 @@ fn nan_targets_are_reported_not_propagated_silently() {
     assert!(r.is_err(), "a NaN target must make the step fail");
 }
 
+/// A closed loop `x' = f(x)` from rest, integrated by RK4 at 10 us: the angle `x[0]` after each
+/// physics step of `h`, for `seconds`.
+fn closed_loop_angle(f: impl Fn([f64; 3]) -> [f64; 3], h: f64, seconds: f64) -> Vec<f64> {
+    let dt = 1e-5;
+    let per_step = (h / dt).round() as usize;
+    let mut x = [0.0; 3];
+    let mut out = Vec::new();
+    for _ in 0..(seconds / h).round() as usize {
+        for _ in 0..per_step {
+            let k1 = f(x);
+            let k2 = f(std::array::from_fn(|i| x[i] + 0.5 * dt * k1[i]));
+            let k3 = f(std::array::from_fn(|i| x[i] + 0.5 * dt * k2[i]));
+            let k4 = f(std::array::from_fn(|i| x[i] + dt * k3[i]));
+            x = std::array::from_fn(|i| x[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]));
+        }
+        out.push(x[0]);
+    }
+    out
+}
+
 /// The drives' derivative term on a low-passed velocity (`velocity_filter`), against the linear
 /// closed loop `I th'' = kp (r - th) - kd v_f`, `T v_f' = th' - v_f` integrated by RK4 at 10 us: the
 /// pendulum with its gravity compensated exactly is a pure inertia on a PD servo. Without the
@@ -318,21 +338,7 @@ fn the_filtered_derivative_term_matches_the_linear_closed_loop() {
             let dv_f = if filter > 0.0 { (x[1] - x[2]) / filter } else { 0.0 };
             [x[1], (kp * (step - x[0]) - kd * v_f) / inertia, dv_f]
         };
-        let dt = 1e-5;
-        let per_step = (h / dt).round() as usize;
-        let mut x = [0.0; 3];
-        let mut out = Vec::new();
-        for _ in 0..(seconds / h).round() as usize {
-            for _ in 0..per_step {
-                let k1 = f(x);
-                let k2 = f(std::array::from_fn(|i| x[i] + 0.5 * dt * k1[i]));
-                let k3 = f(std::array::from_fn(|i| x[i] + 0.5 * dt * k2[i]));
-                let k4 = f(std::array::from_fn(|i| x[i] + dt * k3[i]));
-                x = std::array::from_fn(|i| x[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]));
-            }
-            out.push(x[0]);
-        }
-        out
+        closed_loop_angle(f, h, seconds)
     };
     let worst = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
     let peak = |a: &[f64]| a.iter().cloned().fold(f64::MIN, f64::max);
@@ -395,21 +401,7 @@ fn the_integral_term_matches_the_linear_closed_loop_and_removes_the_standing_err
     let closed_loop = |rate: f64| {
         let ki = rate * kp;
         let f = |x: [f64; 3]| [x[1], (kp * (step - x[0]) - kd * x[1] + ki * x[2] - disturbance) / inertia, step - x[0]];
-        let dt = 1e-5;
-        let per_step = (h / dt).round() as usize;
-        let mut x = [0.0; 3];
-        let mut out = Vec::new();
-        for _ in 0..(seconds / h).round() as usize {
-            for _ in 0..per_step {
-                let k1 = f(x);
-                let k2 = f(std::array::from_fn(|i| x[i] + 0.5 * dt * k1[i]));
-                let k3 = f(std::array::from_fn(|i| x[i] + 0.5 * dt * k2[i]));
-                let k4 = f(std::array::from_fn(|i| x[i] + dt * k3[i]));
-                x = std::array::from_fn(|i| x[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]));
-            }
-            out.push(x[0]);
-        }
-        out
+        closed_loop_angle(f, h, seconds)
     };
     let worst = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
     let rate = 2.0;

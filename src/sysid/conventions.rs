@@ -194,12 +194,7 @@ pub fn choose_shaping(
             .collect();
         let (mut chi2, mut n) = (f64::INFINITY, 0);
         for model in s.try_models(&sets)?.into_iter().flatten() {
-            let (mut c, mut k) = (0.0, 0);
-            for g in [POSITION, VELOCITY, EFFORT] {
-                let (cg, kg) = s.group_chi2_where(&model.predicted, g, &free);
-                c += cg;
-                k += kg;
-            }
+            let (c, k) = summed_chi2(&s, &model.predicted, &[POSITION, VELOCITY, EFFORT], &free);
             if c < chi2 {
                 (chi2, n) = (c, k);
             }
@@ -382,12 +377,8 @@ pub fn confirm_extras(
         let Some(model) = searcher.try_models(std::slice::from_ref(&s.model.effects))?.into_iter().flatten().next() else {
             return Ok(f64::INFINITY);
         };
-        let (mut chi2, mut n) = (0.0, 0);
-        for g in [POSITION, VELOCITY, EFFORT, FORCE] {
-            let (c, k) = searcher.group_chi2(&model.predicted, g);
-            chi2 += c;
-            n += k;
-        }
+        let every = vec![true; r.samples()];
+        let (chi2, n) = summed_chi2(&searcher, &model.predicted, &[POSITION, VELOCITY, EFFORT, FORCE], &every);
         let k = s.model.effects.iter().map(|e| e.values.len()).sum::<usize>()
             + shaping.integral.is_some() as usize
             + shaping.rate_limit.is_some() as usize;
@@ -412,4 +403,10 @@ pub fn confirm_extras(
         );
     }
     Ok(again)
+}
+
+/// The held-out chi-square of `predicted` summed over `groups`, on the held-out samples where `keep`
+/// is true, and the number of values it counts.
+fn summed_chi2(s: &Searcher, predicted: &crate::sysid::replay::Signals, groups: &[usize], keep: &[bool]) -> (f64, usize) {
+    groups.iter().map(|&g| s.group_chi2_where(predicted, g, keep)).fold((0.0, 0), |(c, n), (cg, ng)| (c + cg, n + ng))
 }
