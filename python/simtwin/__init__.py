@@ -5,7 +5,9 @@
   (`AutoresetMode.SAME_STEP`, declared in `metadata`): the observation returned is the next episode's
   first, `info["final_obs"]` and `info["final_info"]` (masked by `info["_final_obs"]` and
   `info["_final_info"]`) hold the observation and info that ended it. With
-  `autoreset_mode=AutoresetMode.DISABLED` an ended environment waits for
+  `autoreset_mode=AutoresetMode.NEXT_STEP` (what Gymnasium's own wrappers assume) the step that ends
+  an episode returns its last observation and the next step returns the next episode's first (its
+  action unused, reward 0, no flags); with `AutoresetMode.DISABLED` an ended environment waits for
   `reset(options={"reset_mask": mask})`.
 - `Env`: one environment as a `gymnasium.Env` (what Gymnasium's environment checker takes).
 - `DemoPolicy`: the scripted demonstration, as a policy over a `VecEnv`.
@@ -45,7 +47,7 @@ ENV_ID = "SimTwin/OpenDrawer-v0"
 # What every step reports for every environment, and what only the step that ends an episode does.
 _STEP_KEYS = ("opening", "abstract_state", "wrench", "estimated_wrench")
 _EPISODE_KEYS = ("episode_return", "success", "solver_failure")
-_MODES = (AutoresetMode.SAME_STEP, AutoresetMode.DISABLED)
+_MODES = (AutoresetMode.SAME_STEP, AutoresetMode.NEXT_STEP, AutoresetMode.DISABLED)
 
 
 def load_config(path=None):
@@ -151,7 +153,7 @@ class VecEnv(gym.vector.VectorEnv):
     `load_config()` or only the entries to change, as `{"task": {"episode_steps": 100}}`); preset:
     "released" (8 joint actions) or "paper" (6); seed: episode randomisation and sensor noise;
     max_episode_steps: the episode's length in steps (else the config's `task.episode_steps`);
-    autoreset_mode: `AutoresetMode.SAME_STEP` (default) or `AutoresetMode.DISABLED`.
+    autoreset_mode: `AutoresetMode.SAME_STEP` (default), `NEXT_STEP` or `DISABLED`.
     render_mode "rerun": `render()` draws the first `rerun_envs` environments in 3D (every link with its
     collision shapes, the contacts and their forces, the drawer) into a Rerun recording, the file
     `rerun_path` (`rerun FILE.rrd` opens it) or a running viewer at `rerun_connect`; it needs the
@@ -167,8 +169,7 @@ class VecEnv(gym.vector.VectorEnv):
             raise ValueError(f"render_mode={render_mode!r}: the modes are None and 'rerun'")
         autoreset_mode = AutoresetMode(autoreset_mode)
         if autoreset_mode not in _MODES:
-            raise ValueError(f"autoreset_mode={autoreset_mode}: the batch resets in the same step "
-                             "(SAME_STEP) or when told to (DISABLED)")
+            raise ValueError(f"autoreset_mode={autoreset_mode}: the modes are SAME_STEP, NEXT_STEP and DISABLED")
         self._batch = _batch(num_envs, backend, adapter, config, preset, seed, max_episode_steps)
         if render_mode == "rerun":
             if rerun_path is None and rerun_connect is None:
@@ -186,8 +187,8 @@ class VecEnv(gym.vector.VectorEnv):
         self.engine = self._batch.engine
         self.dof_names = self._batch.dof_names
         self.body_names = self._batch.body_names
-        # DISABLED: environments whose episode ended (the engine has started the next one, and holds
-        # its first observation) and the observations the caller was last given.
+        # NEXT_STEP and DISABLED: environments whose episode ended (the engine has started the next
+        # one, and holds its first observation) and the observations the caller was last given.
         self._ended = np.zeros(num_envs, bool)
         self._last_obs = None
 
@@ -236,13 +237,13 @@ class VecEnv(gym.vector.VectorEnv):
         else:
             obs = self.batch.reset(None)
         self._ended[:] = False
-        self._last_obs = obs.copy() if self.autoreset_mode == AutoresetMode.DISABLED else None
+        self._last_obs = obs.copy() if self.autoreset_mode != AutoresetMode.SAME_STEP else None
         return obs, {}
 
     def _reset_masked(self, mask):
         go = np.flatnonzero(mask & ~self._ended)
         now = self.batch.reset_some(go.tolist()) if len(go) else self.batch.obs
-        if self.autoreset_mode == AutoresetMode.DISABLED and self._last_obs is not None:
+        if self.autoreset_mode != AutoresetMode.SAME_STEP and self._last_obs is not None:
             obs = self._last_obs.copy()
             obs[mask] = now[mask]
             self._last_obs = obs.copy()
@@ -252,7 +253,7 @@ class VecEnv(gym.vector.VectorEnv):
         return obs
 
     def _check_actions(self, actions):
-        if self._ended.any():
+        if self.autoreset_mode == AutoresetMode.DISABLED and self._ended.any():
             raise RuntimeError(f"step: environments {np.flatnonzero(self._ended).tolist()} ended their episode; "
                                "reset them first (autoreset_mode DISABLED: reset(options={'reset_mask': mask}))")
         return np.ascontiguousarray(actions, dtype=np.float32).reshape(self.num_envs, -1)
@@ -260,19 +261,38 @@ class VecEnv(gym.vector.VectorEnv):
     def step(self, actions):
         obs, reward, done, final_obs, info = self.batch.step(self._check_actions(actions))
         terminated = np.zeros(self.num_envs, dtype=bool)
-        return self._finish(obs, done, final_obs, info, reward, terminated)
+        again = self._restart_ended()
+        if again is not None:
+            obs = self.batch.obs
+            reward[again] = 0.0
+            done[again] = False
+        return self._finish(obs, done, final_obs, info, reward, terminated, again)
 
-    def _finish(self, obs, done, final_obs, info, reward, terminated):
+    def _restart_ended(self):
+        """NEXT_STEP: the environments whose episode ended at the last step start the next one now.
+        The engine started it then and has just stepped it with an action that, in this mode, is not
+        used: it starts over (the same episode, its draws keyed on the episode's index), so the
+        caller sees the episode's first observation and the engine's return counts from there."""
+        if self.autoreset_mode != AutoresetMode.NEXT_STEP or not self._ended.any():
+            return None
+        again = self._ended.copy()
+        self.batch.reset_some(np.flatnonzero(again).tolist(), again=True)
+        self._ended[:] = False
+        return again
+
+    def _finish(self, obs, done, final_obs, info, reward, terminated, again=None):
         # Gymnasium's convention for per-environment info: a `_key` mask beside each key, set where
         # that environment has the entry this step.
         n = self.num_envs
         out = {}
-        if self.autoreset_mode == AutoresetMode.DISABLED:
-            # No reset from the caller's view: the step's observation is the one that ended it.
+        if self.autoreset_mode != AutoresetMode.SAME_STEP:
+            # No reset in this step from the caller's view: its observation is the one that ended it.
             obs = np.where(done[:, None], final_obs, obs)
-            everyone = np.ones(n, bool)
+            # A NEXT_STEP reset step has no info of its own (what the engine measured belongs to the
+            # step it took over).
+            stepped = np.ones(n, bool) if again is None else ~again
             for key in _STEP_KEYS:
-                out[key], out["_" + key] = info[key], everyone
+                out[key], out["_" + key] = info[key], stepped
             if done.any():
                 for key in _EPISODE_KEYS:
                     out[key], out["_" + key] = info[key], done
@@ -299,11 +319,17 @@ class VecEnv(gym.vector.VectorEnv):
         """One step into `out` (a `StepBuffers`): the observations, rewards, flags and info arrays
         are written in place, with the interpreter's lock released while the engine steps. Where an
         episode ended, `out.obs` holds the next episode's first observation and `out.final_obs` the
-        one that ended it (SAME_STEP), or `out.obs` the one that ended it (DISABLED)."""
+        one that ended it (SAME_STEP), or `out.obs` the one that ended it (NEXT_STEP, DISABLED; a
+        NEXT_STEP reset step writes the next episode's first observation, reward 0, no flags)."""
         self.batch.step_into(self._check_actions(actions), out.obs, out.reward, out.truncated, out.final_obs,
                              out.info)
         out.terminated[:] = False
-        if self.autoreset_mode == AutoresetMode.DISABLED:
+        again = self._restart_ended()
+        if again is not None:
+            out.obs[again] = self.batch.obs[again]
+            out.reward[again] = 0.0
+            out.truncated[again] = False
+        if self.autoreset_mode != AutoresetMode.SAME_STEP:
             done = out.truncated
             out.obs[done] = out.final_obs[done]
             self._ended |= done

@@ -309,11 +309,15 @@ impl Batch {
     }
 
     /// Starts the next episode in the environments `env_idx` only (as the automatic reset would), the
-    /// others going on where they are. Returns every environment's observation, `(envs, obs_dim)`.
-    fn reset_some<'py>(&mut self, py: Python<'py>, env_idx: Vec<usize>) -> PyResult<Bound<'py, PyArray2<f32>>> {
+    /// others going on where they are; with `again`, starts their current episode over instead (its
+    /// draws are keyed on the episode's index, so it begins as it began). Returns every environment's
+    /// observation, `(envs, obs_dim)`.
+    #[pyo3(signature = (env_idx, again=false))]
+    fn reset_some<'py>(&mut self, py: Python<'py>, env_idx: Vec<usize>, again: bool) -> PyResult<Bound<'py, PyArray2<f32>>> {
         self.checked_indices(&env_idx)?;
         self.env.sync_bookkeeping()?;
-        let which: Vec<(usize, u32)> = env_idx.iter().map(|&e| (e, self.env.episode[e] + u32::from(!self.fresh[e]))).collect();
+        let next = |e: usize| self.env.episode[e] + u32::from(!again && !self.fresh[e]);
+        let which: Vec<(usize, u32)> = env_idx.iter().map(|&e| (e, next(e))).collect();
         let first = self.env.restart_some(&which)?;
         for (&e, o) in env_idx.iter().zip(first) {
             self.obs[e] = o;

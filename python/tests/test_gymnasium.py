@@ -30,10 +30,10 @@ def random_actions(env, seed):
 
 def test_the_autoreset_mode_is_declared():
     assert VecEnv.metadata["autoreset_mode"] is AutoresetMode.SAME_STEP
-    env = VecEnv(2, autoreset_mode=AutoresetMode.DISABLED)
-    assert env.metadata["autoreset_mode"] is AutoresetMode.DISABLED
-    with pytest.raises(ValueError, match="SAME_STEP"):
-        VecEnv(2, autoreset_mode=AutoresetMode.NEXT_STEP)
+    for mode in (AutoresetMode.NEXT_STEP, AutoresetMode.DISABLED):
+        assert VecEnv(2, autoreset_mode=mode).metadata["autoreset_mode"] is mode
+    with pytest.raises(ValueError):
+        VecEnv(2, autoreset_mode="every_other_step")
 
 
 def test_same_step_autoreset_reports_final_obs_and_final_info_with_masks():
@@ -89,6 +89,43 @@ def test_disabled_autoreset_waits_for_a_masked_reset():
     np.testing.assert_array_equal(env.step(a)[0], same.step(a)[0])
 
 
+def test_next_step_autoreset_returns_the_last_observation_then_the_next_episodes_first():
+    same = VecEnv(3, config=short(4), seed=2)
+    env = VecEnv(3, config=short(4), seed=2, autoreset_mode=AutoresetMode.NEXT_STEP)
+    same.reset(seed=2)
+    env.reset(seed=2)
+    act = random_actions(env, 1)
+    for _ in range(4):
+        a = act()
+        o_s, r_s, _, t_s, info_s = same.step(a)
+        o, r, _, t, info = env.step(a)
+    assert t.all() and "final_obs" not in info
+    np.testing.assert_array_equal(o, np.stack(info_s["final_obs"]))
+    np.testing.assert_array_equal(r, r_s)
+    np.testing.assert_array_equal(info["episode_return"], info_s["final_info"]["episode_return"])
+    # The reset step: its action is not used, the observation is the next episode's first (the one
+    # the self-resetting batch returned), reward 0, no flags, no step info.
+    o2, r2, term2, t2, info2 = env.step(np.full(env.action_space.shape, 1.0, np.float32))
+    np.testing.assert_array_equal(o2, o_s)
+    assert (r2 == 0).all() and not term2.any() and not t2.any()
+    assert not info2["_opening"].any() and "episode_return" not in info2
+    # From there it steps as the self-resetting batch did from that observation, to the episode's end.
+    for k in range(4):
+        a = act()
+        o_s, r_s, _, t_s, info_s = same.step(a)
+        o, r, _, t, info = env.step(a)
+        np.testing.assert_allclose(r, r_s, rtol=1e-6, atol=1e-6)
+        if k < 3:
+            np.testing.assert_array_equal(o, o_s)
+    assert t.all() and t_s.all()
+    np.testing.assert_allclose(info["episode_return"], info_s["final_info"]["episode_return"], rtol=1e-6)
+    # step_into does the same.
+    buf = env.make_buffers()
+    env.step_into(act(), buf)
+    np.testing.assert_array_equal(buf.obs, o_s)
+    assert (buf.reward == 0).all() and not buf.truncated.any()
+
+
 def test_a_masked_reset_starts_the_next_episode_of_those_environments_only():
     a, b, c = (VecEnv(4, seed=3) for _ in range(3))
     for env in (a, b, c):
@@ -141,7 +178,7 @@ def _episodes_by_hand(env, steps, act):
     return rows
 
 
-@pytest.mark.parametrize("mode", [AutoresetMode.SAME_STEP, AutoresetMode.DISABLED])
+@pytest.mark.parametrize("mode", [AutoresetMode.SAME_STEP, AutoresetMode.NEXT_STEP, AutoresetMode.DISABLED])
 def test_record_episode_statistics_over_1024_environments_matches_the_engine(mode):
     n, steps = 1024, 12
     env = gym.wrappers.vector.RecordEpisodeStatistics(VecEnv(n, config=short(steps), seed=4, autoreset_mode=mode))
@@ -150,7 +187,8 @@ def test_record_episode_statistics_over_1024_environments_matches_the_engine(mod
     first_reward = None
     episodes = []  # (episode index, RecordEpisodeStatistics' returns, the engine's returns, first rewards)
     rewards_since_end = np.zeros(n)
-    for t in range(2 * steps):
+    # NEXT_STEP spends one step on each reset.
+    for t in range(2 * steps + (mode == AutoresetMode.NEXT_STEP)):
         obs, r, term, trunc, info = env.step(act())
         if t % steps == 0:
             first_reward = r.astype(np.float64)
@@ -165,7 +203,7 @@ def test_record_episode_statistics_over_1024_environments_matches_the_engine(mod
     # The first episode: the wrapper's returns are the engine's, for every environment.
     np.testing.assert_allclose(r0, e0, rtol=1e-5, atol=1e-4)
     assert (l0 == steps).all()
-    if mode == AutoresetMode.DISABLED or not GYM_1_2:
+    if mode != AutoresetMode.SAME_STEP or not GYM_1_2:
         np.testing.assert_allclose(r1, e1, rtol=1e-5, atol=1e-4)
         assert (l1 == steps).all()
     else:
@@ -177,9 +215,27 @@ def test_record_episode_statistics_over_1024_environments_matches_the_engine(mod
     assert np.abs(e0 - e1).max() > 1e-3  # two different episodes, not one counted twice
 
 
+def test_normalize_observation_over_next_step_autoreset():
+    # Gymnasium 1.2's NormalizeObservation asks for next-step autoreset: over it, the running
+    # statistics are those of every observation the caller was given, reset steps included.
+    make = lambda: VecEnv(8, config=short(5), seed=5, autoreset_mode=AutoresetMode.NEXT_STEP)
+    env, bare = gym.wrappers.vector.NormalizeObservation(make()), make()
+    env.reset(seed=5)
+    raw = [bare.reset(seed=5)[0]]
+    act = random_actions(env, 2)
+    for _ in range(13):  # two episodes and their reset steps
+        a = act()
+        obs, _, _, _, _ = env.step(a)
+        raw.append(bare.step(a)[0])
+        assert obs.shape == (8, simtwin.OBS_DIM) and np.isfinite(obs).all()
+    raw = np.concatenate(raw).astype(np.float64)
+    np.testing.assert_allclose(env.obs_rms.mean, raw.mean(0), rtol=1e-4, atol=1e-5)
+    np.testing.assert_allclose(env.obs_rms.var, raw.var(0), rtol=1e-3, atol=1e-5)
+
+
 def test_normalize_reward_and_clip_action_wrap_the_batch():
-    # NormalizeObservation asserts next-step autoreset in Gymnasium 1.2, so it does not apply here;
-    # the wrappers that do must run over the batch.
+    # NormalizeObservation asserts next-step autoreset in Gymnasium 1.2 (above); the other wrappers
+    # must run over the default, same-step batch.
     env = gym.wrappers.vector.ClipAction(gym.wrappers.vector.NormalizeReward(VecEnv(8, config=short(5), seed=5)))
     env.reset(seed=5)
     for _ in range(6):
