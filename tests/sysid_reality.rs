@@ -25,6 +25,10 @@ dx = 0.03
 dy = -0.02
 
 [[effect]]
+name = "cabinet_yaw"
+dyaw = 0.05
+
+[[effect]]
 name = "handle_size"
 radius = 0.012
 half_length = 0.06
@@ -40,7 +44,7 @@ fz = -2.5
 fn reality_changes_parameters_and_samples() {
     let r = Reality::from_toml_str(EXAMPLE, "example.toml").unwrap();
     assert_eq!(r.seed, 3);
-    assert_eq!(r.effects.len(), 5);
+    assert_eq!(r.effects.len(), 6);
     let cfg = Config::default_embedded();
     let (scene, nominal) = cfg.model.build().unwrap();
     let h = cfg.model.physics.physics_dt();
@@ -51,6 +55,7 @@ fn reality_changes_parameters_and_samples() {
     assert_eq!(p.delay, 12.0, "20 ms at 600 Hz");
     assert!((p.cabinet_base[0] - nominal.cabinet_base[0] - 0.03).abs() < 1e-6);
     assert!((p.cabinet_base[1] - nominal.cabinet_base[1] + 0.02).abs() < 1e-6);
+    assert!((p.cabinet_base[3] - nominal.cabinet_base[3] - 0.05).abs() < 1e-6, "the cabinet's yaw");
     assert_eq!(p.handle_radius, 0.012);
 
     let clean =

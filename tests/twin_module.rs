@@ -84,7 +84,7 @@ fn case_on(robot: RobotModel, offset: f64, twin: bool, episode: usize, noise_sca
         &cfg.task,
         &t,
         &cfg.twin.module,
-        [offset, 0.0],
+        [offset, 0.0, 0.0],
         episode,
         &policy,
         if twin { Some(&net) } else { None },
@@ -139,7 +139,7 @@ fn a_search_that_finds_nothing_hands_back_the_nominal_model() {
     let cfg = Config::default_embedded();
     let t = TransferConfig::sweep(false, 1, 11, cfg.task.success_opening);
     let reality =
-        simtwin::sysid::reality::Reality::from_toml_str(&simtwin::twin::transfer::reality_toml(&t, [-0.30, 0.0], 11), "reality")
+        simtwin::sysid::reality::Reality::from_toml_str(&simtwin::twin::transfer::reality_toml(&t, [-0.30, 0.0, 0.0], 11), "reality")
             .unwrap();
     let emulator = simtwin::twin::emulator::BaxterEmulator::new(&cfg.model, &reality, Default::default()).unwrap();
     let mut robot = simtwin::twin::emulator::EmulatedRobot::new(emulator);
@@ -343,7 +343,7 @@ fn without_the_grippers_flags_a_miss_is_left_to_the_net() {
     let cfg = Config::default_embedded();
     let t = TransferConfig::sweep(false, 1, 11, cfg.task.success_opening);
     let reality =
-        simtwin::sysid::reality::Reality::from_toml_str(&simtwin::twin::transfer::reality_toml(&t, [-0.06, 0.0], 11), "reality")
+        simtwin::sysid::reality::Reality::from_toml_str(&simtwin::twin::transfer::reality_toml(&t, [-0.06, 0.0, 0.0], 11), "reality")
             .unwrap();
     let ecfg =
         EmulatorConfig { sensor: SensorModel { gripper_flags: false, ..SensorModel::default() }, ..EmulatorConfig::default() };
@@ -381,6 +381,24 @@ fn transfer_and_twin_eval_print_their_json() {
     for f in ["transfer.csv", "transfer.png", "transfer.json", "corrections.json"] {
         assert!(dir.join(f).is_file(), "transfer wrote no {f}");
     }
+    // A grid: offsets across and in yaw, each with every offset along the axis; the region is what
+    // every slice tolerates, and a yawed case is a yawed cabinet.
+    let g = simtwin(&["transfer", "--twin", &net, "--episodes", "1", "--offsets-cm=0,5", "--across-cm=0,3", "--yaw-deg=0,4", "--out", out, "--json"]);
+    let slices = g["slices"].as_array().unwrap();
+    assert_eq!(slices.len(), 4, "{g:#}");
+    let range = |v: &serde_json::Value| v.as_array().map(|r| [r[0].as_f64().unwrap(), r[1].as_f64().unwrap()]);
+    let ranges: Vec<_> = slices.iter().map(|s| range(&s["tolerable_with_twin_m"])).collect();
+    let common = ranges.iter().try_fold([f64::NEG_INFINITY, f64::INFINITY], |[l, h], r| r.map(|[a, b]| [l.max(a), h.min(b)]));
+    assert_eq!(range(&g["region_with_twin_m"]), common, "{g:#}");
+    assert_eq!((slices[3]["across_m"].as_f64(), slices[3]["yaw_deg"].as_f64()), (Some(0.03), Some(4.0)));
+    let csv = std::fs::read_to_string(dir.join("transfer.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1 + 8 * 2, "a row per case");
+    assert!(csv.lines().any(|l| l.starts_with(&format!("0.05,0.03,{},true", 4f64.to_radians()))), "{csv}");
+    assert!(dir.join("transfer_region_with_twin.png").is_file());
+    let t = TransferConfig::sweep(false, 1, 1, 0.3);
+    let yawed = simtwin::sysid::reality::Reality::from_toml_str(&simtwin::twin::transfer::reality_toml(&t, [0.0, 0.0, 0.07], 1), "r")
+        .unwrap();
+    assert!(yawed.effects.iter().any(|e| e.name == "cabinet_yaw" && e.values == [0.07]), "{yawed:?}");
     let e = simtwin(&["twin", "eval", "--twin", &net, "--envs", "16", "--seed", "77", "--out", out, "--json"]);
     let acc = e["per_class_accuracy"].as_array().unwrap();
     assert_eq!(acc.len(), 3);

@@ -34,6 +34,8 @@ ROOT = os.path.normpath(os.path.join(HERE, "..", ".."))
 BAXTER_POS = (1.4, 0.0, 1.0)
 BAXTER_YAW = math.pi
 CABINET_POS = (0.0, 0.0, 0.87)
+# The cabinet's yaw about its base's vertical axis (rad); the scene's is zero, test beds turn it.
+CABINET_YAW = 0.0
 GRAVITY = (0.0, 0.0, -9.81)
 
 ARM_JOINTS = ["right_s0", "right_s1", "right_e0", "right_e1", "right_w0", "right_w1", "right_w2"]
@@ -209,7 +211,7 @@ def build_mjcf(baxter, cabinet, dt, integrator, kv_mode, mimic_solref="", mimic_
     body_xml(baxter, baxter.root_link, None, out, 2, True, overrides, sites,
              place=(np.array(BAXTER_POS), rpy_to_mat((0.0, 0.0, BAXTER_YAW))))
     body_xml(cabinet, cabinet.root_link, None, out, 2, False, overrides, sites,
-             place=(np.array(CABINET_POS), np.eye(3)))
+             place=(np.array(CABINET_POS), rpy_to_mat((0.0, 0.0, CABINET_YAW))))
     out.append("  </worldbody>")
 
     out.append("  <contact>")

@@ -81,6 +81,7 @@ pub fn library() -> Vec<Box<dyn Effect>> {
         Box::new(joint_position_offset::JointPositionOffset),
         Box::new(position_gain_error::PositionGainError),
         Box::new(cabinet_offset::CabinetOffset),
+        Box::new(cabinet_yaw::CabinetYaw),
         Box::new(drawer_damping::DrawerDamping),
         Box::new(drawer_friction::DrawerFriction),
         Box::new(force_sensor_bias::ForceSensorBias),

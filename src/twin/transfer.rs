@@ -1,5 +1,5 @@
 //! The transfer experiment of the paper's Sec. IV-E: the cabinet stands elsewhere than the twin
-//! believes, by a hidden offset swept along the approach axis (and, on request, sideways); each offset
+//! believes, by a hidden offset swept along the approach axis, sideways and in yaw; each offset
 //! is tried over several episodes with the Twin module on and off, against the in-process emulated
 //! Baxter (the hidden offset, the paper's smaller real handle, Baxter's sensor noise, feedback latency),
 //! all cases at once on the CPU's cores. Reports the success rate per offset and the tolerable range:
@@ -24,8 +24,9 @@ use std::sync::atomic::AtomicBool;
 
 #[derive(Clone, Debug, Serialize)]
 pub struct TransferConfig {
-    /// Hidden offsets of the cabinet (world x toward the robot, world y), m.
-    pub offsets: Vec<[f64; 2]>,
+    /// Hidden offsets of the cabinet: world x toward the robot (m), world y (m), and yaw about its
+    /// base's vertical axis (rad).
+    pub offsets: Vec<[f64; 3]>,
     pub episodes: usize,
     /// The real handle (m): the paper's is smaller than the simulated one.
     pub handle_radius: f64,
@@ -47,7 +48,7 @@ impl TransferConfig {
     /// -15..15 cm in 1 cm steps along the approach axis (the module's default reach, `max_shift`, so
     /// that the sweep does not cap the range it measures), or sideways with `lateral`.
     pub fn sweep(lateral: bool, episodes: usize, seed: u64, success_opening: f64) -> TransferConfig {
-        let offsets = (-15..=15).map(|k| k as f64 * 0.01).map(|d| if lateral { [0.0, d] } else { [d, 0.0] }).collect();
+        let offsets = (-15..=15).map(|k| k as f64 * 0.01).map(|d| if lateral { [0.0, d, 0.0] } else { [d, 0.0, 0.0] }).collect();
         TransferConfig {
             offsets,
             episodes,
@@ -65,7 +66,7 @@ impl TransferConfig {
 
 #[derive(Clone, Debug, Serialize)]
 pub struct CaseResult {
-    pub offset: [f64; 2],
+    pub offset: [f64; 3],
     pub twin: bool,
     pub episode: usize,
     /// The emulated (real) drawer's opening at the end and its largest (m).
@@ -86,8 +87,13 @@ pub struct CaseResult {
 }
 
 /// The reality of one case as `--reality` TOML: Baxter's sensor noise, the offset, the smaller handle.
-pub fn reality_toml(t: &TransferConfig, offset: [f64; 2], seed: u64) -> String {
+pub fn reality_toml(t: &TransferConfig, offset: [f64; 3], seed: u64) -> String {
     let k = t.noise_scale;
+    let yaw = if offset[2] == 0.0 {
+        String::new()
+    } else {
+        format!("[[effect]]\nname = \"cabinet_yaw\"\ndyaw = {}\n", offset[2])
+    };
     format!(
         "seed = {seed}\n[noise]\nposition = {}\nvelocity = {}\neffort = {}\nwrench = {}\n\
          [[effect]]\nname = \"cabinet_offset\"\ndx = {}\ndy = {}\n\
@@ -100,7 +106,7 @@ pub fn reality_toml(t: &TransferConfig, offset: [f64; 2], seed: u64) -> String {
         offset[1],
         t.handle_radius,
         t.handle_half_length
-    )
+    ) + &yaw
 }
 
 /// Makes a fresh policy for one case (cases run on several threads).
@@ -115,7 +121,7 @@ pub fn run_case(
     task: &TaskConfig,
     t: &TransferConfig,
     module: &ModuleConfig,
-    offset: [f64; 2],
+    offset: [f64; 3],
     episode: usize,
     policy: &PolicyFactory,
     net: Option<&NetFactory>,
@@ -140,8 +146,10 @@ pub fn run_case(
             v.at(0, 0.0);
             let module = if net.is_some() { "on" } else { "off" };
             let what = format!(
-                "env_{e}: the cabinet {:+.3} m, {:+.3} m from where the twin believes; episode {episode}; Twin module {module}",
-                offset[0], offset[1]
+                "env_{e}: the cabinet {:+.3} m, {:+.3} m, {:+.1} deg from where the twin believes; episode {episode}; Twin module {module}",
+                offset[0],
+                offset[1],
+                offset[2].to_degrees()
             );
             v.event(crate::view::Level::Info, &what)?;
             viewed = super::view::Viewed::new(v, twin_module.as_mut(), *e);
@@ -245,7 +253,7 @@ pub fn tolerable(offsets: &[f64], success: &[f64], threshold: f64) -> Option<[f6
 
 /// Episodes the module lost: the same offset and episode (the same noise) succeeded without the
 /// module and failed with it.
-pub fn lost_to_the_module(results: &[CaseResult]) -> Vec<([f64; 2], usize)> {
+pub fn lost_to_the_module(results: &[CaseResult]) -> Vec<([f64; 3], usize)> {
     results
         .iter()
         .filter(|w| w.twin && !w.success)

@@ -51,6 +51,8 @@ def main():
     ap.add_argument("--run", help="a training run whose SAC policy deploy runs (default: the demonstration)")
     ap.add_argument("--members", default=",".join(REPORT))
     ap.add_argument("--offsets-cm", default="-8,-6,-4,-2,0,2,4,6,8")
+    ap.add_argument("--across-cm", default="0", help="sideways offsets, each with every offset along the axis")
+    ap.add_argument("--yaw-deg", default="0", help="the cabinet's yaws about its base, each with every offset above")
     ap.add_argument("--episodes", type=int, default=1)
     ap.add_argument("--seed", type=int, default=900)
     ap.add_argument("--only-module", action="store_true")
@@ -70,11 +72,12 @@ def main():
         for name in args.members.split(","):
             case_args = argparse.Namespace(run=args.run, twin=args.twin, member=MEMBERS[name])
             os.makedirs(os.path.join(work, name), exist_ok=True)
-            for offset in [float(x) / 100.0 for x in args.offsets_cm.split(",")]:
+            for offset, across, yaw in mdp.placements(args):
                 for episode in range(args.episodes):
                     for with_module in ([True] if args.only_module else [False, True]):
                         case_args.seed = args.seed
-                        r = mdp.run_case(case_args, os.path.join(work, name), env, start, msgs, offset, with_module, episode)
+                        r = mdp.run_case(case_args, os.path.join(work, name), env, start, msgs, offset, with_module, episode,
+                                         across, yaw)
                         r["member"] = name
                         rows.append(r)
                         print(json.dumps(r), flush=True)
@@ -88,22 +91,22 @@ def main():
     print(f"data in {work}")
 
 
+def same_place(a, b):
+    return all(a.get(k, 0.0) == b.get(k, 0.0) for k in ("offset", "across", "yaw_deg"))
+
+
 def summarize(rows):
     for name in dict.fromkeys(r["member"] for r in rows):
         sel = [r for r in rows if r["member"] == name]
         role = "design" if name in DESIGN else "report"
         print(f"{name} ({role}):")
         for with_module in [False, True]:
-            by = {}
-            for r in sel:
-                if r["module"] == with_module:
-                    by.setdefault(r["offset"], []).append(r["success"])
-            if by:
-                line = ", ".join(f"{o * 100:+.0f}: {sum(v)}/{len(v)}" for o, v in sorted(by.items()))
-                print(f"  {'with' if with_module else 'without'} the module: {line}")
+            mine = [r for r in sel if r["module"] == with_module]
+            if mine:
+                print(f"  {'with' if with_module else 'without'} the module: {mdp.by_placement(mine)}")
         est = [r["estimate"] for r in sel if r["module"] and r.get("estimate")]
         lost = [r for r in sel if r["module"] and not r["success"]
-                and any(o["success"] and not o["module"] and o["offset"] == r["offset"] and o["episode"] == r["episode"] for o in sel)]
+                and any(o["success"] and not o["module"] and same_place(o, r) and o["episode"] == r["episode"] for o in sel)]
         print(f"  truth inside the estimate: {sum(e['truth_allowed'] for e in est)}/{len(est)}; "
               f"nominal model handed back: {sum(e['gave_up'] is not None for e in est)}; lost to the module: {len(lost)}")
 

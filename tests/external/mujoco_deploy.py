@@ -2,8 +2,8 @@
 
 The robot is a ROS node written apart from the project's solver: MuJoCo (its own contact model,
 soft constraints, implicitfast integrator at 1 ms) drives the project's Baxter and cabinet assets
-(the scene of `benches/mujoco/`), with the cabinet displaced along the approach axis by an offset the
-twin is not told. The node speaks Baxter's topics with ROS's MD5 sums (message classes that Debian's
+(the scene of `benches/mujoco/`), with the cabinet displaced along the approach axis, sideways
+(`--across-cm`) and turned about its base (`--yaw-deg`) by offsets the twin is not told. The node speaks Baxter's topics with ROS's MD5 sums (message classes that Debian's
 genpy generates from the crate's `msg/`) and behaves as Baxter's SDK describes it:
 
 - position-mode joint commands, refused unless every name is one of the arm's;
@@ -31,6 +31,7 @@ A case succeeds when deploy ends without a safety stop and MuJoCo's drawer opene
 
 import argparse
 import json
+import math
 import os
 import signal
 import socket
@@ -75,8 +76,9 @@ MEMBER_DEFAULTS = {
 }
 
 
-def build_member(offset, member):
-    """The scene with the cabinet `offset` along the approach axis and the member's gripper and handle."""
+def build_member(offset, member, across=0.0, yaw=0.0):
+    """The scene with the cabinet `offset` along the approach axis, `across` sideways (m) and turned by
+    `yaw` (rad) about its base, and the member's gripper and handle."""
     os.environ["NOSLIP"] = str(member["noslip"])
     compile_xml = mujoco.MjModel.from_xml_string
 
@@ -103,7 +105,7 @@ def build_member(offset, member):
 
     mujoco.MjModel.from_xml_string = edited
     try:
-        return md.build({"cabinet": (offset, 0.0)})
+        return md.build({"cabinet": (offset, across), "cabinet_yaw": yaw})
     finally:
         mujoco.MjModel.from_xml_string = compile_xml
 
@@ -168,7 +170,7 @@ def node(args):
     from std_msgs.msg import Float64
 
     member = dict(MEMBER_DEFAULTS, **json.loads(args.member))
-    m = build_member(args.offset, member)
+    m = build_member(args.offset, member, args.across, args.yaw)
     d = mujoco.MjData(m)
     lf, rf, drawer, qa, va, site, f_lo, f_hi = md.indices(m)
     grasp = RadiusGrasp(m, member["grasp_radius"]) if member["grasp"] == "radius" else None
@@ -341,12 +343,14 @@ def start_pose(work):
     return path
 
 
-def run_case(args, work, env, start, msgs, offset, with_module, episode):
-    name = f"{'with' if with_module else 'without'}_{offset * 100:+.0f}cm_{episode}"
+def run_case(args, work, env, start, msgs, offset, with_module, episode, across=0.0, yaw_deg=0.0):
+    name = f"{'with' if with_module else 'without'}_{offset * 100:+.0f}cm"
+    name += (f"_y{across * 100:+.0f}cm" if across else "") + (f"_yaw{yaw_deg:+.1f}" if yaw_deg else "") + f"_{episode}"
     out = os.path.join(work, name)
     result = out + ".node.json"
     seed = args.seed * 1000 + episode
-    node_p = subprocess.Popen([sys.executable, os.path.abspath(__file__), "node", "--offset", repr(offset), "--seed",
+    node_p = subprocess.Popen([sys.executable, os.path.abspath(__file__), "node", "--offset", repr(offset),
+                               "--across", repr(across), "--yaw", repr(math.radians(yaw_deg)), "--seed",
                                str(seed), "--result", result, "--msgs", msgs, "--start", start,
                                "--member", json.dumps(getattr(args, "member", {}))], env=env)
     try:
@@ -372,7 +376,7 @@ def run_case(args, work, env, start, msgs, offset, with_module, episode):
     stop = report.get("stop") if dep.returncode == 0 else (dep.stderr.strip().splitlines() or ["deploy failed"])[-1]
     kept = [c for c in report.get("corrections", []) if c.get("undone_at") is None]
     return {
-        "case": name, "offset": offset, "module": with_module, "episode": episode,
+        "case": name, "offset": offset, "across": across, "yaw_deg": yaw_deg, "module": with_module, "episode": episode,
         "opening": round(sim["max_opening"], 4), "final_opening": round(sim["opening"], 4),
         "success": dep.returncode == 0 and stop is None and sim["opening"] >= SUCCESS_OPENING,
         "stop": stop, "corrections": len(report.get("corrections", [])), "kept": len(kept),
@@ -380,6 +384,24 @@ def run_case(args, work, env, start, msgs, offset, with_module, episode):
         "hz": report.get("timing", {}).get("rate_hz"),
         "estimate": estimate_summary(report.get("twin_estimate"), offset),
     }
+
+
+def placements(args):
+    """(along m, across m, yaw deg) for every combination of the three lists."""
+    cm = lambda s: [float(x) / 100.0 for x in s.split(",")]
+    return [(o, c, float(y)) for y in args.yaw_deg.split(",") for c in cm(args.across_cm) for o in cm(args.offsets_cm)]
+
+
+def placement_name(o, c, y):
+    return f"{o * 100:+.0f}" + (f" y{c * 100:+.0f}" if c else "") + (f" yaw{y:+.1f}" if y else "")
+
+
+def by_placement(rows):
+    """Successes per placement, as `+2: 1/1, -4 y+2: 0/1, ...`."""
+    by = {}
+    for r in rows:
+        by.setdefault((r.get("yaw_deg", 0.0), r.get("across", 0.0), r["offset"]), []).append(r["success"])
+    return ", ".join(f"{placement_name(o, c, y)}: {sum(v)}/{len(v)}" for (y, c, o), v in sorted(by.items()))
 
 
 def estimate_summary(e, offset):
@@ -398,6 +420,8 @@ def main():
     sub = ap.add_subparsers(dest="mode")
     n = sub.add_parser("node")
     n.add_argument("--offset", type=float, required=True)
+    n.add_argument("--across", type=float, default=0.0, help="sideways offset (m)")
+    n.add_argument("--yaw", type=float, default=0.0, help="the cabinet's yaw about its base (rad)")
     n.add_argument("--seed", type=int, default=0)
     n.add_argument("--result", required=True)
     n.add_argument("--msgs", required=True)
@@ -406,6 +430,8 @@ def main():
     ap.add_argument("--run", help="a training run whose SAC policy deploy runs (default: the demonstration)")
     ap.add_argument("--twin", help="the Twin-Net (default: the run's)")
     ap.add_argument("--offsets-cm", default="-6,-4,-2,0,2,4,6")
+    ap.add_argument("--across-cm", default="0", help="sideways offsets, each with every offset along the axis")
+    ap.add_argument("--yaw-deg", default="0", help="the cabinet's yaws about its base, each with every offset above")
     ap.add_argument("--episodes", type=int, default=1)
     ap.add_argument("--seed", type=int, default=500)
     ap.add_argument("--only-module", action="store_true", help="skip the cases without the module")
@@ -428,10 +454,10 @@ def main():
     time.sleep(1.0)
     rows = []
     try:
-        for offset in [float(x) / 100.0 for x in args.offsets_cm.split(",")]:
+        for offset, across, yaw in placements(args):
             for episode in range(args.episodes):
                 for with_module in ([True] if args.only_module else [False, True]):
-                    r = run_case(args, work, env, start, msgs, offset, with_module, episode)
+                    r = run_case(args, work, env, start, msgs, offset, with_module, episode, across, yaw)
                     rows.append(r)
                     print(json.dumps(r), flush=True)
     finally:
@@ -441,12 +467,8 @@ def main():
         sel = [r for r in rows if r["module"] == with_module]
         if not sel:
             continue
-        by = {}
-        for r in sel:
-            by.setdefault(r["offset"], []).append(r["success"])
-        line = ", ".join(f"{o * 100:+.0f}: {sum(v)}/{len(v)}" for o, v in sorted(by.items()))
-        print(f"{'with' if with_module else 'without'} the module: {line}")
-    nominal = [r for r in rows if r["module"] and abs(r["offset"]) < 1e-9]
+        print(f"{'with' if with_module else 'without'} the module: {by_placement(sel)}")
+    nominal = [r for r in rows if r["module"] and abs(r["offset"]) < 1e-9 and not r["across"] and not r["yaw_deg"]]
     print(f"corrections kept at the nominal placement: {sum(r['kept'] for r in nominal)} in {len(nominal)} episodes; "
           f"data in {work}")
 

@@ -68,9 +68,10 @@ CASES = {
 
 def build(hidden):
     """The MuJoCo model with the hidden effect's model changes (the others act in the loop)."""
-    old = (bc.CABINET_POS, bc.DRAWER_DAMPING, bc.DRAWER_FRICTIONLOSS)
+    old = (bc.CABINET_POS, bc.DRAWER_DAMPING, bc.DRAWER_FRICTIONLOSS, bc.CABINET_YAW)
     dx, dy = hidden.get("cabinet", (0.0, 0.0))
     bc.CABINET_POS = (old[0][0] + dx, old[0][1] + dy, old[0][2])
+    bc.CABINET_YAW = old[3] + hidden.get("cabinet_yaw", 0.0)
     bc.DRAWER_DAMPING = old[1] + hidden.get("drawer_damping", 0.0)
     bc.DRAWER_FRICTIONLOSS = old[2] + hidden.get("drawer_friction", 0.0)
     try:
@@ -78,7 +79,7 @@ def build(hidden):
                             bc.Urdf(os.path.join(ROOT, "assets/cabinet/cabinet.urdf")),
                             DT, "implicitfast", "actuator", "0.004 1", "0.99 0.999 0.001")
     finally:
-        bc.CABINET_POS, bc.DRAWER_DAMPING, bc.DRAWER_FRICTIONLOSS = old
+        bc.CABINET_POS, bc.DRAWER_DAMPING, bc.DRAWER_FRICTIONLOSS, bc.CABINET_YAW = old
     root = ET.fromstring(xml)
     # MuJoCo's soft friction lets a held bar creep out of the pads under a steady pull; the no-slip
     # pass makes the grasp hold as a real rubber pad does.

@@ -2,6 +2,7 @@
 
 pub mod actuator_delay;
 pub mod cabinet_offset;
+pub mod cabinet_yaw;
 pub mod drawer_damping;
 pub mod drawer_friction;
 pub mod force_sensor_bias;
