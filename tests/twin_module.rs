@@ -138,9 +138,11 @@ fn agreement_and_sensor_noise_alone_make_no_correction() {
 fn a_search_that_finds_nothing_hands_back_the_nominal_model() {
     let cfg = Config::default_embedded();
     let t = TransferConfig::sweep(false, 1, 11, cfg.task.success_opening);
-    let reality =
-        simtwin::sysid::reality::Reality::from_toml_str(&simtwin::twin::transfer::reality_toml(&t, [-0.30, 0.0, 0.0], 11), "reality")
-            .unwrap();
+    let reality = simtwin::sysid::reality::Reality::from_toml_str(
+        &simtwin::twin::transfer::reality_toml(&t, [-0.30, 0.0, 0.0], 11),
+        "reality",
+    )
+    .unwrap();
     let emulator = simtwin::twin::emulator::BaxterEmulator::new(&cfg.model, &reality, Default::default()).unwrap();
     let mut robot = simtwin::twin::emulator::EmulatedRobot::new(emulator);
     robot.latency = t.latency;
@@ -342,9 +344,11 @@ fn without_the_grippers_flags_a_miss_is_left_to_the_net() {
     use simtwin::twin::emulator::{BaxterEmulator, EmulatedRobot, EmulatorConfig, SensorModel};
     let cfg = Config::default_embedded();
     let t = TransferConfig::sweep(false, 1, 11, cfg.task.success_opening);
-    let reality =
-        simtwin::sysid::reality::Reality::from_toml_str(&simtwin::twin::transfer::reality_toml(&t, [-0.06, 0.0, 0.0], 11), "reality")
-            .unwrap();
+    let reality = simtwin::sysid::reality::Reality::from_toml_str(
+        &simtwin::twin::transfer::reality_toml(&t, [-0.06, 0.0, 0.0], 11),
+        "reality",
+    )
+    .unwrap();
     let ecfg =
         EmulatorConfig { sensor: SensorModel { gripper_flags: false, ..SensorModel::default() }, ..EmulatorConfig::default() };
     let mut robot = EmulatedRobot::new(BaxterEmulator::new(&cfg.model, &reality, ecfg).unwrap());
@@ -383,7 +387,19 @@ fn transfer_and_twin_eval_print_their_json() {
     }
     // A grid: offsets across and in yaw, each with every offset along the axis; the region is what
     // every slice tolerates, and a yawed case is a yawed cabinet.
-    let g = simtwin(&["transfer", "--twin", &net, "--episodes", "1", "--offsets-cm=0,5", "--across-cm=0,3", "--yaw-deg=0,4", "--out", out, "--json"]);
+    let g = simtwin(&[
+        "transfer",
+        "--twin",
+        &net,
+        "--episodes",
+        "1",
+        "--offsets-cm=0,5",
+        "--across-cm=0,3",
+        "--yaw-deg=0,4",
+        "--out",
+        out,
+        "--json",
+    ]);
     let slices = g["slices"].as_array().unwrap();
     assert_eq!(slices.len(), 4, "{g:#}");
     let range = |v: &serde_json::Value| v.as_array().map(|r| [r[0].as_f64().unwrap(), r[1].as_f64().unwrap()]);
@@ -396,8 +412,9 @@ fn transfer_and_twin_eval_print_their_json() {
     assert!(csv.lines().any(|l| l.starts_with(&format!("0.05,0.03,{},true", 4f64.to_radians()))), "{csv}");
     assert!(dir.join("transfer_region_with_twin.png").is_file());
     let t = TransferConfig::sweep(false, 1, 1, 0.3);
-    let yawed = simtwin::sysid::reality::Reality::from_toml_str(&simtwin::twin::transfer::reality_toml(&t, [0.0, 0.0, 0.07], 1), "r")
-        .unwrap();
+    let yawed =
+        simtwin::sysid::reality::Reality::from_toml_str(&simtwin::twin::transfer::reality_toml(&t, [0.0, 0.0, 0.07], 1), "r")
+            .unwrap();
     assert!(yawed.effects.iter().any(|e| e.name == "cabinet_yaw" && e.values == [0.07]), "{yawed:?}");
     let e = simtwin(&["twin", "eval", "--twin", &net, "--envs", "16", "--seed", "77", "--out", out, "--json"]);
     let acc = e["per_class_accuracy"].as_array().unwrap();

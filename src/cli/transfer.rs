@@ -192,7 +192,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let mut slices = Vec::new();
     for &yaw in &yaws {
         for &c in &across {
-            let idx: Vec<usize> = (0..t.offsets.len()).filter(|&i| t.offsets[i][across_i] == c && t.offsets[i][2] == yaw).collect();
+            let idx: Vec<usize> =
+                (0..t.offsets.len()).filter(|&i| t.offsets[i][across_i] == c && t.offsets[i][2] == yaw).collect();
             let offsets: Vec<f64> = idx.iter().map(|&i| t.offsets[i][axis_i]).collect();
             let with: Vec<f64> = idx.iter().map(|&i| with_all[i]).collect();
             let without: Vec<f64> = idx.iter().map(|&i| without_all[i]).collect();

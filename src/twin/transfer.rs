@@ -89,11 +89,8 @@ pub struct CaseResult {
 /// The reality of one case as `--reality` TOML: Baxter's sensor noise, the offset, the smaller handle.
 pub fn reality_toml(t: &TransferConfig, offset: [f64; 3], seed: u64) -> String {
     let k = t.noise_scale;
-    let yaw = if offset[2] == 0.0 {
-        String::new()
-    } else {
-        format!("[[effect]]\nname = \"cabinet_yaw\"\ndyaw = {}\n", offset[2])
-    };
+    let yaw =
+        if offset[2] == 0.0 { String::new() } else { format!("[[effect]]\nname = \"cabinet_yaw\"\ndyaw = {}\n", offset[2]) };
     format!(
         "seed = {seed}\n[noise]\nposition = {}\nvelocity = {}\neffort = {}\nwrench = {}\n\
          [[effect]]\nname = \"cabinet_offset\"\ndx = {}\ndy = {}\n\
