@@ -1,6 +1,11 @@
 //! The device-resident training loop, Isaac Gym's pattern: the GPU engine's task kernels and burn's
 //! wgpu learner share one device (`--features gpu-learner`), and between statistics steps nothing is
-//! read back to the host and nothing is uploaded.
+//! read back to the host. What is uploaded then is kernel scalars alone, a few words a launch that the
+//! host computes: the seed of each `Tensor::random` (one per control step for the exploration noise,
+//! four per update for its batch and noise), Adam's bias corrections, which change every update, and
+//! launch metadata the first time a shape is seen (the replay's agent part grows every step). No data
+//! (observations, actions, transitions) is uploaded. `tests/resident.rs` counts both at the wgpu queue,
+//! between the marks this loop logs (target `MARK`) at each control step, update and statistics step.
 //!
 //! One control step, all on the device:
 //! 1. the actor samples actions with noise from burn's generator (uniform ones while `random_steps`
@@ -27,6 +32,11 @@ use burn::module::Module;
 use burn::tensor::{Distribution, Tensor, TensorData};
 use std::sync::Arc;
 use std::time::Instant;
+
+/// The log target of the loop's marks: a control step begins, an update begins, a statistics step
+/// reads. wgpu-core traces every queue write and buffer map; these marks split that trace into the
+/// windows between reads. With no logger, or one that ignores this target, a mark costs a comparison.
+const MARK: &str = "simtwin::resident";
 
 /// Per environment and control step, what the host learns at the next statistics step.
 const END_WORDS: [usize; 4] = [O_DONE, O_END_RETURN, O_END_OPENING, O_SUCCESS];
@@ -63,7 +73,7 @@ impl DeviceStep {
         // counter-based), but not the same ones again.
         device.seed(setup.seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) ^ run.progress.vector_steps);
 
-        // The loop's one upload: the observations to act on first.
+        // The loop's one upload of data: the observations to act on first.
         let obs = Tensor::<2>::from_data(TensorData::new(obs.concat(), [n, OBS_DIM]), &device).inner();
         let slots = (0..2)
             .map(|_| {
@@ -104,6 +114,7 @@ impl Step for DeviceStep {
         let (n, k) = (env.envs(), env.action_dim());
         let device = sac.device.clone();
         self.traffic_at_step = self.ctx.traffic.count();
+        log::trace!(target: MARK, "control step {}", progress.vector_steps + 1);
         let t_sim = Instant::now();
         let actions = match (progress.env_steps as usize) < regime.random_steps {
             true => Tensor::<2>::random([n, k], Distribution::Uniform(-1.0, 1.0), &device).inner(),
@@ -137,7 +148,8 @@ impl Step for DeviceStep {
         Ok(())
     }
 
-    fn sample(&mut self, replay: &Replay, size: usize, _update: u64) -> Batch {
+    fn sample(&mut self, replay: &Replay, size: usize, update: u64) -> Batch {
+        log::trace!(target: MARK, "update {}", update + 1);
         replay.sample_on_device(size)
     }
 
@@ -158,6 +170,7 @@ impl Step for DeviceStep {
 
         self.counts.statistics_steps += 1;
         self.counts.learner_reads += 1;
+        log::trace!(target: MARK, "statistics step {}", progress.vector_steps);
         let n = run.env.envs();
         let steps = self.ends.len();
         let mut parts = vec![Tensor::cat(std::mem::take(&mut self.ends), 1).reshape([n * steps * END_WORDS.len()])];

@@ -80,8 +80,8 @@ pub struct Sac {
     /// The actor-side losses of the last actor update, reported again on updates that skip the actor
     /// (`policy_delay` > 1): actor, temperature, entropy, cloning.
     actor_losses: Option<[Tensor<1>; 4]>,
-    /// The update's noise from burn's generator on the learner's device (the device-resident loop:
-    /// nothing uploaded per update) instead of the counter-based draws that make a resumed run
+    /// The update's noise from burn's generator on the learner's device (the device-resident loop: no
+    /// noise uploaded per update, only the generator's seeds) instead of the counter-based draws that make a resumed run
     /// repeat the uninterrupted one.
     pub noise_on_device: bool,
 }
