@@ -177,6 +177,13 @@ fn the_large_regime_trains_with_nothing_read_back_between_statistics_steps() {
     let dir = std::env::temp_dir().join(format!("simtwin-resident-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let never = AtomicBool::new(false);
+    // The count reads wgpu-core's trace records; a build in which a dependency caps the log level
+    // (the `rerun` feature's video decoder sets `release_max_level_debug`) has none to read.
+    assert_eq!(
+        log::STATIC_MAX_LEVEL,
+        log::LevelFilter::Trace,
+        "this build compiles trace logging out, so the queue's traffic cannot be counted: run this test without the `rerun` feature"
+    );
     log::set_logger(&COUNTER).expect("the test's logger is the process's only one");
     log::set_max_level(log::LevelFilter::Trace);
     let steps = 3 * EPISODE;
