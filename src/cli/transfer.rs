@@ -149,7 +149,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         None => t.offsets.iter().map(|o| o[axis_i]).collect(),
     };
     let across: Vec<f64> = a.across_cm.as_ref().map_or(vec![0.0], |cm| cm.iter().map(|c| c / 100.0).collect());
-    let yaws: Vec<f64> = a.yaw_deg.as_ref().map_or(vec![0.0], |d| d.iter().map(|d| d.to_radians()).collect());
+    let yaw_degs: Vec<f64> = a.yaw_deg.clone().unwrap_or_else(|| vec![0.0]);
+    let yaws: Vec<f64> = yaw_degs.iter().map(|d| d.to_radians()).collect();
     t.offsets.clear();
     for &yaw in &yaws {
         for &c in &across {
@@ -190,7 +191,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let without_all = success_rates(&t, &results, false);
     let across_i = 1 - axis_i;
     let mut slices = Vec::new();
-    for &yaw in &yaws {
+    for (&yaw, &yaw_deg) in yaws.iter().zip(&yaw_degs) {
         for &c in &across {
             let idx: Vec<usize> =
                 (0..t.offsets.len()).filter(|&i| t.offsets[i][across_i] == c && t.offsets[i][2] == yaw).collect();
@@ -199,7 +200,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             let without: Vec<f64> = idx.iter().map(|&i| without_all[i]).collect();
             slices.push(Slice {
                 across_m: c,
-                yaw_deg: yaw.to_degrees(),
+                yaw_deg,
                 tolerable_with_twin_m: tolerable(&offsets, &with, 0.9),
                 tolerable_without_twin_m: tolerable(&offsets, &without, 0.9),
                 offsets_m: offsets,
