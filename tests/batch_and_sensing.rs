@@ -131,3 +131,20 @@ fn a_payload_in_the_gripper_reads_as_its_weight_at_the_end_effector() {
         assert!(t.abs() < 0.005, "torque axis {i} about the end effector: {t} N m");
     }
 }
+
+/// What a wrist sensor carries: the links merged into the end effector's body after its own (Baxter's
+/// hand and gripper base, 0.19125 + 0.3 kg in the URDF), not the wrist link it sits on (0.35093 kg),
+/// and the two fingers below it; the load's centre lies between the wrist and the end-effector point.
+#[test]
+fn the_wrist_load_is_the_hand_beyond_the_wrist_link() {
+    let cfg = simtwin::config::Config::default_embedded();
+    let (scene, _) = cfg.model.build().unwrap();
+    let w = &scene.wrist_load;
+    assert_eq!(w.body, scene.endpoint_body);
+    assert!((w.mass - (0.19125 + 0.3)).abs() < 1e-5, "wrist load {} kg", w.mass);
+    let mut below: Vec<&str> = w.below.iter().map(|&b| scene.tree.bodies[b].name.as_str()).collect();
+    below.sort();
+    assert_eq!(below, ["right_gripper_l_finger", "right_gripper_r_finger"]);
+    let along = w.com.dot(scene.endpoint_local) / scene.endpoint_local.dot(scene.endpoint_local);
+    assert!(along > 0.0 && along < 1.0, "the load's centre at {along:.2} of the way to the end-effector point");
+}

@@ -123,6 +123,9 @@ pub struct LinkFrame {
     pub body: usize,
     /// The link's frame in its body's frame.
     pub pose: Pose,
+    /// The link's own mass properties in its body's frame (the body's are the sum over its links),
+    /// `None` for a massless link: what a sensor between two merged links carries.
+    pub inertia: Option<Inertia>,
 }
 
 /// Convex primitives the solver collides. Capsules and cylinders lie along the local z axis.

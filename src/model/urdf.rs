@@ -94,10 +94,11 @@ fn build(robot: &urdf_rs::Robot, file: PathBuf) -> Result<Articulation, ModelErr
             }
         };
         link_place[li] = Some((body, pose_in_body));
-        links.push(LinkFrame { name: link.name.clone(), body, pose: pose_in_body });
-        if let Some(inertia) = link_inertia(link, &file)? {
-            bodies[body].inertia = bodies[body].inertia.combined(&inertia.transformed(&pose_in_body));
+        let inertia = link_inertia(link, &file)?.map(|i| i.transformed(&pose_in_body));
+        if let Some(inertia) = &inertia {
+            bodies[body].inertia = bodies[body].inertia.combined(inertia);
         }
+        links.push(LinkFrame { name: link.name.clone(), body, pose: pose_in_body, inertia });
         // Reverse so that the first child in the file is visited first.
         stack.extend(children[li].iter().rev());
     }

@@ -36,6 +36,18 @@ pub struct ContactSlot {
     pub corner: Option<u8>,
 }
 
+/// What a force sensor at the wrist carries: the links merged into the end effector's body after the
+/// one that defines its frame (the hand and what is fixed to it, not the wrist link the sensor sits
+/// on), and every body below it (the fingers). A payload, held at the end-effector point, adds to it.
+#[derive(Clone, Debug)]
+pub struct WristLoad<T> {
+    pub body: usize,
+    pub mass: T,
+    /// Centre of mass in `body`'s frame.
+    pub com: Vec3<T>,
+    pub below: Vec<usize>,
+}
+
 #[derive(Clone, Debug)]
 pub struct Scene<T> {
     pub tree: Tree<T>,
@@ -47,6 +59,7 @@ pub struct Scene<T> {
     pub robot_dofs: Vec<usize>,
     pub endpoint_body: usize,
     pub endpoint_local: Vec3<T>,
+    pub wrist_load: WristLoad<T>,
     pub colliders: Vec<SceneCollider<T>>,
     /// Every collision element of both models, collided or not (the arm's links, the cabinet's
     /// walls): what a view draws.
@@ -178,6 +191,7 @@ impl<T: Real> Scene<T> {
             }
         }
         let roots = [yaw_pose(spec.robot_base, spec.robot_yaw), yaw_pose(spec.cabinet_base, spec.cabinet_yaw)];
+        let wrist_load = wrist_load(&tree, robot, first[ROBOT], endpoint_body);
         Ok(Scene {
             tree,
             spec: spec.clone(),
@@ -187,6 +201,7 @@ impl<T: Real> Scene<T> {
             robot_dofs,
             endpoint_body,
             endpoint_local: endpoint_pose.pos,
+            wrist_load,
             colliders,
             shapes,
             slots,
@@ -251,4 +266,29 @@ impl<T: Real> Scene<T> {
         q[self.gripper_dof] = self.tree.dofs[self.gripper_dof].upper;
         q
     }
+}
+
+fn wrist_load<T: Real>(tree: &Tree<T>, robot: &Articulation, first: usize, body: usize) -> WristLoad<T> {
+    let own = &robot.bodies[body - first].name;
+    let (mut mass, mut moment) = (0.0, glam::DVec3::ZERO);
+    for l in robot.links.iter().filter(|l| l.body == body - first && &l.name != own) {
+        if let Some(i) = &l.inertia {
+            mass += i.mass;
+            moment += i.com * i.mass;
+        }
+    }
+    let com = if mass > 0.0 { moment / mass } else { glam::DVec3::ZERO };
+    let below = (0..tree.bodies.len())
+        .filter(|&b| {
+            let mut p = tree.bodies[b].parent;
+            while let Some(q) = p {
+                if q == body {
+                    return true;
+                }
+                p = tree.bodies[q].parent;
+            }
+            false
+        })
+        .collect();
+    WristLoad { body, mass: T::of(mass), com: Vec3::new(T::of(com.x), T::of(com.y), T::of(com.z)), below }
 }

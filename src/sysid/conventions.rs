@@ -1,8 +1,10 @@
 //! The robot's sensor conventions, read from the data rather than from flags. A wrench can be made in
 //! several ways that no physical effect describes: Baxter's estimate from its joint torques (gravity,
 //! inertia and friction the model does not explain show in it), a wrist sensor tared with the tool on
-//! (only what the hand touches, zero in free space), or a wrist sensor that also carries the tool's
-//! weight (a standing offset in the base frame). Each is a structure of the comparison, fitted on the
+//! (only what the hand touches, zero in free space), a wrist sensor that also carries the tool's
+//! weight (a standing offset in the base frame), or one that carries the model's hand: its weight and
+//! the force that accelerates it, a payload's included, so that a sensor's bias and a payload are
+//! left to the effects. Each is a structure of the comparison, fitted on the
 //! training segments and chosen on the held-out ones before any effect is searched, like the
 //! nuisances; the choice and every alternative's score go in the report.
 //!
@@ -30,7 +32,7 @@ pub struct WrenchConvention {
 }
 
 /// The conventions tried, the default first: it is kept unless another is better by the margin.
-pub const WRENCH: [WrenchConvention; 3] = [
+pub const WRENCH: [WrenchConvention; 4] = [
     WrenchConvention {
         name: "estimate_from_efforts",
         describe: "estimated from the joint torques, as Baxter's endpoint state is",
@@ -51,6 +53,13 @@ pub const WRENCH: [WrenchConvention; 3] = [
         source: ForceSource::Contact,
         from_efforts: false,
         offset: true,
+    },
+    WrenchConvention {
+        name: "wrist_sensor_with_hand",
+        describe: "a wrist sensor that carries the hand: what it touches, its weight and the force that accelerates it (the model's hand and payload)",
+        source: ForceSource::WristSensor,
+        from_efforts: false,
+        offset: false,
     },
 ];
 
@@ -99,12 +108,12 @@ pub fn choose_wrench(
     let (external, n) = score(&WRENCH[2], true)?;
     let (tared, _) = score(&WRENCH[1], false)?;
     let with_load = external + 3.0 * (n.max(1) as f64 / 3.0).ln();
-    let criteria = vec![
+    let mut criteria = vec![
         (WRENCH[0].name.to_string(), estimate),
         (WRENCH[1].name.to_string(), tared),
         (WRENCH[2].name.to_string(), with_load),
     ];
-    let best = if external < estimate - cfg.margin {
+    let mut best = if external < estimate - cfg.margin {
         if with_load < tared - cfg.margin {
             2
         } else {
@@ -113,6 +122,17 @@ pub fn choose_wrench(
     } else {
         0
     };
+    // A standing load: is it the model's hand, whose weight is standing but whose inertia is not? Then
+    // the model predicts the load (a payload's included) and a standing offset beyond it is left to
+    // the effects (a sensor's bias), where a free offset would take both. Scored with its best offset,
+    // as the others, so that only the moving part decides.
+    if best == 2 {
+        let (hand, _) = score(&WRENCH[3], true)?;
+        criteria.push((WRENCH[3].name.to_string(), hand + 3.0 * (n.max(1) as f64 / 3.0).ln()));
+        if hand < external - cfg.margin {
+            best = 3;
+        }
+    }
     let w = WRENCH[best];
     replay.force_source = w.source;
     cfg.wrench_from_efforts = w.from_efforts;
@@ -126,7 +146,11 @@ pub fn choose_wrench(
         format!(
             "the contact wrench predicts the held-out force better than the estimate by {:.0} (each with its best offset); a standing load {}",
             estimate - external,
-            if best == 2 { "is supported" } else { "is not" }
+            match best {
+                3 => "is supported, and it is the model's hand: its inertia predicts the moving force better by the margin",
+                2 => "is supported",
+                _ => "is not",
+            }
         )
     };
     Ok(Some(Choice {

@@ -171,6 +171,10 @@ pub enum ForceSource {
     Estimate,
     /// The contact wrench on the gripper: what a wrist sensor reads once tared, zero in free space.
     Contact,
+    /// A wrist sensor that carries the hand ([`crate::physics::scene::WristLoad`], with a payload):
+    /// the contact wrench plus the hand's weight, minus the rate of change of its momentum (the force
+    /// that accelerates it).
+    WristSensor,
 }
 
 /// How the robot's servo turns the commands it receives into the position its drives close on. The
@@ -543,9 +547,21 @@ impl Replay {
             word(offset_of!(State<f32>, tau_actuator)),
             match self.force_source {
                 ForceSource::Estimate => word(offset_of!(State<f32>, estimated_wrench)),
-                ForceSource::Contact => word(offset_of!(State<f32>, contact_wrench)),
+                ForceSource::Contact | ForceSource::WristSensor => word(offset_of!(State<f32>, contact_wrench)),
             },
         );
+        // A wrist sensor's share of the hand: its weight and momentum at each sample, base frame.
+        let wrist = self.force_source == ForceSource::WristSensor;
+        let mut load: Vec<Vec<[f64; 6]>> = vec![vec![[0.0; 6]; if wrist { self.samples() } else { 0 }]; envs];
+        let hand = |batch: &CpuBatch, e: usize| -> [f64; 6] {
+            let w = batch.state.words();
+            let (mut q, mut qd) = ([0.0f32; MAX_DOFS], [0.0f32; MAX_DOFS]);
+            for d in 0..MAX_DOFS {
+                q[d] = w[(wq + d) * envs + e];
+                qd[d] = w[(wqd + d) * envs + e];
+            }
+            wrist_load(&self.scene, &params[e], &q, &qd)
+        };
         let drawer = self.scene.drawer_dof;
         let read = |batch: &CpuBatch, out: &mut Vec<Signals>, list: &[(usize, f64)]| {
             let w = batch.state.words();
@@ -576,17 +592,69 @@ impl Replay {
                 }
             }
         };
-        read(&batch, &mut out, &wanted[0]);
+        let read = |batch: &CpuBatch, out: &mut Vec<Signals>, load: &mut Vec<Vec<[f64; 6]>>, list: &[(usize, f64)]| {
+            read(batch, out, list);
+            if wrist {
+                for (e, l) in load.iter_mut().enumerate() {
+                    let x = hand(batch, e);
+                    for &(i, wt) in list {
+                        for (o, v) in l[i].iter_mut().zip(x) {
+                            *o += wt * v;
+                        }
+                    }
+                }
+            }
+        };
+        read(&batch, &mut out, &mut load, &wanted[0]);
         for (j, tg) in self.targets.iter().enumerate() {
             if wanted[j + 1..].iter().all(|l| l.is_empty()) {
                 break;
             }
             batch.step_with(|_, s| s.q_target = *tg);
             if !wanted[j + 1].is_empty() {
-                read(&batch, &mut out, &wanted[j + 1]);
+                read(&batch, &mut out, &mut load, &wanted[j + 1]);
+            }
+        }
+        if wrist {
+            // The sensor reads the contact on the hand plus its weight, less what accelerates it.
+            let f0 = 3 * self.arm.len();
+            let n = self.samples();
+            for (signals, l) in out.iter_mut().zip(&load) {
+                for i in 0..n {
+                    let (a, b) = (i.saturating_sub(1), (i + 1).min(n - 1));
+                    let dt = self.t[b] - self.t[a];
+                    for k in 0..3 {
+                        let rate = if dt > 0.0 { (l[b][3 + k] - l[a][3 + k]) / dt } else { 0.0 };
+                        signals[i][f0 + k] += l[i][k] - rate;
+                    }
+                }
             }
         }
         let failed = batch.guard_resets;
         out.into_iter().zip(failed).map(|(o, f)| (f == 0).then_some(o)).collect()
     }
+}
+
+/// The hand a wrist sensor carries ([`crate::physics::scene::WristLoad`], with the payload) at `q`,
+/// `qd`: its weight and its momentum, in the robot's base frame, the wrench's.
+fn wrist_load(scene: &Scene<f32>, p: &Params<f32>, q: &[f32], qd: &[f32]) -> [f64; 6] {
+    use crate::physics::kinematics::{forward_kinematics, point_velocity, Kinematics};
+    use crate::physics::math::Vec3;
+    let roots = [crate::physics::step::base_transform(&p.robot_base), crate::physics::step::base_transform(&p.cabinet_base)];
+    let mut kin = Kinematics::default();
+    forward_kinematics(&scene.tree, &roots, q, &mut kin);
+    let w = &scene.wrist_load;
+    let payload = Vec3::new(p.payload_com[0], p.payload_com[1], p.payload_com[2]);
+    let parts = [(w.body, w.com, w.mass * p.mass_scale[w.body]), (w.body, payload, p.payload_mass)].into_iter().chain(
+        w.below.iter().map(|&b| (b, scene.tree.bodies[b].inertia.com, scene.tree.bodies[b].inertia.mass * p.mass_scale[b])),
+    );
+    let (mut mass, mut momentum) = (0.0f32, Vec3::zero());
+    for (b, com, m) in parts {
+        let x = kin.x[b].point(com);
+        momentum += point_velocity(&scene.tree, &kin, b, x, qd) * m;
+        mass += m;
+    }
+    let base = roots[0].rot;
+    let (weight, momentum) = (base.tmul_vec(scene.gravity * mass), base.tmul_vec(momentum));
+    [weight.x, weight.y, weight.z, momentum.x, momentum.y, momentum.z].map(f64::from)
 }
