@@ -118,11 +118,8 @@ struct Summary {
 }
 
 /// The range of offsets that lies within each of `ranges`, none if one of them is none.
-fn common(ranges: impl Iterator<Item = Option<[f64; 2]>>) -> Option<[f64; 2]> {
-    ranges.fold(Some([f64::NEG_INFINITY, f64::INFINITY]), |acc, r| match (acc, r) {
-        (Some([l, h]), Some([a, b])) => Some([l.max(a), h.min(b)]),
-        _ => None,
-    })
+fn common(mut ranges: impl Iterator<Item = Option<[f64; 2]>>) -> Option<[f64; 2]> {
+    ranges.try_fold([f64::NEG_INFINITY, f64::INFINITY], |[l, h], r| r.map(|[a, b]| [l.max(a), h.min(b)]))
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
