@@ -148,3 +148,60 @@ fn the_wrist_load_is_the_hand_beyond_the_wrist_link() {
     let along = w.com.dot(scene.endpoint_local) / scene.endpoint_local.dot(scene.endpoint_local);
     assert!(along > 0.0 && along < 1.0, "the load's centre at {along:.2} of the way to the end-effector point");
 }
+
+/// The wrist sensor's load against a second computation: its weight is the hand's mass (with the
+/// fingers and a payload) times gravity, and its momentum the mass-weighted velocity of the load's
+/// centres taken by central differences of their positions (forward kinematics alone), not from the
+/// joint-rate Jacobian the replay uses.
+#[test]
+fn the_wrist_load_weighs_the_hand_and_its_momentum_follows_its_positions() {
+    use simtwin::physics::kinematics::{forward_kinematics, Kinematics};
+    use simtwin::physics::step::base_transform;
+    let cfg = simtwin::config::Config::default_embedded();
+    let (scene, mut p) = cfg.model.build().unwrap();
+    p.payload_mass = 0.7;
+    let w = &scene.wrist_load;
+    let mut q = [0.0f32; simtwin::physics::tree::MAX_DOFS];
+    let mut qd = q;
+    for (k, &d) in scene.arm_dofs.iter().enumerate() {
+        q[d] = 0.3 - 0.1 * k as f32;
+        qd[d] = 0.4 + 0.15 * k as f32 * if k % 2 == 0 { 1.0 } else { -1.0 };
+    }
+    let load = simtwin::sysid::replay::wrist_load(&scene, &p, &q, &qd);
+    let fingers: f32 = w.below.iter().map(|&b| scene.tree.bodies[b].inertia.mass).sum();
+    let mass = w.mass + fingers + 0.7;
+    assert!((load[2] + 9.81 * mass as f64).abs() < 1e-4 && load[0].abs() < 1e-5 && load[1].abs() < 1e-5, "weight {load:?}");
+    // Centres of the load's parts in the world at q + s qd.
+    let roots = [base_transform(&p.robot_base), base_transform(&p.cabinet_base)];
+    let centre = |s: f64| -> [f64; 3] {
+        let mut qs = q;
+        for d in 0..qs.len() {
+            qs[d] = (q[d] as f64 + s * qd[d] as f64) as f32;
+        }
+        let mut kin = Kinematics::default();
+        forward_kinematics(&scene.tree, &roots, &qs, &mut kin);
+        let payload = simtwin::physics::math::Vec3::new(p.payload_com[0], p.payload_com[1], p.payload_com[2]);
+        let mut sum = [0.0; 3];
+        let parts = [(w.body, w.com, w.mass), (w.body, payload, 0.7)]
+            .into_iter()
+            .chain(w.below.iter().map(|&b| (b, scene.tree.bodies[b].inertia.com, scene.tree.bodies[b].inertia.mass)));
+        for (b, c, m) in parts {
+            let x = kin.x[b].point(c);
+            let x = roots[0].rot.tmul_vec(x);
+            for (s, v) in sum.iter_mut().zip([x.x, x.y, x.z]) {
+                *s += (m * v) as f64;
+            }
+        }
+        sum
+    };
+    let h = 1e-3;
+    let (a, b) = (centre(-h), centre(h));
+    for k in 0..3 {
+        let fd = (b[k] - a[k]) / (2.0 * h);
+        assert!(
+            (load[3 + k] - fd).abs() < 2e-3 * (1.0 + fd.abs()),
+            "momentum {k}: {} from the Jacobian, {fd} from positions",
+            load[3 + k]
+        );
+    }
+}

@@ -637,7 +637,7 @@ impl Replay {
 
 /// The hand a wrist sensor carries ([`crate::physics::scene::WristLoad`], with the payload) at `q`,
 /// `qd`: its weight and its momentum, in the robot's base frame, the wrench's.
-fn wrist_load(scene: &Scene<f32>, p: &Params<f32>, q: &[f32], qd: &[f32]) -> [f64; 6] {
+pub fn wrist_load(scene: &Scene<f32>, p: &Params<f32>, q: &[f32], qd: &[f32]) -> [f64; 6] {
     use crate::physics::kinematics::{forward_kinematics, point_velocity, Kinematics};
     use crate::physics::math::Vec3;
     let roots = [crate::physics::step::base_transform(&p.robot_base), crate::physics::step::base_transform(&p.cabinet_base)];
