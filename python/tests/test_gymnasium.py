@@ -58,9 +58,12 @@ def test_same_step_autoreset_reports_final_obs_and_final_info_with_masks():
     assert np.abs(np.stack(info["final_obs"]) - obs).max() > 1e-4
 
 
-def test_disabled_autoreset_waits_for_a_masked_reset():
+def _first_episode_beside_same_step(mode):
+    """A batch in `mode` and a self-resetting one, the same actions through the first episode (4
+    steps): the ending step's observation is the one that ended the episode, and its info carries
+    the episode's end. Returns both batches, the action stream and the ending step of each."""
     same = VecEnv(3, config=short(4), seed=2)
-    env = VecEnv(3, config=short(4), seed=2, autoreset_mode=AutoresetMode.DISABLED)
+    env = VecEnv(3, config=short(4), seed=2, autoreset_mode=mode)
     same.reset(seed=2)
     env.reset(seed=2)
     act = random_actions(env, 1)
@@ -69,11 +72,15 @@ def test_disabled_autoreset_waits_for_a_masked_reset():
         o_s, r_s, _, t_s, info_s = same.step(a)
         o, r, _, t, info = env.step(a)
     assert t.all() and "final_obs" not in info
-    # The step's observation is the one that ended the episode, and its info carries the episode's end.
     np.testing.assert_array_equal(o, np.stack(info_s["final_obs"]))
     np.testing.assert_array_equal(r, r_s)
     np.testing.assert_array_equal(info["episode_return"], info_s["final_info"]["episode_return"])
     assert info["_episode_return"].all()
+    return same, env, act, o_s, o
+
+
+def test_disabled_autoreset_waits_for_a_masked_reset():
+    same, env, act, o_s, o = _first_episode_beside_same_step(AutoresetMode.DISABLED)
     with pytest.raises(RuntimeError, match="reset"):
         env.step(act())
     mask = np.array([True, False, True])
@@ -90,19 +97,7 @@ def test_disabled_autoreset_waits_for_a_masked_reset():
 
 
 def test_next_step_autoreset_returns_the_last_observation_then_the_next_episodes_first():
-    same = VecEnv(3, config=short(4), seed=2)
-    env = VecEnv(3, config=short(4), seed=2, autoreset_mode=AutoresetMode.NEXT_STEP)
-    same.reset(seed=2)
-    env.reset(seed=2)
-    act = random_actions(env, 1)
-    for _ in range(4):
-        a = act()
-        o_s, r_s, _, t_s, info_s = same.step(a)
-        o, r, _, t, info = env.step(a)
-    assert t.all() and "final_obs" not in info
-    np.testing.assert_array_equal(o, np.stack(info_s["final_obs"]))
-    np.testing.assert_array_equal(r, r_s)
-    np.testing.assert_array_equal(info["episode_return"], info_s["final_info"]["episode_return"])
+    same, env, act, o_s, _ = _first_episode_beside_same_step(AutoresetMode.NEXT_STEP)
     # The reset step: its action is not used, the observation is the next episode's first (the one
     # the self-resetting batch returned), reward 0, no flags, no step info.
     o2, r2, term2, t2, info2 = env.step(np.full(env.action_space.shape, 1.0, np.float32))
