@@ -418,3 +418,47 @@ fn the_integral_term_matches_the_linear_closed_loop_and_removes_the_standing_err
     // After 6 s, three integral time constants and more: within 5% of the PD's standing error.
     assert!(pid_end.abs() < 0.05 * standing, "the PID servo still stands {pid_end} rad off");
 }
+
+/// The drives solved at rest (`physics::inverse::holding_offset`) against the solver itself: under the
+/// command it gives, the arm that a payload, a short compensation and an encoder offset would sag holds
+/// its pose (within 2e-3 rad over 3 s, the f32 solver's settling), where the pose itself as the command
+/// lets it sag by more than 0.02 rad; with an integral term the offset is the encoder's alone; with the
+/// nominal parameters every offset is exactly zero at every pose tried.
+#[test]
+fn the_holding_offset_holds_the_arm_where_its_pose_as_the_command_lets_it_sag() {
+    use simtwin::physics::inverse::holding_offset;
+    let w = World::new();
+    let q0 = w.scene.reset_configuration();
+    let mut rng = common::Rng(7);
+    for _ in 0..20 {
+        let mut q = q0.clone();
+        for &d in &w.scene.arm_dofs {
+            q[d] += rng.range(-0.4, 0.4) as f32;
+        }
+        let zero = holding_offset(&w.scene, &w.params, &q);
+        assert!(zero.iter().all(|&x| x == 0.0), "nominal parameters give a holding offset {zero:?}");
+    }
+    let mut p = w.params;
+    p.gravity_comp = 0.7;
+    p.payload_mass = 1.5;
+    let e1 = w.scene.arm_dofs[3];
+    p.q_offset[e1] = 0.03;
+    let drift = |p: &Params<f32>, offset: &[f32; MAX_DOFS]| {
+        let mut s = State::at_rest(&q0);
+        for &d in &w.scene.robot_dofs {
+            s.q_target[d] = q0[d] + offset[d];
+        }
+        w.steps(p, &mut s, w.seconds(3.0));
+        w.scene.arm_dofs.iter().map(|&d| (s.q[d] - q0[d]).abs()).fold(0.0f32, f32::max)
+    };
+    let offset = holding_offset(&w.scene, &p, &q0);
+    let held = drift(&p, &offset);
+    let sagged = drift(&p, &[0.0; MAX_DOFS]);
+    assert!(held < 2e-3, "under its holding command the arm moved {held} rad in 3 s");
+    assert!(sagged > 0.02, "the pose as the command should let this arm sag, it moved only {sagged} rad");
+    p.integral_rate = 2.0;
+    let with_integral = holding_offset(&w.scene, &p, &q0);
+    for &d in &w.scene.arm_dofs {
+        assert_eq!(with_integral[d], p.q_offset[d], "with an integral term the offset is the encoder's alone");
+    }
+}

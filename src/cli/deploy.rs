@@ -50,6 +50,11 @@ pub struct Args {
     pub robot_model: crate::twin::emulator::RobotModel,
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// With `--robot emulated`: the emulated robot's model before its hidden reality (default: the
+    /// `--config` model). Give the uncorrected configuration here to deploy a corrected twin
+    /// (`--config model.toml` from `simtwin diagnose`) against a robot that lacks the correction.
+    #[arg(long)]
+    pub emulated_config: Option<PathBuf>,
     /// Run folder (default `runs/deploy-<time>`).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -180,7 +185,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         RobotKind::Emulated => {
             let reality = crate::cli::emulate::hidden_reality(args.reality.as_deref())?;
-            let emulator = BaxterEmulator::new(&cfg.model, &reality, args.robot_model.config(reality.seed))?;
+            let robot_model = match &args.emulated_config {
+                Some(path) => Config::load(Some(path))?.model,
+                None => cfg.model.clone(),
+            };
+            let emulator = BaxterEmulator::new(&robot_model, &reality, args.robot_model.config(reality.seed))?;
             let mut robot = EmulatedRobot::new(emulator);
             robot.latency = args.latency;
             // Simulated time from zero, for the loop and for the emulated stamps alike.

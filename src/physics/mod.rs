@@ -1,6 +1,6 @@
 //! The reference solver, one file per stage as in MuJoCo's engine: kinematics, dynamics (mass matrix and
 //! bias forces), collision (primitive geometry), contacts (force model), drives (position mode, limits,
-//! friction), sensing and integration, put together by `step`. Everything is generic over
+//! friction), sensing and integration, put together by `step`; `inverse` solves the drives at rest for the command that holds a pose. Everything is generic over
 //! [`math::Real`]: `f32` for simulation (as the shaders), `f64` for checks. What the solver is given to
 //! step is the model's configuration ([`config`]: the scene, the solver's settings and the
 //! [`corrections`] diagnose finds).
@@ -12,6 +12,7 @@ pub mod corrections;
 pub mod drives;
 pub mod dynamics;
 pub mod integration;
+pub mod inverse;
 pub mod kinematics;
 pub mod math;
 pub mod scene;

@@ -86,6 +86,12 @@ pub struct CabinetEnv {
     bookkeeping_stale: bool,
     /// The DOFs the action components move, in order.
     action_dofs: Vec<usize>,
+    /// The demonstration aims its drive targets at the model's holding command for the pose its IK
+    /// chose ([`crate::physics::inverse::holding_offset`]), so that where the model's compensation
+    /// leaves weight to the servos (a payload) the hand still reaches the waypoints. Off in training,
+    /// whose demonstrations stay the paper's; the twin turns it on. Nothing changes with the nominal
+    /// model, whose offsets are zero.
+    pub demo_holds_pose: bool,
 }
 
 /// The observation of environment `e` at step `step` of episode `episode` (`at`), with its sensor
@@ -172,6 +178,7 @@ impl CabinetEnv {
                 Preset::Released => scene_dofs.0,
                 Preset::Paper => scene_dofs.1,
             },
+            demo_holds_pose: false,
         };
         env.reset_all()?;
         Ok(env)
@@ -615,6 +622,7 @@ impl CabinetEnv {
                 self.handle_start[e] + handle_error[e],
                 self.step_in_episode[e] as usize,
                 self.dt,
+                self.demo_holds_pose.then_some(&p),
                 a,
             );
         });

@@ -90,6 +90,12 @@ pub struct LoopReport {
     /// How far the twin's clock fell behind the loop's while it waited for the arm (s; see
     /// [`LoopConfig::wait_for_arm`]).
     pub twin_waited_s: f64,
+    /// The largest difference between a command and the twin's arm pose it was sent for (rad): the
+    /// holding offset of the twin's model ([`TwinSim::holding_command`]); zero with the nominal model.
+    pub holding_offset_max_rad: f64,
+    /// How far the measured hand (the twin's forward kinematics at the measured joints) stood from the
+    /// twin's hand over the policy phase (mm).
+    pub hand_tracking_mm: super::metrics::Percentiles,
     pub timing: TimingReport,
 }
 
@@ -266,6 +272,8 @@ fn run_inner(
         endpoint_states: SequenceTracker::default(),
         max_measured_force: 0.0,
         twin_waited_s: 0.0,
+        holding_offset_max_rad: 0.0,
+        hand_tracking_mm: super::metrics::Percentiles::of(&[], 1.0),
         timing: timing.report(period),
     };
 
@@ -299,11 +307,22 @@ fn run_inner(
         robot.wait_until(t)?;
     }
 
+    // Where the arm should stand, and the command that stands it there: under a policy, the command
+    // that holds the twin's pose on a robot that is the twin's model (the pose itself with the nominal
+    // model); a script's commands are sent as written (they are what an identification recorded).
+    let command_for = |twin: &TwinSim, pose: &[f64], driver: &Driver| match driver {
+        Driver::Policy(_) => twin.holding_command(pose),
+        Driver::Script(_) => pose.to_vec(),
+    };
     let start_pose = match &driver {
         Driver::Policy(_) => twin.start_pose(),
         Driver::Script(s) => s.commands[0].clone(),
     };
+    let start_command = command_for(twin, &start_pose, &driver);
     let mut previous = latest.q.clone();
+    // The twin's arm pose of the last command: where the model expects the measured arm.
+    let mut expected = latest.q.clone();
+    let mut hand_errors = Vec::new();
     let mut phase = Phase::Approach;
     let t0 = robot.now();
     let mut policy_start = f64::NAN;
@@ -329,19 +348,22 @@ fn run_inner(
         }
         let wanted = match phase {
             Phase::Approach => {
+                // At the start when the arm stands where the model says the start command holds it.
                 let at_start = latest.q.iter().zip(&start_pose).all(|(q, s)| (q - s).abs() < cfg.safety.approach_tolerance)
-                    && previous.iter().zip(&start_pose).all(|(c, s)| (c - s).abs() < 1e-9);
+                    && previous.iter().zip(&start_command).all(|(c, s)| (c - s).abs() < 1e-9);
                 if at_start && now - *at_start_since.get_or_insert(now) < cfg.rest_before_policy {
-                    start_pose.clone()
+                    expected = start_pose.clone();
+                    start_command.clone()
                 } else if at_start {
                     phase = Phase::Policy;
                     policy_start = now;
                     twin_clock_at = now;
                     report.approach_seconds = now - t0;
-                    match &driver {
+                    expected = match &driver {
                         Driver::Policy(_) => twin.arm_positions_at(0.0),
                         Driver::Script(s) => s.at(0.0),
-                    }
+                    };
+                    command_for(twin, &expected, &driver)
                 } else if now - t0 > cfg.safety.approach_timeout {
                     report.stop = Some(Stop::Start {
                         detail: format!(
@@ -353,7 +375,7 @@ fn run_inner(
                     break;
                 } else {
                     let step = cfg.safety.approach_speed * period;
-                    previous.iter().zip(&start_pose).map(|(c, s)| c + (s - c).clamp(-step, step)).collect()
+                    previous.iter().zip(&start_command).map(|(c, s)| c + (s - c).clamp(-step, step)).collect()
                 }
             }
             Phase::Policy => {
@@ -364,16 +386,17 @@ fn run_inner(
                             report.policy_seconds = tp;
                             break;
                         }
-                        s.at(tp)
+                        expected = s.at(tp);
+                        expected.clone()
                     }
                     Driver::Policy(policy) => {
                         let mut pace = cfg.wait_for_arm.map_or(1.0, |tolerance| {
-                            let error = latest.q.iter().zip(&previous).map(|(q, c)| (q - c).abs()).fold(0.0, f64::max);
+                            let error = latest.q.iter().zip(&expected).map(|(q, c)| (q - c).abs()).fold(0.0, f64::max);
                             // Waited for only while it is on its way: an arm held back by what the
                             // twin lacks (a cabinet nearer than the twin's) stands still, and then
                             // the twin goes on, so that the touch shows and the module can correct.
                             let toward: f64 =
-                                latest.qd.iter().zip(latest.q.iter().zip(&previous)).map(|(v, (q, c))| v * (c - q)).sum();
+                                latest.qd.iter().zip(latest.q.iter().zip(&expected)).map(|(v, (q, c))| v * (c - q)).sum();
                             let speed = latest.qd.iter().map(|v| v * v).sum::<f64>().sqrt();
                             let error = if toward > 0.0 && speed > ARM_MOVING { error } else { 0.0 };
                             let gripper_behind = latest
@@ -413,7 +436,15 @@ fn run_inner(
                         if report.task_done_at.is_none() {
                             twin.advance_to(twin_clock, &mut **policy)?;
                         }
-                        twin.arm_positions_at(twin_clock)
+                        if latest.q.len() == expected.len() {
+                            let (real, sim) = (twin.hand_position(&latest.q), twin.hand_position(&expected));
+                            hand_errors.push((0..3).map(|i| (real[i] - sim[i]).powi(2)).sum::<f64>().sqrt());
+                        }
+                        expected = twin.arm_positions_at(twin_clock);
+                        let command = twin.holding_command(&expected);
+                        let held = command.iter().zip(&expected).map(|(c, q)| (c - q).abs()).fold(0.0, f64::max);
+                        report.holding_offset_max_rad = report.holding_offset_max_rad.max(held);
+                        command
                     }
                 }
             }
@@ -478,6 +509,7 @@ fn run_inner(
     if report.policy_seconds == 0.0 && policy_start.is_finite() {
         report.policy_seconds = robot.now() - policy_start;
     }
+    report.hand_tracking_mm = super::metrics::Percentiles::of(&hand_errors, 1e3);
     Ok(finish(report, &latest, &limiter, &timing, twin, period))
 }
 

@@ -52,6 +52,8 @@ impl TwinSim {
         let mut task = task.clone();
         task.randomization.enabled = false;
         let mut env = CabinetEnv::new(model, &task, BackendKind::Cpu, AdapterKind::Hardware, 1, 0)?;
+        // The twin's demonstration holds its poses under the twin's model, as the loop's commands do.
+        env.demo_holds_pose = true;
         let obs = env.reset_all()?[0];
         let state = env.engine.read_state()?.get(0);
         let arm_names = env.scene.arm_dofs.iter().map(|&d| env.scene.tree.dofs[d].name.clone()).collect();
@@ -137,6 +139,35 @@ impl TwinSim {
         let w = if self.steps == 0 { 1.0 } else { (1.0 - (t1 - t) / self.dt).clamp(0.0, 1.0) };
         let (a, b) = (self.arm(&self.prev.q), self.arm(&self.state.q));
         a.iter().zip(&b).map(|(a, b)| a + (b - a) * w).collect()
+    }
+
+    /// The full DOF vector of the latest step with the arm's joints at `arm` (rad, arm order).
+    fn pose_with_arm(&self, arm: &[f64]) -> [f32; crate::physics::tree::MAX_DOFS] {
+        let mut q = self.state.q;
+        for (&d, &a) in self.env.scene.arm_dofs.iter().zip(arm) {
+            q[d] = a as f32;
+        }
+        q
+    }
+
+    /// The command that holds the arm at `arm` (rad, arm order) on a robot that is the twin's model:
+    /// the pose plus the model's holding offset ([`crate::physics::inverse::holding_offset`]), so that
+    /// where the model's compensation leaves weight to the servos (a payload, a compensation gain off
+    /// 1) or its encoders are offset, the real arm settles where the twin's arm is rather than below
+    /// it. Where the offset is zero (the nominal model) the command is `arm` itself, to the bit.
+    pub fn holding_command(&self, arm: &[f64]) -> Vec<f64> {
+        let offset = crate::physics::inverse::holding_offset(&self.env.scene, &self.params(), &self.pose_with_arm(arm));
+        self.env.scene.arm_dofs.iter().zip(arm).map(|(&d, &a)| if offset[d] == 0.0 { a } else { a + offset[d] as f64 }).collect()
+    }
+
+    /// The end-effector point (world frame, m) with the arm at `arm` (rad, arm order).
+    pub fn hand_position(&self, arm: &[f64]) -> [f64; 3] {
+        use crate::physics::kinematics::{forward_kinematics, Kinematics};
+        let (scene, p) = (&self.env.scene, self.params());
+        let roots = [crate::physics::step::base_transform(&p.robot_base), crate::physics::step::base_transform(&p.cabinet_base)];
+        let mut kin = Kinematics::default();
+        forward_kinematics(&scene.tree, &roots, &self.pose_with_arm(arm), &mut kin);
+        kin.x[scene.endpoint_body].point(scene.endpoint_local).to_array().map(|v| v as f64)
     }
 
     /// The gripper target of the latest step as Baxter's percentage (0 closed, 100 open).
