@@ -76,9 +76,10 @@ MEMBER_DEFAULTS = {
 }
 
 
-def build_member(offset, member, across=0.0, yaw=0.0):
+def build_member(offset, member, across=0.0, yaw=0.0, hidden=None):
     """The scene with the cabinet `offset` along the approach axis, `across` sideways (m) and turned by
-    `yaw` (rad) about its base, and the member's gripper and handle."""
+    `yaw` (rad) about its base, the member's gripper and handle, and the robot's `hidden` effects
+    (`mujoco_diagnose.CASES`' form; the delay and the encoder offset act in the node's loop)."""
     os.environ["NOSLIP"] = str(member["noslip"])
     compile_xml = mujoco.MjModel.from_xml_string
 
@@ -105,7 +106,7 @@ def build_member(offset, member, across=0.0, yaw=0.0):
 
     mujoco.MjModel.from_xml_string = edited
     try:
-        return md.build({"cabinet": (offset, across), "cabinet_yaw": yaw})
+        return md.build(dict(hidden or {}, cabinet=(offset, across), cabinet_yaw=yaw))
     finally:
         mujoco.MjModel.from_xml_string = compile_xml
 
@@ -170,7 +171,8 @@ def node(args):
     from std_msgs.msg import Float64
 
     member = dict(MEMBER_DEFAULTS, **json.loads(args.member))
-    m = build_member(args.offset, member, args.across, args.yaw)
+    hidden = json.loads(args.hidden)
+    m = build_member(args.offset, member, args.across, args.yaw, hidden)
     d = mujoco.MjData(m)
     lf, rf, drawer, qa, va, site, f_lo, f_hi = md.indices(m)
     grasp = RadiusGrasp(m, member["grasp_radius"]) if member["grasp"] == "radius" else None
@@ -184,6 +186,16 @@ def node(args):
     rng = np.random.default_rng(args.seed)
     bias = rng.uniform(-3.0, 3.0, 3) * member["force_bias"] / 3.0
     wrench_noise = member["wrench_noise"]
+    # Hidden in the robot's loop: commands acting `delay` s late, and encoders that read `offset` more
+    # than the joint is (the drive closes on the encoder; the joint states report the true angle, as
+    # `mujoco_diagnose.simulate` has it). The compensation's gain scales Baxter's gravity model, whose
+    # weight the wrench estimate removes.
+    delay_ticks = int(round(hidden.get("delay", 0.0) * RATE))
+    encoder = np.zeros(7)
+    if "offset" in hidden:
+        encoder[bc.ARM_JOINTS.index(hidden["offset"][0])] = hidden["offset"][1]
+    gcomp = hidden.get("gravcomp", 1.0)
+    past = []
 
     lock = threading.Lock()
     inbox = {"command": None, "at": None, "ratio": 0.3, "timeout": 0.2, "gripper": 100.0, "refused": 0, "commands": 0}
@@ -240,8 +252,12 @@ def node(args):
         else:
             # No command within the timeout: the arm leaves position mode and holds where it is.
             if held is None:
-                held = d.qpos[qa].copy()
+                held = d.qpos[qa].copy() + encoder
             desired = held
+        past.append(desired)
+        desired = past[max(len(past) - 1 - delay_ticks, 0)]
+        del past[:max(len(past) - 1 - delay_ticks, 0)]
+        desired = desired - encoder
         rate = max(min(ratio, 1.0), 0.0) * np.array(SPEED_LIMIT) * md.DT
         d.ctrl[7] = f_lo + np.clip(grip_percent, 0.0, 100.0) / 100.0 * (f_hi - f_lo)
         if grasp is not None:
@@ -258,7 +274,7 @@ def node(args):
         stamp = rospy.Time.now()
         act = d.actuator_force[:7].copy()
         effort = act + d.qfrc_gravcomp[va]
-        w = md.endpoint_wrench(m, d, va, site, d.qfrc_gravcomp[va] - effort)
+        w = md.endpoint_wrench(m, d, va, site, d.qfrc_gravcomp[va] / gcomp - effort)
         force = w[:3] + bias + wrench_noise * rng.standard_normal(3)
         torque = w[3:] + 0.1 * wrench_noise * rng.standard_normal(3)
         js = JointState()
@@ -352,7 +368,8 @@ def run_case(args, work, env, start, msgs, offset, with_module, episode, across=
     node_p = subprocess.Popen([sys.executable, os.path.abspath(__file__), "node", "--offset", repr(offset),
                                "--across", repr(across), "--yaw", repr(math.radians(yaw_deg)), "--seed",
                                str(seed), "--result", result, "--msgs", msgs, "--start", start,
-                               "--member", json.dumps(getattr(args, "member", {}))], env=env)
+                               "--member", json.dumps(getattr(args, "member", {})),
+                               "--hidden", json.dumps(getattr(args, "hidden", {}))], env=env)
     try:
         t0 = time.monotonic()
         while not os.path.exists(result + ".ready"):
@@ -361,6 +378,8 @@ def run_case(args, work, env, start, msgs, offset, with_module, episode, across=
             time.sleep(0.05)
         cmd = [BIN, "deploy", "--out", out]
         cmd += ["--run", args.run] if args.run else ["--policy", "demo"]
+        if getattr(args, "config", None):
+            cmd += ["--config", args.config]
         if with_module:
             cmd += ["--twin", args.twin]
         else:
@@ -427,6 +446,7 @@ def main():
     n.add_argument("--msgs", required=True)
     n.add_argument("--start", required=True)
     n.add_argument("--member", default="{}", help="the stand-in's gripper, sensor and handle (JSON; MEMBER_DEFAULTS)")
+    n.add_argument("--hidden", default="{}", help="effects hidden in the robot (JSON; mujoco_diagnose.CASES' form)")
     ap.add_argument("--run", help="a training run whose SAC policy deploy runs (default: the demonstration)")
     ap.add_argument("--twin", help="the Twin-Net (default: the run's)")
     ap.add_argument("--offsets-cm", default="-6,-4,-2,0,2,4,6")
@@ -436,10 +456,13 @@ def main():
     ap.add_argument("--seed", type=int, default=500)
     ap.add_argument("--only-module", action="store_true", help="skip the cases without the module")
     ap.add_argument("--member", default="{}", help="the stand-in's gripper, sensor and handle (JSON; MEMBER_DEFAULTS)")
+    ap.add_argument("--hidden", default="{}", help="effects hidden in the robot (JSON; mujoco_diagnose.CASES' form)")
+    ap.add_argument("--config", help="the twin's model for deploy (a model.toml from diagnose)")
     args = ap.parse_args()
     if args.mode == "node":
         return node(args)
     args.member = json.loads(args.member)
+    args.hidden = json.loads(args.hidden)
     args.twin = args.twin or (os.path.join(args.run, "twin") if args.run else None)
     if not args.twin:
         sys.exit("give --twin (a Twin-Net) or --run (a main-job run holding one)")
