@@ -68,4 +68,6 @@ fn deploy_says_what_is_missing() {
     assert!(e.contains("--policy sac"), "{e}");
     let e = run(&["--robot", "emulated"]);
     assert!(e.contains("--policy demo or --run RUN"), "{e}");
+    let e = run(&["--policy", "demo", "--robot", "emulated", "--emulated-config", "no-such-robot.toml"]);
+    assert!(e.contains("no-such-robot.toml"), "{e}");
 }

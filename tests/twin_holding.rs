@@ -89,3 +89,31 @@ fn under_the_corrected_compensation_the_hand_tracks_as_on_the_clean_robot() {
         median(&clean)
     );
 }
+
+/// An identification on a robot whose model is wrong: the arm cannot reach the sweep's first command
+/// within the approach tolerance (a 2.5 kg payload sags it 0.06 rad), so `excite` starts the sweep once
+/// the arm has settled near it, and the report says how far off it stood.
+#[test]
+fn an_identification_starts_once_the_arm_has_settled_off_its_first_command() {
+    use simtwin::twin::{play_script, Script};
+    let cfg = Config::default_embedded();
+    let reality = Reality::from_toml_str(&format!("{NOISE}\n[[effect]]\nname = \"payload\"\nmass = 2.5\n"), "hidden").unwrap();
+    let play = |loop_cfg: &LoopConfig| {
+        let emulator = BaxterEmulator::new(&cfg.model, &reality, EmulatorConfig::default()).unwrap();
+        let mut robot = EmulatedRobot::new(emulator);
+        let mut twin = TwinSim::new(&cfg.model, &cfg.task).unwrap();
+        let script = Script { commands: vec![twin.start_pose(); 200], rate: 100.0 };
+        play_script(&mut robot, &mut twin, &script, &mut [], loop_cfg, &AtomicBool::new(false)).unwrap()
+    };
+    let strict = play(&LoopConfig::default());
+    assert!(matches!(strict.stop, Some(Stop::Start { .. })), "{:?}", strict.stop);
+    let settle = simtwin::cli::excite::SETTLE_TOLERANCE;
+    let report = play(&LoopConfig { settle_tolerance: Some(settle), ..LoopConfig::default() });
+    assert_eq!(report.stop, None, "{report:#?}");
+    assert!(
+        report.start_error_rad > 0.03 && report.start_error_rad < settle,
+        "started {} rad from the first command",
+        report.start_error_rad
+    );
+    assert!((report.policy_seconds - 2.0).abs() < 0.05, "played {:.2} s of 2 s", report.policy_seconds);
+}

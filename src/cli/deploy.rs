@@ -148,6 +148,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     anyhow::ensure!((0.0..=1.0).contains(&args.speed_ratio), "--speed-ratio {}: must be in 0..1", args.speed_ratio);
     anyhow::ensure!(args.command_timeout > 0.0, "--command-timeout must be positive");
     anyhow::ensure!(args.duration.is_none_or(|d| d > 0.0), "--duration must be positive");
+    // The emulated robot's model, read before anything is written.
+    let robot_model = match &args.emulated_config {
+        Some(path) => Config::load(Some(path))?.model,
+        None => cfg.model.clone(),
+    };
     let mut twin = TwinSim::new(&cfg.model, &cfg.task)?;
     let nominal_x = twin.params().cabinet_base[0] as f64;
     let mut policy = policy(&args, &twin)?;
@@ -185,10 +190,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         RobotKind::Emulated => {
             let reality = crate::cli::emulate::hidden_reality(args.reality.as_deref())?;
-            let robot_model = match &args.emulated_config {
-                Some(path) => Config::load(Some(path))?.model,
-                None => cfg.model.clone(),
-            };
             let emulator = BaxterEmulator::new(&robot_model, &reality, args.robot_model.config(reality.seed))?;
             let mut robot = EmulatedRobot::new(emulator);
             robot.latency = args.latency;

@@ -111,6 +111,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// How far (rad, each joint) the arm may have settled from the sweep's first command for the sweep to
+/// start: a robot whose model is wrong stands off its commands (a 2.5 kg payload the model does not
+/// know of sags Baxter's shoulder 0.06 rad), and that standing error is what the sweep is to measure.
+pub const SETTLE_TOLERANCE: f64 = 0.2;
+
 /// The trajectory through the twin loop against the robot at ROS_MASTER_URI, recorded as deploy
 /// records its sessions. A safety stop keeps what was recorded up to it and fails the command.
 fn play_on_ros(args: &Args, cfg: &Config, traj: &Excitation, out: &Path) -> anyhow::Result<()> {
@@ -129,6 +134,7 @@ fn play_on_ros(args: &Args, cfg: &Config, traj: &Excitation, out: &Path) -> anyh
     let loop_cfg = LoopConfig {
         settings: RobotSettings { speed_ratio: args.speed_ratio, ..LoopConfig::default().settings },
         safety,
+        settle_tolerance: Some(SETTLE_TOLERANCE),
         ..LoopConfig::default()
     };
     let interrupt = Arc::new(AtomicBool::new(false));

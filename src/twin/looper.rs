@@ -50,6 +50,12 @@ pub struct LoopConfig {
     /// command (see `gripper_moving`), so that the twin does not pull before the real fingers have
     /// closed. Never more than `MAX_WAIT` at a stretch. `None`: the twin runs on the loop's clock.
     pub wait_for_arm: Option<f64>,
+    /// A script starts once the arm has stopped (its speed under `ARM_MOVING`) within this of the
+    /// script's first command (rad), as well as once it is within the approach tolerance: an
+    /// identification measures how far the arm stands from its commands (an unknown payload, a
+    /// compensation error), so it waits for the arm to settle rather than to arrive. `None`: the
+    /// approach tolerance alone, as for a policy.
+    pub settle_tolerance: Option<f64>,
 }
 
 impl Default for LoopConfig {
@@ -63,6 +69,7 @@ impl Default for LoopConfig {
             hold_when_done: true,
             rest_before_policy: 1.0,
             wait_for_arm: Some(WAIT_FOR_ARM),
+            settle_tolerance: None,
         }
     }
 }
@@ -96,6 +103,8 @@ pub struct LoopReport {
     /// How far the measured hand (the twin's forward kinematics at the measured joints) stood from the
     /// twin's hand over the policy phase (mm).
     pub hand_tracking_mm: super::metrics::Percentiles,
+    /// The largest joint error from the start pose when the policy (or script) began (rad).
+    pub start_error_rad: f64,
     pub timing: TimingReport,
 }
 
@@ -274,6 +283,7 @@ fn run_inner(
         twin_waited_s: 0.0,
         holding_offset_max_rad: 0.0,
         hand_tracking_mm: super::metrics::Percentiles::of(&[], 1.0),
+        start_error_rad: 0.0,
         timing: timing.report(period),
     };
 
@@ -348,8 +358,12 @@ fn run_inner(
         }
         let wanted = match phase {
             Phase::Approach => {
-                // At the start when the arm stands where the model says the start command holds it.
-                let at_start = latest.q.iter().zip(&start_pose).all(|(q, s)| (q - s).abs() < cfg.safety.approach_tolerance)
+                // At the start when the arm stands where the model says the start command holds it
+                // (or, for a script with a settle tolerance, has stopped near it).
+                let error = latest.q.iter().zip(&start_pose).map(|(q, s)| (q - s).abs()).fold(0.0, f64::max);
+                let still = latest.qd.iter().map(|v| v * v).sum::<f64>().sqrt() < ARM_MOVING;
+                let settled = matches!(driver, Driver::Script(_)) && cfg.settle_tolerance.is_some_and(|t| error < t && still);
+                let at_start = (error < cfg.safety.approach_tolerance || settled)
                     && previous.iter().zip(&start_command).all(|(c, s)| (c - s).abs() < 1e-9);
                 if at_start && now - *at_start_since.get_or_insert(now) < cfg.rest_before_policy {
                     expected = start_pose.clone();
@@ -359,6 +373,7 @@ fn run_inner(
                     policy_start = now;
                     twin_clock_at = now;
                     report.approach_seconds = now - t0;
+                    report.start_error_rad = error;
                     expected = match &driver {
                         Driver::Policy(_) => twin.arm_positions_at(0.0),
                         Driver::Script(s) => s.at(0.0),
@@ -368,8 +383,7 @@ fn run_inner(
                     report.stop = Some(Stop::Start {
                         detail: format!(
                             "the arm did not reach the start pose within {:.0} s (largest error {:.3} rad)",
-                            cfg.safety.approach_timeout,
-                            latest.q.iter().zip(&start_pose).map(|(q, s)| (q - s).abs()).fold(0.0, f64::max)
+                            cfg.safety.approach_timeout, error
                         ),
                     });
                     break;

@@ -4,7 +4,8 @@ whose robot hides effects that the twin's model lacks (not part of `cargo test`)
 For every case, on a fresh ROS master, with the stand-in of `mujoco_deploy.py` (its own contact
 model, servos, gravity compensation and wrench estimate) and the cabinet at its nominal place:
 
-1. before: `simtwin deploy --policy demo` with the nominal model, with the Twin module and without;
+1. before: `simtwin deploy --policy demo` (or `--run RUN`, a learned policy) with the nominal model,
+   with the Twin module and without;
 2. `simtwin excite --play ros` on the robot, recording its session.bag;
 3. `simtwin diagnose --measured session.bag`, which writes the corrected `model.toml`;
 4. after: `simtwin deploy --config model.toml`, with the module and without.
@@ -112,13 +113,17 @@ def deployments(args, work, env, start, msgs, hidden, config, tag):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("cases", nargs="*", help=f"cases to run (default all): {', '.join(CASES)}")
-    ap.add_argument("--twin", required=True, help="the Twin-Net for the module")
+    ap.add_argument("--twin", help="the Twin-Net for the module (default: the run's)")
+    ap.add_argument("--run", help="a training run whose SAC policy deploy runs (default: the demonstration)")
     ap.add_argument("--episodes", type=int, default=3)
     ap.add_argument("--seed", type=int, default=900)
     ap.add_argument("--member", default="{}", help="the stand-in's gripper, sensor and handle (JSON; MEMBER_DEFAULTS)")
     ap.add_argument("--out", help="where the summary JSON goes (default: the work folder)")
     args = ap.parse_args()
-    args.member, args.run = json.loads(args.member), None
+    args.member = json.loads(args.member)
+    args.twin = args.twin or (os.path.join(args.run, "twin") if args.run else None)
+    if not args.twin:
+        sys.exit("give --twin (a Twin-Net) or --run (a main-job run holding one)")
     names = args.cases or list(CASES)
     work = tempfile.mkdtemp(prefix="simtwin-close-loop-")
     msgs = os.path.join(work, "py")
@@ -144,6 +149,9 @@ def main():
                     sel = [r for r in rows if r["module"] == module]
                     row[f"{tag}_{'with' if module else 'without'}"] = rate(sel)
                     row[f"{tag}_{'with' if module else 'without'}_openings"] = [r["opening"] for r in sel]
+                    hand = sorted(r["hand_mm_p50"] for r in sel if r.get("hand_mm_p50") is not None)
+                    row[f"{tag}_{'with' if module else 'without'}_hand_mm"] = hand[len(hand) // 2] if hand else None
+                    row[f"{tag}_{'with' if module else 'without'}_corrections"] = sum(r["corrections"] for r in sel)
             summary.append(row)
     finally:
         master.send_signal(signal.SIGINT)

@@ -401,6 +401,7 @@ def run_case(args, work, env, start, msgs, offset, with_module, episode, across=
         "stop": stop, "corrections": len(report.get("corrections", [])), "kept": len(kept),
         "twin_cabinet_offset": report.get("twin_cabinet_offset_m"), "refused": sim["refused"],
         "hz": report.get("timing", {}).get("rate_hz"),
+        "hand_mm_p50": (report.get("hand_tracking_mm") or {}).get("p50"),
         "estimate": estimate_summary(report.get("twin_estimate"), offset),
     }
 
