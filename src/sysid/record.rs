@@ -121,7 +121,7 @@ pub fn record_demo(
             let f = features(&scene, &frames, &p, &s);
             let k = j / model.physics.substeps;
             if !rc.short_of_stop || k < pull_end + HOLD_AFTER_PULL {
-                demo_action(&scene, &task, &roots, &plan, &f, handle_start, k, dt, None, &mut a);
+                demo_action(&scene, &task, &roots, &plan, &f, handle_start, k, dt, &mut a);
             } else {
                 if !released {
                     // Let go where the arm is, not where the pull told it to be: the bar holds the hand

@@ -10,13 +10,10 @@ use super::config::{DemoConfig, Preset, TaskConfig};
 use super::observation::Features;
 use crate::physics::kinematics::{solve_ik, IkTarget};
 use crate::physics::math::{Mat3, Transform, Vec3};
-use crate::physics::{Params, Scene};
+use crate::physics::Scene;
 
 /// The demonstration's action for one environment at `step` of its episode. `q_target` is the position
 /// target the drives currently hold (the action integrates onto it), `features` the current geometry.
-/// With `holding` (the environment's parameters) the target is the command that holds the IK's pose
-/// under that model, not the pose itself (see [`crate::physics::inverse`]).
-#[allow(clippy::too_many_arguments)]
 pub fn demo_action(
     scene: &Scene<f32>,
     task: &TaskConfig,
@@ -26,7 +23,6 @@ pub fn demo_action(
     handle_at_start: Vec3<f32>,
     step: usize,
     dt: f32,
-    holding: Option<&Params<f32>>,
     action: &mut [f32],
 ) {
     let c: &DemoConfig = &task.demo;
@@ -63,14 +59,6 @@ pub fn demo_action(
         Preset::Paper => scene.arm_dofs.iter().copied().filter(|&d| scene.tree.dofs[d].name != "right_e0").collect(),
     };
     solve_ik(&scene.tree, roots, &mut q, &active, &target, c.lambda as f32, 30);
-    if let Some(p) = holding {
-        let offset = crate::physics::inverse::holding_offset(scene, p, &q);
-        for &d in &active {
-            if offset[d] != 0.0 {
-                q[d] += offset[d];
-            }
-        }
-    }
     // Scale the whole joint step down to the action bound rather than clipping each joint, so the arm
     // keeps the direction the IK chose (clipping joint by joint bends the path).
     let scale = dt * task.action_speed as f32;

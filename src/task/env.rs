@@ -86,12 +86,14 @@ pub struct CabinetEnv {
     bookkeeping_stale: bool,
     /// The DOFs the action components move, in order.
     action_dofs: Vec<usize>,
-    /// The demonstration aims its drive targets at the model's holding command for the pose its IK
-    /// chose ([`crate::physics::inverse::holding_offset`]), so that where the model's compensation
-    /// leaves weight to the servos (a payload) the hand still reaches the waypoints. Off in training,
-    /// whose demonstrations stay the paper's; the twin turns it on. Nothing changes with the nominal
-    /// model, whose offsets are zero.
-    pub demo_holds_pose: bool,
+    /// The drives hold the policy's targets as poses: each arm joint's drive target is the policy's
+    /// target plus the model's holding offset there ([`crate::physics::inverse::holding_offset`]), so
+    /// that where the model's compensation leaves weight to the servos (a payload, a compensation gain
+    /// off 1) the arm still stands where the policy put it, as it did in training. Off in training;
+    /// the twin turns it on (so that its arm, and the real arm it commands, follow the policy as on the
+    /// nominal robot). Nothing changes with the nominal model, whose offsets are zero. Host steps only:
+    /// the twin runs on the CPU.
+    pub holds_pose: bool,
 }
 
 /// The observation of environment `e` at step `step` of episode `episode` (`at`), with its sensor
@@ -178,7 +180,7 @@ impl CabinetEnv {
                 Preset::Released => scene_dofs.0,
                 Preset::Paper => scene_dofs.1,
             },
-            demo_holds_pose: false,
+            holds_pose: false,
         };
         env.reset_all()?;
         Ok(env)
@@ -245,7 +247,7 @@ impl CabinetEnv {
         self.bookkeeping_stale = false;
         self.engine.set_params(&self.params)?;
         self.engine.reset(&vec![true; self.envs])?;
-        self.engine.set_targets(&self.targets)?;
+        self.push_targets()?;
         self.guard_seen = self.engine.guard_resets()?;
         if let Some(device) = &self.device {
             use super::gpu::*;
@@ -302,7 +304,7 @@ impl CabinetEnv {
         for e in 0..n {
             self.apply(e, &noisy[e * k..(e + 1) * k]);
         }
-        self.engine.set_targets(&self.targets)?;
+        self.push_targets()?;
         self.engine.step()?;
         let state = self.engine.read_state()?;
         let guard = self.engine.guard_resets()?;
@@ -366,7 +368,7 @@ impl CabinetEnv {
         if mask.iter().any(|m| *m) {
             self.engine.set_params(&self.params)?;
             self.engine.reset(&mask)?;
-            self.engine.set_targets(&self.targets)?;
+            self.push_targets()?;
         }
         Ok(out)
     }
@@ -552,7 +554,7 @@ impl CabinetEnv {
         self.gripped[e] = false;
         let g = &self.scene.tree.dofs[self.scene.gripper_dof];
         self.targets[self.scene.gripper_dof * self.envs + e] = g.upper;
-        self.engine.set_targets(&self.targets)?;
+        self.push_targets()?;
         self.step_in_episode[e] = 0;
         self.returns[e] = 0.0;
         let p = self.params.get(e);
@@ -560,6 +562,26 @@ impl CabinetEnv {
         let f = features(&self.scene, &self.frames, &p, &s);
         self.last_features[e] = f;
         Ok(self.observation(e, &s, &f))
+    }
+
+    /// Sends the position targets to the engine: the policy's own, or with [`CabinetEnv::holds_pose`]
+    /// the commands that hold them.
+    fn push_targets(&mut self) -> anyhow::Result<()> {
+        if !self.holds_pose {
+            return self.engine.set_targets(&self.targets);
+        }
+        let n = self.envs;
+        let mut held = self.targets.clone();
+        for e in 0..n {
+            let pose: Vec<f32> = (0..MAX_DOFS).map(|d| self.targets[d * n + e]).collect();
+            let offset = crate::physics::inverse::holding_offset(&self.scene, &self.params.get(e), &pose);
+            for &d in &self.scene.arm_dofs {
+                if offset[d] != 0.0 {
+                    held[d * n + e] += offset[d];
+                }
+            }
+        }
+        self.engine.set_targets(&held)
     }
 
     /// Integrates one environment's action onto its position targets (the released code's mapping).
@@ -622,7 +644,6 @@ impl CabinetEnv {
                 self.handle_start[e] + handle_error[e],
                 self.step_in_episode[e] as usize,
                 self.dt,
-                self.demo_holds_pose.then_some(&p),
                 a,
             );
         });
@@ -665,7 +686,7 @@ impl CabinetEnv {
         }
         self.engine.set_params(&self.params)?;
         self.engine.reset(&mask)?;
-        self.engine.set_targets(&self.targets)?;
+        self.push_targets()?;
         let guard = self.engine.guard_resets()?;
         for &(e, _) in which {
             self.guard_seen[e] = guard[e];
@@ -734,7 +755,7 @@ impl CabinetEnv {
         }
         self.engine.set_params(&self.params)?;
         self.engine.write_state(&state)?;
-        self.engine.set_targets(&self.targets)?;
+        self.push_targets()?;
         Ok(which.iter().map(|(e, snap)| self.observation(*e, &snap.state, &self.last_features[*e])).collect())
     }
 

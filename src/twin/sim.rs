@@ -52,8 +52,9 @@ impl TwinSim {
         let mut task = task.clone();
         task.randomization.enabled = false;
         let mut env = CabinetEnv::new(model, &task, BackendKind::Cpu, AdapterKind::Hardware, 1, 0)?;
-        // The twin's demonstration holds its poses under the twin's model, as the loop's commands do.
-        env.demo_holds_pose = true;
+        // The twin's drives hold the policy's targets under the twin's model, as the loop's commands
+        // hold the twin's poses on the robot: the policy meets the arm it was trained on.
+        env.holds_pose = true;
         let obs = env.reset_all()?[0];
         let state = env.engine.read_state()?.get(0);
         let arm_names = env.scene.arm_dofs.iter().map(|&d| env.scene.tree.dofs[d].name.clone()).collect();

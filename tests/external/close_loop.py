@@ -104,10 +104,67 @@ def deployments(args, work, env, start, msgs, hidden, config, tag):
         for with_module in (False, True):
             sub = os.path.join(work, tag)
             os.makedirs(sub, exist_ok=True)
-            r = mdp.run_case(runner, sub, env, start, msgs, 0.0, with_module, episode)
-            print(json.dumps(dict(r, phase=tag)), flush=True)
+            r = dict(mdp.run_case(runner, sub, env, start, msgs, 0.0, with_module, episode), phase=tag)
+            print(json.dumps(r), flush=True)
             rows.append(r)
     return rows
+
+
+def case_row(name, rows, named, verdict):
+    """One case's summary from its deployments (`rows`, tagged with their `phase`) and diagnosis."""
+    hidden, role = CASES[name]
+    row = {"case": name, "role": role, "hidden": hidden, "named": named, "verdict": verdict}
+    for tag in ("before", "after"):
+        for module in (True, False):
+            sel = [r for r in rows if r["phase"] == f"{name}-{tag}" and r["module"] == module]
+            key = f"{tag}_{'with' if module else 'without'}"
+            row[key] = rate(sel)
+            row[f"{key}_openings"] = [r["opening"] for r in sel]
+            hand = sorted(r["hand_mm_p50"] for r in sel if r.get("hand_mm_p50") is not None)
+            row[f"{key}_hand_mm"] = round(hand[len(hand) // 2], 1) if hand else None
+            row[f"{key}_corrections"] = sum(r["corrections"] for r in sel)
+    return row
+
+
+def print_table(summary):
+    clean = next((r for r in summary if r["case"] == "none"), None)
+    print(f"\n{'case':28} {'role':5} {'named':44} {'before w/ | w/o':30} {'after w/ | w/o':30} gap closed w/ | w/o")
+    for r in summary:
+        closed = []
+        for module in ("with", "without"):
+            b, a = r[f"before_{module}"], r[f"after_{module}"]
+            ref = clean[f"before_{module}"]["rate"] if clean else 1.0
+            closed.append("-" if ref - b["rate"] <= 0 else f"{(a['rate'] - b['rate']) / (ref - b['rate']):.2f}")
+        named = ", ".join(f"{n}{'(' + j + ')' if j else ''} {list(p.values())}" for n, j, p in r["named"]) or "nothing"
+        fmt = lambda x: f"{x['k']}/{x['n']} {x['ci95']}"
+        print(f"{r['case']:28} {r['role']:5} {named[:44]:44} {fmt(r['before_with'])} | {fmt(r['before_without'])}   "
+              f"{fmt(r['after_with'])} | {fmt(r['after_without'])}   {' | '.join(closed)}")
+
+
+def from_logs(paths):
+    """The summary rebuilt from what earlier runs printed (their JSON lines), cases in order of appearance."""
+    rows, diagnoses = {}, {}
+    for path in paths:
+        for line in open(path):
+            try:
+                r = json.loads(line)
+            except ValueError:
+                continue
+            if "named" in r:
+                diagnoses[r["case"]] = r
+            elif "phase" in r:
+                # A later log's run of the same deployment replaces an earlier one's.
+                rows[(r["phase"], r["module"], r["episode"])] = r
+    return [case_row(c, list(rows.values()), d["named"], d["verdict"]) for c, d in diagnoses.items()]
+
+
+def stop(master):
+    master.send_signal(signal.SIGINT)
+    try:
+        master.wait(timeout=30)
+    except subprocess.TimeoutExpired:
+        master.kill()
+        master.wait()
 
 
 def main():
@@ -119,7 +176,17 @@ def main():
     ap.add_argument("--seed", type=int, default=900)
     ap.add_argument("--member", default="{}", help="the stand-in's gripper, sensor and handle (JSON; MEMBER_DEFAULTS)")
     ap.add_argument("--out", help="where the summary JSON goes (default: the work folder)")
+    ap.add_argument("--from-log", nargs="+", help="summarise the JSON lines earlier runs printed instead of running")
+    ap.add_argument("--models", help="a folder of earlier diagnoses (diagnose-CASE/): deploy only after them, "
+                                     "to measure a change of the deployment on the same corrected models")
     args = ap.parse_args()
+    if args.from_log:
+        summary = from_logs(args.from_log)
+        print_table(summary)
+        if args.out:
+            os.makedirs(args.out, exist_ok=True)
+            json.dump(summary, open(os.path.join(args.out, "close_loop.json"), "w"), indent=1)
+        return
     args.member = json.loads(args.member)
     args.twin = args.twin or (os.path.join(args.run, "twin") if args.run else None)
     if not args.twin:
@@ -137,37 +204,22 @@ def main():
     summary = []
     try:
         for name in names:
-            hidden, role = CASES[name]
-            before = deployments(args, work, env, start, msgs, hidden, None, f"{name}-before")
-            bag = excite(args, work, env, start, msgs, name, hidden)
-            model, named, verdict, seconds = diagnose(work, name, bag)
+            hidden, _ = CASES[name]
+            if args.models:
+                rows, folder = [], os.path.join(args.models, f"diagnose-{name}")
+                model, rep = os.path.join(folder, "model.toml"), json.load(open(os.path.join(folder, "report.json")))
+                named = [(e["name"], e.get("joint"), {k: round(v, 4) for k, v in e["params"].items()}) for e in rep["effects"]]
+                verdict, seconds = rep.get("verdict"), None
+            else:
+                rows = deployments(args, work, env, start, msgs, hidden, None, f"{name}-before")
+                bag = excite(args, work, env, start, msgs, name, hidden)
+                model, named, verdict, seconds = diagnose(work, name, bag)
             print(json.dumps({"case": name, "named": named, "verdict": verdict, "diagnose_s": seconds}), flush=True)
-            after = deployments(args, work, env, start, msgs, hidden, model, f"{name}-after")
-            row = {"case": name, "role": role, "hidden": hidden, "named": named, "verdict": verdict}
-            for tag, rows in (("before", before), ("after", after)):
-                for module in (True, False):
-                    sel = [r for r in rows if r["module"] == module]
-                    row[f"{tag}_{'with' if module else 'without'}"] = rate(sel)
-                    row[f"{tag}_{'with' if module else 'without'}_openings"] = [r["opening"] for r in sel]
-                    hand = sorted(r["hand_mm_p50"] for r in sel if r.get("hand_mm_p50") is not None)
-                    row[f"{tag}_{'with' if module else 'without'}_hand_mm"] = hand[len(hand) // 2] if hand else None
-                    row[f"{tag}_{'with' if module else 'without'}_corrections"] = sum(r["corrections"] for r in sel)
-            summary.append(row)
+            rows += deployments(args, work, env, start, msgs, hidden, model, f"{name}-after")
+            summary.append(case_row(name, rows, named, verdict))
     finally:
-        master.send_signal(signal.SIGINT)
-        master.wait(timeout=30)
-    clean = next((r for r in summary if r["case"] == "none"), None)
-    print(f"\n{'case':28} {'role':5} {'named':44} {'before w/ | w/o':16} {'after w/ | w/o':16} gap closed w/ | w/o")
-    for r in summary:
-        cells, closed = [], []
-        for module in ("with", "without"):
-            b, a = r[f"before_{module}"], r[f"after_{module}"]
-            ref = clean[f"before_{module}"]["rate"] if clean else 1.0
-            closed.append("-" if ref - b["rate"] <= 0 else f"{(a['rate'] - b['rate']) / (ref - b['rate']):.2f}")
-        named = ", ".join(f"{n}{'(' + j + ')' if j else ''} {list(p.values())}" for n, j, p in r["named"]) or "nothing"
-        fmt = lambda x: f"{x['k']}/{x['n']} {x['ci95']}"
-        print(f"{r['case']:28} {r['role']:5} {named[:44]:44} {fmt(r['before_with'])} | {fmt(r['before_without'])}   "
-              f"{fmt(r['after_with'])} | {fmt(r['after_without'])}   {' | '.join(closed)}")
+        stop(master)
+    print_table(summary)
     path = os.path.join(args.out or work, "close_loop.json")
     os.makedirs(os.path.dirname(path), exist_ok=True)
     json.dump(summary, open(path, "w"), indent=1)
