@@ -158,15 +158,6 @@ def from_logs(paths):
     return [case_row(c, list(rows.values()), d["named"], d["verdict"]) for c, d in diagnoses.items()]
 
 
-def stop(master):
-    master.send_signal(signal.SIGINT)
-    try:
-        master.wait(timeout=30)
-    except subprocess.TimeoutExpired:
-        master.kill()
-        master.wait()
-
-
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("cases", nargs="*", help=f"cases to run (default all): {', '.join(CASES)}")
@@ -218,7 +209,7 @@ def main():
             rows += deployments(args, work, env, start, msgs, hidden, model, f"{name}-after")
             summary.append(case_row(name, rows, named, verdict))
     finally:
-        stop(master)
+        mdp.stop_master(master)
     print_table(summary)
     path = os.path.join(args.out or work, "close_loop.json")
     os.makedirs(os.path.dirname(path), exist_ok=True)

@@ -23,7 +23,6 @@ node and a deploy over a real master on a free loopback port.
 import argparse
 import json
 import os
-import signal
 import subprocess
 import sys
 import tempfile
@@ -85,8 +84,7 @@ def main():
                             with open(args.json_out, "a") as f:
                                 f.write(json.dumps(r) + "\n")
     finally:
-        master.send_signal(signal.SIGINT)
-        master.wait(timeout=30)
+        mdp.stop_master(master)
     summarize(rows)
     print(f"data in {work}")
 

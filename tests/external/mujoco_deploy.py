@@ -327,6 +327,16 @@ def node(args):
 # ------------------------------------------------------------------------------------------------
 # The harness.
 # ------------------------------------------------------------------------------------------------
+def stop_master(master):
+    """Stops a rosmaster: SIGINT, and a kill if it has not gone within 30 s (one once hung a whole run)."""
+    master.send_signal(signal.SIGINT)
+    try:
+        master.wait(timeout=30)
+    except subprocess.TimeoutExpired:
+        master.kill()
+        master.wait()
+
+
 def free_port():
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -485,8 +495,7 @@ def main():
                     rows.append(r)
                     print(json.dumps(r), flush=True)
     finally:
-        master.send_signal(signal.SIGINT)
-        master.wait(timeout=30)
+        stop_master(master)
     for with_module in [False, True]:
         sel = [r for r in rows if r["module"] == with_module]
         if not sel:
