@@ -389,7 +389,10 @@ fn run_inner(
                     break;
                 } else {
                     let step = cfg.safety.approach_speed * period;
-                    previous.iter().zip(&start_command).map(|(c, s)| c + (s - c).clamp(-step, step)).collect()
+                    let ramp: Vec<f64> =
+                        previous.iter().zip(&start_command).map(|(c, s)| c + (s - c).clamp(-step, step)).collect();
+                    expected = ramp.clone();
+                    ramp
                 }
             }
             Phase::Policy => {
@@ -470,6 +473,9 @@ fn run_inner(
                 break;
             }
         };
+        // Where the model expects the arm under the command actually sent (the clamps applied): the
+        // command less its holding offset, which with the nominal model is the command itself.
+        expected = command.iter().zip(&wanted).zip(&expected).map(|((c, w), p)| c - (w - p)).collect();
         let gripper = twin.gripper_percent();
         if (gripper - gripper_target).abs() > GRIPPER_TOLERANCE {
             (gripper_target, gripper_target_since) = (gripper, now);
