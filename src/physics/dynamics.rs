@@ -214,6 +214,16 @@ pub fn gravity_torques<T: Real>(
     }
 }
 
+/// Gravity torques of the robot's own nominal model (masses unscaled, no payload: what its gravity
+/// compensation assumes), as `gravity_model` in `dynamics.wgsl`.
+pub fn gravity_model<T: Real>(tree: &Tree<T>, kin: &Kinematics<T>, gravity: Vec3<T>, tau: &mut [T]) {
+    let mut nominal = [WorldInertia::default(); MAX_BODIES];
+    for (b, body) in tree.bodies.iter().enumerate() {
+        nominal[b] = WorldInertia { mass: body.inertia.mass, com: kin.x[b].point(body.inertia.com), inertia: Mat3::zero() };
+    }
+    gravity_torques(tree, kin, &nominal, gravity, tau);
+}
+
 /// Forward dynamics of the rigid bodies alone: `qdd = M^-1 (tau - c - g)`. Returns false if the mass
 /// matrix is not positive definite.
 pub fn forward_dynamics<T: Real>(

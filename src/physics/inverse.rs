@@ -8,45 +8,30 @@
 //! `g(q) - comp g_model(q)` that the compensation leaves over. Solved for the target, each term bounded
 //! by the effort limit as the drive bounds it. With the nominal model every offset is zero, exactly.
 
-use super::dynamics::{gravity_torques, WorldInertia};
+use super::dynamics::{gravity_model, gravity_torques};
 use super::kinematics::{forward_kinematics, Kinematics};
-use super::math::{Real, Vec3};
+use super::math::Real;
 use super::scene::Scene;
 use super::state::Params;
-use super::step::base_transform;
-use super::tree::{MAX_BODIES, MAX_DOFS};
+use super::step::{base_transform, true_bodies};
+use super::tree::MAX_DOFS;
 
 /// The weight (N m or N per DOF) that the robot's gravity compensation leaves to its position loop at
-/// pose `q`: the gravity torques of the true bodies (scaled masses, the payload) less the compensation's
-/// share of the nominal ones. Both come from the same masses and centres by the same sum, so that with
-/// unit scales, no payload and a gain of 1 the difference is zero to the bit.
+/// pose `q`: the gravity torques of the true bodies less the compensation's share of the robot's own
+/// model of them, both as the step computes them. The two sums take the same masses and centres where
+/// nothing is scaled and no payload is carried, so that with a gain of 1 the difference is zero to
+/// the bit.
 pub fn uncompensated_weight<T: Real>(scene: &Scene<T>, p: &Params<T>, q: &[T]) -> [T; MAX_DOFS] {
     let tree = &scene.tree;
     let roots = [base_transform(&p.robot_base), base_transform(&p.cabinet_base)];
     let mut kin = Kinematics::default();
     forward_kinematics(tree, &roots, q, &mut kin);
-    let mut nominal = [WorldInertia::default(); MAX_BODIES];
-    let mut actual = [WorldInertia::default(); MAX_BODIES];
-    for (b, body) in tree.bodies.iter().enumerate() {
-        let com = kin.x[b].point(body.inertia.com);
-        nominal[b] = WorldInertia { mass: body.inertia.mass, com, ..WorldInertia::default() };
-        actual[b] = WorldInertia { mass: body.inertia.mass * p.mass_scale[b], com, ..WorldInertia::default() };
-    }
-    if p.payload_mass > T::ZERO {
-        let e = scene.endpoint_body;
-        let payload = WorldInertia {
-            mass: p.payload_mass,
-            com: kin.x[e].point(Vec3::from_array(p.payload_com)),
-            ..WorldInertia::default()
-        };
-        actual[e] = actual[e].combine(&payload);
-    }
-    let (mut g_nominal, mut g_actual) = ([T::ZERO; MAX_DOFS], [T::ZERO; MAX_DOFS]);
-    gravity_torques(tree, &kin, &nominal, scene.gravity, &mut g_nominal);
-    gravity_torques(tree, &kin, &actual, scene.gravity, &mut g_actual);
+    let (mut g_model, mut g_true) = ([T::ZERO; MAX_DOFS], [T::ZERO; MAX_DOFS]);
+    gravity_model(tree, &kin, scene.gravity, &mut g_model);
+    gravity_torques(tree, &kin, &true_bodies(scene, p, &kin), scene.gravity, &mut g_true);
     let mut left = [T::ZERO; MAX_DOFS];
     for &d in &scene.robot_dofs {
-        left[d] = g_actual[d] - p.gravity_comp * g_nominal[d];
+        left[d] = g_true[d] - p.gravity_comp * g_model[d];
     }
     left
 }

@@ -3,7 +3,7 @@
 
 use super::contacts::{add_contacts, finish_contacts, Contacts};
 use super::drives::{add_drives, applied_torque, filter_velocity, integrate_error, joint_rows, JointRow};
-use super::dynamics::{bias_forces, gravity_torques, mass_matrix, world_inertias, WorldInertia};
+use super::dynamics::{bias_forces, gravity_model, mass_matrix, world_inertias, WorldInertia};
 use super::integration::{integrate_positions, project_joint_rows, solve_velocity};
 use super::kinematics::{forward_kinematics, point_jacobian, Kinematics};
 use super::math::{Mat3, Real, Transform, Vec3};
@@ -25,6 +25,28 @@ pub enum StepError {
 pub fn base_transform<T: Real>(b: &[T; 4]) -> Transform<T> {
     let z = Vec3::new(T::ZERO, T::ZERO, T::ONE);
     Transform { rot: Mat3::from_axis_angle(z, b[3]), pos: Vec3::new(b[0], b[1], b[2]) }
+}
+
+/// The bodies as they are (masses and inertias scaled by the parameters, the payload on the
+/// end-effector body) in the world frame at `kin`; `step.wgsl` does the same in `world_inertias` and
+/// after it. The robot's own model of them is [`gravity_model`].
+pub fn true_bodies<T: Real>(scene: &Scene<T>, p: &Params<T>, kin: &Kinematics<T>) -> [WorldInertia<T>; MAX_BODIES] {
+    let tree = &scene.tree;
+    let mut inertias = [BodyInertia::default(); MAX_BODIES];
+    for (b, body) in tree.bodies.iter().enumerate() {
+        let i = &body.inertia;
+        let ms = p.mass_scale[b];
+        inertias[b] = BodyInertia { mass: i.mass * ms, com: i.com, inertia: i.inertia.scale(ms * p.inertia_scale[b]) };
+    }
+    let mut world = [WorldInertia::default(); MAX_BODIES];
+    world_inertias(tree, kin, &inertias, &mut world);
+    if p.payload_mass > T::ZERO {
+        let e = scene.endpoint_body;
+        let point =
+            WorldInertia { mass: p.payload_mass, com: kin.x[e].point(Vec3::from_array(p.payload_com)), inertia: Mat3::zero() };
+        world[e] = world[e].combine(&point);
+    }
+    world
 }
 
 /// Advances one control step: `substeps` physics steps of `h`; the sensors are read on the last.
@@ -55,30 +77,13 @@ pub fn physics_step<T: Real>(scene: &Scene<T>, p: &Params<T>, s: &mut State<T>, 
     forward_kinematics(tree, &roots, &s.q, &mut kin);
 
     // Dynamics: the true bodies (scaled, with the payload) and the robot's own nominal gravity model.
-    let mut inertias = [BodyInertia::default(); MAX_BODIES];
-    for (b, body) in tree.bodies.iter().enumerate() {
-        let i = &body.inertia;
-        let ms = p.mass_scale[b];
-        inertias[b] = BodyInertia { mass: i.mass * ms, com: i.com, inertia: i.inertia.scale(ms * p.inertia_scale[b]) };
-    }
-    let mut world = [WorldInertia::default(); MAX_BODIES];
-    world_inertias(tree, &kin, &inertias, &mut world);
-    let mut nominal = [WorldInertia::default(); MAX_BODIES];
-    for (b, body) in tree.bodies.iter().enumerate() {
-        nominal[b] = WorldInertia { mass: body.inertia.mass, com: kin.x[b].point(body.inertia.com), inertia: Mat3::zero() };
-    }
-    if p.payload_mass > T::ZERO {
-        let e = scene.endpoint_body;
-        let point =
-            WorldInertia { mass: p.payload_mass, com: kin.x[e].point(Vec3::from_array(p.payload_com)), inertia: Mat3::zero() };
-        world[e] = world[e].combine(&point);
-    }
+    let world = true_bodies(scene, p, &kin);
     let mut a = [T::ZERO; MAX_DOFS * MAX_DOFS];
     mass_matrix(tree, &kin, &world, &mut a);
     let mut bias = [T::ZERO; MAX_DOFS];
     bias_forces(tree, &kin, &world, &s.qd, scene.gravity, &mut bias);
     let mut g_model = [T::ZERO; MAX_DOFS];
-    gravity_torques(tree, &kin, &nominal, scene.gravity, &mut g_model);
+    gravity_model(tree, &kin, scene.gravity, &mut g_model);
     let mut comp = [T::ZERO; MAX_DOFS];
     for &d in &scene.robot_dofs {
         comp[d] = p.gravity_comp * g_model[d];
