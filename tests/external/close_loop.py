@@ -23,10 +23,8 @@ import argparse
 import json
 import math
 import os
-import signal
 import subprocess
 import sys
-import tempfile
 import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -65,22 +63,18 @@ def excite(args, work, env, start, msgs, name, hidden):
     """Plays `simtwin excite` on the stand-in with `hidden` and returns its session.bag."""
     out = os.path.join(work, f"excite-{name}")
     result = out + ".node.json"
-    node_p = subprocess.Popen([sys.executable, mdp.__file__, "node", "--offset", "0.0", "--seed", str(args.seed),
-                               "--result", result, "--msgs", msgs, "--start", start, "--member", json.dumps(args.member),
-                               "--hidden", json.dumps(hidden)], env=env)
-    try:
-        t0 = time.monotonic()
-        while not os.path.exists(result + ".ready"):
-            if node_p.poll() is not None or time.monotonic() - t0 > 60:
-                raise RuntimeError(f"the MuJoCo node did not start (excite {name})")
-            time.sleep(0.05)
+    node_args = ["--offset", "0.0", "--seed", str(args.seed), "--member", json.dumps(args.member),
+                 "--hidden", json.dumps(hidden)]
+    with mdp.stand_in(node_args, result, msgs, start, env, f"excite {name}"):
         run = subprocess.run([mdp.BIN, "excite", "--play", "ros", "--out", out], env=env, capture_output=True, text=True)
         if run.returncode != 0:
             raise RuntimeError(f"excite {name} failed: {run.stderr.strip().splitlines()[-1:]}")
-    finally:
-        node_p.send_signal(signal.SIGINT)
-        node_p.wait(timeout=30)
     return os.path.join(out, "session.bag")
+
+
+def named_effects(rep):
+    """What a diagnose report named: (effect, joint, its parameters rounded)."""
+    return [(e["name"], e.get("joint"), {k: round(v, 4) for k, v in e["params"].items()}) for e in rep["effects"]]
 
 
 def diagnose(work, name, bag):
@@ -91,7 +85,7 @@ def diagnose(work, name, bag):
     if run.returncode != 0:
         raise RuntimeError(f"diagnose {name} failed: {run.stderr.strip().splitlines()[-1:]}")
     rep = json.load(open(os.path.join(out, "report.json")))
-    named = [(e["name"], e.get("joint"), {k: round(v, 4) for k, v in e["params"].items()}) for e in rep["effects"]]
+    named = named_effects(rep)
     return os.path.join(out, "model.toml"), named, rep.get("verdict"), round(time.monotonic() - t0, 1)
 
 
@@ -183,23 +177,14 @@ def main():
     if not args.twin:
         sys.exit("give --twin (a Twin-Net) or --run (a main-job run holding one)")
     names = args.cases or list(CASES)
-    work = tempfile.mkdtemp(prefix="simtwin-close-loop-")
-    msgs = os.path.join(work, "py")
-    mdp.python_messages(msgs)
-    start = mdp.start_pose(work)
-    port = mdp.free_port()
-    env = dict(os.environ, ROS_MASTER_URI=f"http://127.0.0.1:{port}", ROS_IP="127.0.0.1", ROS_HOSTNAME="127.0.0.1")
-    master = subprocess.Popen(["rosmaster", "--core", "-p", str(port)], env=env, stdout=subprocess.DEVNULL,
-                              stderr=subprocess.DEVNULL)
-    time.sleep(1.0)
     summary = []
-    try:
+    with mdp.harness("simtwin-close-loop-") as (work, msgs, start, env):
         for name in names:
             hidden, _ = CASES[name]
             if args.models:
                 rows, folder = [], os.path.join(args.models, f"diagnose-{name}")
                 model, rep = os.path.join(folder, "model.toml"), json.load(open(os.path.join(folder, "report.json")))
-                named = [(e["name"], e.get("joint"), {k: round(v, 4) for k, v in e["params"].items()}) for e in rep["effects"]]
+                named = named_effects(rep)
                 verdict, seconds = rep.get("verdict"), None
             else:
                 rows = deployments(args, work, env, start, msgs, hidden, None, f"{name}-before")
@@ -208,8 +193,6 @@ def main():
             print(json.dumps({"case": name, "named": named, "verdict": verdict, "diagnose_s": seconds}), flush=True)
             rows += deployments(args, work, env, start, msgs, hidden, model, f"{name}-after")
             summary.append(case_row(name, rows, named, verdict))
-    finally:
-        mdp.stop_master(master)
     print_table(summary)
     path = os.path.join(args.out or work, "close_loop.json")
     os.makedirs(os.path.dirname(path), exist_ok=True)

@@ -23,10 +23,7 @@ node and a deploy over a real master on a free loopback port.
 import argparse
 import json
 import os
-import subprocess
 import sys
-import tempfile
-import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
@@ -57,17 +54,8 @@ def main():
     ap.add_argument("--only-module", action="store_true")
     ap.add_argument("--json-out", help="append every case as a JSON line to this file")
     args = ap.parse_args()
-    work = tempfile.mkdtemp(prefix="simtwin-deploy-family-")
-    msgs = os.path.join(work, "py")
-    mdp.python_messages(msgs)
-    start = mdp.start_pose(work)
-    port = mdp.free_port()
-    env = dict(os.environ, ROS_MASTER_URI=f"http://127.0.0.1:{port}", ROS_IP="127.0.0.1", ROS_HOSTNAME="127.0.0.1")
-    master = subprocess.Popen(["rosmaster", "--core", "-p", str(port)], env=env, stdout=subprocess.DEVNULL,
-                              stderr=subprocess.DEVNULL)
-    time.sleep(1.0)
     rows = []
-    try:
+    with mdp.harness("simtwin-deploy-family-") as (work, msgs, start, env):
         for name in args.members.split(","):
             case_args = argparse.Namespace(run=args.run, twin=args.twin, member=MEMBERS[name])
             os.makedirs(os.path.join(work, name), exist_ok=True)
@@ -83,8 +71,6 @@ def main():
                         if args.json_out:
                             with open(args.json_out, "a") as f:
                                 f.write(json.dumps(r) + "\n")
-    finally:
-        mdp.stop_master(master)
     summarize(rows)
     print(f"data in {work}")
 

@@ -30,6 +30,7 @@ A case succeeds when deploy ends without a safety stop and MuJoCo's drawer opene
 """
 
 import argparse
+import contextlib
 import json
 import math
 import os
@@ -327,6 +328,44 @@ def node(args):
 # ------------------------------------------------------------------------------------------------
 # The harness.
 # ------------------------------------------------------------------------------------------------
+@contextlib.contextmanager
+def stand_in(node_args, result, msgs, start, env, label):
+    """The MuJoCo node (`node` mode with `node_args`) running on `env`'s master for the `with` block,
+    which begins once the node has written `result`.ready and ends with the node stopped; it writes
+    its summary to `result`."""
+    node_p = subprocess.Popen([sys.executable, os.path.abspath(__file__), "node", "--result", result, "--msgs", msgs,
+                               "--start", start] + node_args, env=env)
+    try:
+        t0 = time.monotonic()
+        while not os.path.exists(result + ".ready"):
+            if node_p.poll() is not None or time.monotonic() - t0 > 60:
+                raise RuntimeError(f"the MuJoCo node did not start ({label})")
+            time.sleep(0.05)
+        yield node_p
+    finally:
+        node_p.send_signal(signal.SIGINT)
+        node_p.wait(timeout=30)
+
+
+@contextlib.contextmanager
+def harness(prefix):
+    """A work folder with Baxter's messages for Python and the twin's start pose, and a ROS master on a
+    free loopback port for the `with` block: yields (work, msgs, start, env), env naming the master."""
+    work = tempfile.mkdtemp(prefix=prefix)
+    msgs = os.path.join(work, "py")
+    python_messages(msgs)
+    start = start_pose(work)
+    port = free_port()
+    env = dict(os.environ, ROS_MASTER_URI=f"http://127.0.0.1:{port}", ROS_IP="127.0.0.1", ROS_HOSTNAME="127.0.0.1")
+    master = subprocess.Popen(["rosmaster", "--core", "-p", str(port)], env=env, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.DEVNULL)
+    time.sleep(1.0)
+    try:
+        yield work, msgs, start, env
+    finally:
+        stop_master(master)
+
+
 def stop_master(master):
     """Stops a rosmaster: SIGINT, and a kill if it has not gone within 30 s (one once hung a whole run)."""
     master.send_signal(signal.SIGINT)
@@ -375,17 +414,10 @@ def run_case(args, work, env, start, msgs, offset, with_module, episode, across=
     out = os.path.join(work, name)
     result = out + ".node.json"
     seed = args.seed * 1000 + episode
-    node_p = subprocess.Popen([sys.executable, os.path.abspath(__file__), "node", "--offset", repr(offset),
-                               "--across", repr(across), "--yaw", repr(math.radians(yaw_deg)), "--seed",
-                               str(seed), "--result", result, "--msgs", msgs, "--start", start,
-                               "--member", json.dumps(getattr(args, "member", {})),
-                               "--hidden", json.dumps(getattr(args, "hidden", {}))], env=env)
-    try:
-        t0 = time.monotonic()
-        while not os.path.exists(result + ".ready"):
-            if node_p.poll() is not None or time.monotonic() - t0 > 60:
-                raise RuntimeError(f"the MuJoCo node did not start (case {name})")
-            time.sleep(0.05)
+    node_args = ["--offset", repr(offset), "--across", repr(across), "--yaw", repr(math.radians(yaw_deg)), "--seed",
+                 str(seed), "--member", json.dumps(getattr(args, "member", {})),
+                 "--hidden", json.dumps(getattr(args, "hidden", {}))]
+    with stand_in(node_args, result, msgs, start, env, f"case {name}"):
         cmd = [BIN, "deploy", "--out", out]
         cmd += ["--run", args.run] if args.run else ["--policy", "demo"]
         if getattr(args, "config", None):
@@ -395,9 +427,6 @@ def run_case(args, work, env, start, msgs, offset, with_module, episode, across=
         else:
             cmd += ["--no-twin"]
         dep = subprocess.run(cmd, env=env, capture_output=True, text=True)
-    finally:
-        node_p.send_signal(signal.SIGINT)
-        node_p.wait(timeout=30)
     sim = json.load(open(result))
     report = {}
     if os.path.exists(os.path.join(out, "report.json")):
@@ -477,25 +506,14 @@ def main():
     args.twin = args.twin or (os.path.join(args.run, "twin") if args.run else None)
     if not args.twin:
         sys.exit("give --twin (a Twin-Net) or --run (a main-job run holding one)")
-    work = tempfile.mkdtemp(prefix="simtwin-mujoco-deploy-")
-    msgs = os.path.join(work, "py")
-    python_messages(msgs)
-    start = start_pose(work)
-    port = free_port()
-    env = dict(os.environ, ROS_MASTER_URI=f"http://127.0.0.1:{port}", ROS_IP="127.0.0.1", ROS_HOSTNAME="127.0.0.1")
-    master = subprocess.Popen(["rosmaster", "--core", "-p", str(port)], env=env, stdout=subprocess.DEVNULL,
-                              stderr=subprocess.DEVNULL)
-    time.sleep(1.0)
     rows = []
-    try:
+    with harness("simtwin-mujoco-deploy-") as (work, msgs, start, env):
         for offset, across, yaw in placements(args):
             for episode in range(args.episodes):
                 for with_module in ([True] if args.only_module else [False, True]):
                     r = run_case(args, work, env, start, msgs, offset, with_module, episode, across, yaw)
                     rows.append(r)
                     print(json.dumps(r), flush=True)
-    finally:
-        stop_master(master)
     for with_module in [False, True]:
         sel = [r for r in rows if r["module"] == with_module]
         if not sel:
